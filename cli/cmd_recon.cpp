@@ -1,0 +1,275 @@
+// Subcommands of phase retrieval and its evaluation: reconstruct,
+// compare-losses, metrics, ssim, net.
+#include <iomanip>
+#include <iostream>
+#include <sstream>
+
+#include "cli/commands.h"
+#include "cli/common.h"
+#include "cli/recon_config.h"
+#include "io/atomic_file.h"
+#include "io/error.h"
+#include "io/image_io.h"
+#include "losses/loss_names.h"
+#include "losses/ssim_options.h"
+#include "net/unet_summary.h"
+#include "physics/autocorr.h"
+#include "recon/metrics.h"
+#include "recon/pipeline.h"
+
+namespace iic::cli {
+
+namespace {
+
+void add_recon_options(cxxopts::Options& o) {
+  o.add_options("reconstruction")("autocorr", "centred autocorrelation image (TIFF/PNG)", cxxopts::value<std::string>())(
+      "roi", "x,y,w,h of the autocorrelation image (the Metzler PNGs: 0,0,127,127)", cxxopts::value<std::string>())(
+      "size", "latent size N (default (M+1)/2, or the conditioned support)", cxxopts::value<int>())(
+      "iters", "DIP iterations", cxxopts::value<int>())("lr", "DIP Adam learning rate", cxxopts::value<double>())(
+      "seed", "random seed (both methods)", cxxopts::value<long>())(
+      "truth", "true image, for registered errors", cxxopts::value<std::string>())(
+      "no-condition", "use the autocorrelation as given")(
+      "condition", "KEY=VALUE for conditioning (repeatable), e.g. support=false", cxxopts::value<std::vector<std::string>>())(
+      "out", "output folder", cxxopts::value<std::string>());
+}
+
+// Command-line flags become config overrides, so the resolved config that is
+// written back says everything that was used.
+void flags_to_config(const cxxopts::ParseResult& r, Config& c) {
+  if (r.count("size")) {
+    c.set("dip.size=" + std::to_string(r["size"].as<int>()));
+    c.set("hio.size=" + std::to_string(r["size"].as<int>()));
+  }
+  if (r.count("iters")) c.set("dip.iterations=" + std::to_string(r["iters"].as<int>()));
+  if (r.count("lr")) {
+    std::ostringstream s;
+    s.precision(17);
+    s << "dip.lr=" << r["lr"].as<double>();
+    c.set(s.str());
+  }
+  if (r.count("seed")) {
+    c.set("dip.seed=" + std::to_string(r["seed"].as<long>()));
+    c.set("hio.seed=" + std::to_string(r["seed"].as<long>()));
+  }
+  if (r.count("no-condition")) c.set("reconstruct.condition=false");
+  if (r.count("condition"))
+    for (const auto& kv : r["condition"].as<std::vector<std::string>>()) c.set("condition." + kv);
+  if (r.count("threads")) c.set("dip.threads=" + std::to_string(r["threads"].as<int>()));
+}
+
+cv::Mat read_autocorr(const cxxopts::ParseResult& r) {
+  if (!r.count("autocorr")) throw InputError("--autocorr is required");
+  const std::string path = r["autocorr"].as<std::string>();
+  cv::Mat a = read_image(path, roi_option(r));
+  require_finite(a, path);
+  return a;
+}
+
+cv::Mat read_truth(const cxxopts::ParseResult& r) {
+  if (!r.count("truth")) return {};
+  const std::string path = r["truth"].as<std::string>();
+  cv::Mat t = read_image(path);
+  require_finite(t, path);
+  return t;
+}
+
+void print_outcome(const ReconstructOutcome& o) {
+  if (o.conditioned)
+    for (const auto& s : o.condition_report.steps) std::cout << "condition: " << s << "\n";
+  for (const auto& m : o.methods) {
+    std::cout << m.report << "\n  data error " << m.data_error;
+    if (m.has_truth) std::cout << ", registered error " << m.registration.error << ", registered SSIM " << m.registered_ssim;
+    std::cout << "\n";
+  }
+  if (o.interrupted) std::cout << "interrupted: the best result so far was written\n";
+}
+
+}  // namespace
+
+int cmd_reconstruct(int argc, char** argv) {
+  cxxopts::Options o("iic reconstruct", "Phase retrieval from an autocorrelation with HIO, the self-supervised U-Net (dip), or both.");
+  add_common_options(o);
+  add_recon_options(o);
+  o.add_options("reconstruction")("method", "hio, dip or both", cxxopts::value<std::string>()->default_value("both"))(
+      "loss", "DIP loss (see iic compare-losses --help)", cxxopts::value<std::string>());
+  const auto r = parse(o, argc, argv);
+  if (r.count("help")) return std::cout << o.help(), 0;
+  apply_runtime_options(r);
+  if (!r.count("out")) throw InputError("--out is required");
+  Config cfg = load_config(r);
+  flags_to_config(r, cfg);
+  const std::string method = r["method"].as<std::string>();
+  if (method != "hio" && method != "dip" && method != "both")
+    throw InputError("--method '" + method + "': expected hio, dip or both");
+  cfg.set("reconstruct.methods=" + std::string(method == "both" ? "[hio, dip]" : "[" + method + "]"));
+  if (r.count("loss")) cfg.set("dip.loss=" + r["loss"].as<std::string>());
+  ReconstructSetup setup = reconstruct_setup_from_config(cfg);
+  setup.autocorr = read_autocorr(r);
+  setup.truth = read_truth(r);
+  RunRecord rec("reconstruct", argc, argv);
+  rec.open(r["out"].as<std::string>());
+  const ReconstructOutcome out = run_reconstruction(setup, rec.dir());
+  rec.summary() = outcome_json(out);
+  rec.summary()["seed"] = setup.dip.seed;
+  rec.summary()["input"] = r["autocorr"].as<std::string>();
+  rec.finish(cfg);
+  print_outcome(out);
+  return out.interrupted ? 130 : 0;
+}
+
+int cmd_compare_losses(int argc, char** argv) {
+  cxxopts::Options o("iic compare-losses", "The self-supervised reconstruction once per loss, same seed and input.");
+  add_common_options(o);
+  add_recon_options(o);
+  o.add_options("reconstruction")("losses", "comma-separated loss names", cxxopts::value<std::string>()->default_value("ssim,l1,l2,msssim,sqrt_ssim,ssim_l1"))(
+      "list", "list the registered losses and exit");
+  const auto r = parse(o, argc, argv);
+  if (r.count("help")) return std::cout << o.help(), 0;
+  if (r.count("list")) {
+    std::cout << loss_descriptions();
+    return 0;
+  }
+  apply_runtime_options(r);
+  if (!r.count("out")) throw InputError("--out is required");
+  Config cfg = load_config(r);
+  flags_to_config(r, cfg);
+  cfg.set("reconstruct.methods=[dip]");
+  std::vector<std::string> names;
+  {
+    std::stringstream ss(r["losses"].as<std::string>());
+    std::string n;
+    while (std::getline(ss, n, ','))
+      if (!n.empty()) names.push_back(n);
+  }
+  if (names.empty()) throw InputError("--losses: no loss named");
+  ReconstructSetup base = reconstruct_setup_from_config(cfg);
+  for (const auto& n : names) {  // fail on a bad name before any run
+    base.dip.loss = n;
+    base.dip.validate(1 << 20);
+  }
+  base.autocorr = read_autocorr(r);
+  base.truth = read_truth(r);
+  RunRecord rec("compare-losses", argc, argv);
+  rec.open(r["out"].as<std::string>());
+  std::ostringstream csv, md;
+  csv.precision(6);
+  md.precision(4);
+  csv << "loss,final_loss,data_error,registered_error,registered_ssim,wall_seconds,best_iteration\n";
+  md << "| loss | data error | registered error | registered SSIM | wall (s) | iterations to best |\n|---|---|---|---|---|---|\n";
+  std::vector<std::pair<std::string, cv::Mat>> tiles;
+  nlohmann::json per;
+  bool interrupted = false;
+  for (const auto& n : names) {
+    ReconstructSetup s = base;
+    s.dip.loss = n;
+    const std::string sub = rec.path("loss_" + n);
+    ensure_directory(sub);
+    const ReconstructOutcome out = run_reconstruction(s, sub);
+    const MethodOutcome& m = out.methods.at(0);
+    long best_it = 0;
+    double best = 1e300;
+    for (const auto& rr : m.records)
+      if (rr.loss < best) best = rr.loss, best_it = rr.iter;
+    const double final_loss = m.records.empty() ? 0.0 : m.records.back().loss;
+    csv << n << "," << final_loss << "," << m.data_error << "," << (m.has_truth ? std::to_string(m.registration.error) : "")
+        << "," << (m.has_truth ? std::to_string(m.registered_ssim) : "") << "," << m.seconds << "," << best_it << "\n";
+    md << "| " << n << " | " << m.data_error << " | " << (m.has_truth ? std::to_string(m.registration.error) : "-") << " | "
+       << (m.has_truth ? std::to_string(m.registered_ssim) : "-") << " | " << m.seconds << " | " << best_it << " |\n";
+    std::ostringstream lab;
+    lab.precision(3);
+    lab << n;
+    if (m.has_truth) lab << " err " << m.registration.error;
+    tiles.push_back({lab.str(), to_preview_8u(m.has_truth ? m.registration.aligned : m.recon)});
+    per[n] = outcome_json(out)["methods"]["dip"];
+    std::cout << n << ": " << m.report << "\n";
+    if (out.interrupted) {
+      interrupted = true;
+      break;
+    }
+  }
+  write_text_atomically(rec.path("losses.csv"), csv.str());
+  write_text_atomically(rec.path("losses.md"), md.str());
+  write_png_8u(rec.path("montage.png"), labelled_row(tiles));
+  rec.summary()["losses"] = per;
+  rec.summary()["interrupted"] = interrupted;
+  rec.summary()["seed"] = base.dip.seed;
+  rec.finish(cfg);
+  std::cout << md.str();
+  return interrupted ? 130 : 0;
+}
+
+int cmd_metrics(int argc, char** argv) {
+  cxxopts::Options o("iic metrics", "Registered error (over shifts, the 180-degree twin and scale) and SSIM against a truth.");
+  add_common_options(o, false);
+  o.add_options()("recon", "reconstruction image", cxxopts::value<std::string>())("truth", "true image",
+                                                                                  cxxopts::value<std::string>())(
+      "autocorr", "measured autocorrelation: also report the data error", cxxopts::value<std::string>())("json", "print JSON");
+  const auto r = parse(o, argc, argv);
+  if (r.count("help")) return std::cout << o.help(), 0;
+  apply_runtime_options(r);
+  if (!r.count("recon") || !r.count("truth")) throw InputError("--recon and --truth are required");
+  const cv::Mat rec = read_image(r["recon"].as<std::string>());
+  const cv::Mat tru = read_image(r["truth"].as<std::string>());
+  require_finite(rec, r["recon"].as<std::string>());
+  require_finite(tru, r["truth"].as<std::string>());
+  const Registration reg = register_to_truth(rec, tru);
+  nlohmann::json j = {{"registered_error", reg.error},
+                      {"registered_ssim", registered_ssim(reg, tru)},
+                      {"twin", reg.twin},
+                      {"shift", {reg.shift_cols, reg.shift_rows}},
+                      {"scale", reg.scale}};
+  if (r.count("autocorr")) j["data_error"] = data_error(rec, read_image(r["autocorr"].as<std::string>()));
+  if (r.count("json")) std::cout << j.dump() << "\n";
+  else
+    for (auto it = j.begin(); it != j.end(); ++it) std::cout << it.key() << ": " << it.value().dump() << "\n";
+  return 0;
+}
+
+int cmd_ssim(int argc, char** argv) {
+  cxxopts::Options o("iic ssim", "SSIM of two images (Wang 2004: 11x11 Gaussian window, sigma 1.5, K1 0.01, K2 0.03).");
+  add_common_options(o, false);
+  o.add_options()("images", "A and B", cxxopts::value<std::vector<std::string>>())(
+      "data-range", "L (default: max - min of A and B together)", cxxopts::value<double>())(
+      "roi", "x,y,w,h applied to both", cxxopts::value<std::string>())("json", "print {\"ssim\": value}");
+  o.parse_positional({"images"});
+  o.positional_help("A.tiff B.tiff");
+  const auto r = parse(o, argc, argv);
+  if (r.count("help")) return std::cout << o.help(), 0;
+  apply_runtime_options(r);
+  if (!r.count("images") || r["images"].as<std::vector<std::string>>().size() != 2)
+    throw InputError("expected two images: iic ssim A.tiff B.tiff");
+  const auto files = r["images"].as<std::vector<std::string>>();
+  const cv::Mat a = read_image(files[0], roi_option(r)), b = read_image(files[1], roi_option(r));
+  require_finite(a, files[0]);
+  require_finite(b, files[1]);
+  if (a.size() != b.size())
+    throw InputError(files[0] + " (" + std::to_string(a.cols) + " x " + std::to_string(a.rows) + ") and " + files[1] + " (" +
+                     std::to_string(b.cols) + " x " + std::to_string(b.rows) + ") differ in size");
+  SsimOptions so;
+  if (r.count("data-range")) so.data_range = r["data-range"].as<double>();
+  else {
+    double a0, a1, b0, b1;
+    cv::minMaxLoc(a, &a0, &a1);
+    cv::minMaxLoc(b, &b0, &b1);
+    so.data_range = std::max(a1, b1) - std::min(a0, b0);
+    if (!(so.data_range > 0)) so.data_range = 1.0;
+  }
+  const double v = ssim_value(a, b, so);
+  if (r.count("json")) std::cout << nlohmann::json({{"ssim", v}, {"data_range", so.data_range}}).dump() << "\n";
+  else std::cout << std::setprecision(10) << v << "\n";
+  return 0;
+}
+
+int cmd_net(int argc, char** argv) {
+  cxxopts::Options o("iic net", "The U-Net's layer table and parameter count.");
+  add_common_options(o, false);
+  o.add_options()("size", "input size N", cxxopts::value<int>()->default_value("64"))(
+      "output", "output non-linearity", cxxopts::value<std::string>()->default_value("sigmoid"));
+  const auto r = parse(o, argc, argv);
+  if (r.count("help")) return std::cout << o.help(), 0;
+  apply_runtime_options(r);
+  std::cout << describe_unet(r["size"].as<int>(), 32, r["output"].as<std::string>());
+  return 0;
+}
+
+}  // namespace iic::cli

@@ -1,0 +1,138 @@
+// Subcommands of the speckle front end: simulate, autocorr, condition.
+#include <iostream>
+
+#include "cli/commands.h"
+#include "cli/common.h"
+#include "cli/simulation.h"
+#include "io/error.h"
+#include "io/image_io.h"
+#include "physics/autocorr.h"
+#include "physics/condition.h"
+#include "physics/frontend.h"
+#include "recon/pipeline.h"
+
+namespace iic::cli {
+
+int cmd_simulate(int argc, char** argv) {
+  cxxopts::Options o("iic simulate", "Speckle camera frames of a known object (the `simulate:` section of the config).");
+  add_common_options(o);
+  o.add_options()("out", "output folder", cxxopts::value<std::string>());
+  const auto r = parse(o, argc, argv);
+  if (r.count("help")) return std::cout << o.help(), 0;
+  apply_runtime_options(r);
+  if (!r.count("out")) throw InputError("--out is required");
+  const Config cfg = load_config(r);
+  const SimulationSetup s = simulation_from_config(cfg);
+  const cv::Mat truth = simulated_truth(cfg, s);
+  RunRecord rec("simulate", argc, argv);
+  rec.open(r["out"].as<std::string>());
+  std::vector<cv::Mat> frames;
+  simulate_frames(truth, s.sim, [&](int, const cv::Mat& f) { frames.push_back(f); });
+  write_tiff_stack(rec.path("frames.tiff"), frames, s.sim.bit_depth > 0 && s.sim.bit_depth <= 16);
+  write_tiff_f32(rec.path("truth.tiff"), truth);
+  write_png_preview(rec.path("truth.png"), truth);
+  const cv::Mat ac = autocorrelation(truth);
+  write_tiff_f32(rec.path("autocorr_true.tiff"), ac);
+  PreviewOptions sq;
+  sq.contrast = Contrast::kSqrt;
+  write_png_preview(rec.path("autocorr_true.png"), ac, sq);
+  write_png_preview(rec.path("frame0.png"), frames[0]);
+  rec.summary()["frames"] = s.sim.frames;
+  rec.summary()["subimages"] = s.sim.frames * s.sim.tiles_x * s.sim.tiles_y;
+  rec.summary()["seed"] = s.sim.seed;
+  rec.summary()["truth_size"] = {truth.cols, truth.rows};
+  rec.finish(cfg);
+  std::cout << "wrote " << s.sim.frames << " frames (" << s.sim.frames * s.sim.tiles_x * s.sim.tiles_y
+            << " speckle realizations) to " << rec.path("frames.tiff") << "\n";
+  return 0;
+}
+
+int cmd_autocorr(int argc, char** argv) {
+  cxxopts::Options o("iic autocorr", "Front end: frames -> sub-images -> autocorrelation and power-spectrum estimates.");
+  add_common_options(o, false);
+  o.add_options()("frames", "images, multi-page TIFF stacks or folders (repeatable)", cxxopts::value<std::vector<std::string>>())(
+      "subimage", "sub-image size S", cxxopts::value<int>()->default_value("449"))(
+      "dark", "dark frame to subtract", cxxopts::value<std::string>())(
+      "crop", "keep the central CROP x CROP lags (e.g. 127 for a 64 x 64 object)", cxxopts::value<int>()->default_value("0"))(
+      "roi", "x,y,w,h of each frame to use", cxxopts::value<std::string>())(
+      "out", "output folder", cxxopts::value<std::string>());
+  o.parse_positional({"frames"});
+  const auto r = parse(o, argc, argv);
+  if (r.count("help")) return std::cout << o.help(), 0;
+  apply_runtime_options(r);
+  if (!r.count("frames") || !r.count("out")) throw InputError("--frames and --out are required");
+  FrontEndOptions fo;
+  fo.subimage = r["subimage"].as<int>();
+  if (r.count("threads")) fo.threads = r["threads"].as<int>();
+  if (r.count("dark")) fo.dark = read_image(r["dark"].as<std::string>(), roi_option(r));
+  const int crop = r["crop"].as<int>();
+  if (crop < 0 || crop > fo.subimage) throw InputError("--crop: must be in 0.." + std::to_string(fo.subimage));
+  FrameSource src(r["frames"].as<std::vector<std::string>>(), roi_option(r));
+  RunRecord rec("autocorr", argc, argv);
+  rec.open(r["out"].as<std::string>());
+  FrontEnd fe(fo);
+  for (size_t i = 0; i < src.size(); ++i) {
+    const cv::Mat f = src.read(i);
+    require_finite(f, src.name(i));
+    fe.add_frame(f, src.name(i));
+  }
+  FrontEndResult res = fe.finish();
+  if (crop > 0) {
+    res.autocorr = crop_center(res.autocorr, crop, crop);
+    res.power_spectrum = crop_center(res.power_spectrum, crop, crop);
+  }
+  write_tiff_f32(rec.path("autocorr.tiff"), res.autocorr);
+  write_tiff_f32(rec.path("power_spectrum.tiff"), res.power_spectrum);
+  PreviewOptions sq;
+  sq.contrast = Contrast::kSqrt;
+  sq.lo_percentile = 1, sq.hi_percentile = 99.9;
+  write_png_preview(rec.path("autocorr.png"), res.autocorr, sq);
+  write_png_preview(rec.path("power_spectrum.png"), res.power_spectrum, sq);
+  rec.summary()["frames"] = res.frames;
+  rec.summary()["subimages"] = res.subimages;
+  rec.summary()["subimage"] = fo.subimage;
+  rec.summary()["tiles_per_frame"] = {res.tiles_x, res.tiles_y};
+  rec.summary()["crop"] = crop;
+  rec.finish(Config());
+  std::cout << "front end: " << res.frames << " frames, " << res.subimages << " sub-images of " << fo.subimage << " px -> "
+            << rec.path("autocorr.tiff") << "\n";
+  return 0;
+}
+
+int cmd_condition(int argc, char** argv) {
+  cxxopts::Options o("iic condition", "Condition a measured autocorrelation: symmetrize, background, zero lag, lines, support.");
+  add_common_options(o);
+  o.add_options()("autocorr", "centred autocorrelation image", cxxopts::value<std::string>())(
+      "roi", "x,y,w,h to read (the Metzler PNGs: 0,0,127,127)", cxxopts::value<std::string>())(
+      "condition", "KEY=VALUE for the condition section (repeatable), e.g. lines=false",
+      cxxopts::value<std::vector<std::string>>())("out", "output folder", cxxopts::value<std::string>());
+  const auto r = parse(o, argc, argv);
+  if (r.count("help")) return std::cout << o.help(), 0;
+  apply_runtime_options(r);
+  if (!r.count("autocorr") || !r.count("out")) throw InputError("--autocorr and --out are required");
+  Config cfg = load_config(r);
+  if (r.count("condition"))
+    for (const auto& kv : r["condition"].as<std::vector<std::string>>()) cfg.set("condition." + kv);
+  const ConditionOptions co = condition_options_from_config(cfg.section("condition"));
+  const std::string path = r["autocorr"].as<std::string>();
+  const cv::Mat a = read_image(path, roi_option(r));
+  require_finite(a, path);
+  const Conditioned c = condition_autocorr(a, co);
+  RunRecord rec("condition", argc, argv);
+  rec.open(r["out"].as<std::string>());
+  write_tiff_f32(rec.path("conditioned.tiff"), c.autocorr);
+  write_tiff_f32(rec.path("mask.tiff"), c.mask);
+  PreviewOptions sq;
+  sq.contrast = Contrast::kSqrt;
+  write_png_8u(rec.path("preview.png"), labelled_row({{"as measured (sqrt)", to_preview_8u(a, sq)},
+                                                      {"conditioned (sqrt)", to_preview_8u(c.autocorr, sq)},
+                                                      {"mask", to_preview_8u(c.mask)}}));
+  rec.summary()["conditioning"] = condition_report_json(c.report);
+  rec.summary()["input"] = path;
+  rec.finish(cfg);
+  for (const auto& s : c.report.steps) std::cout << "- " << s << "\n";
+  std::cout << "SNR " << c.report.snr << "; latent size " << c.report.latent_size << "; wrote " << rec.path("conditioned.tiff") << "\n";
+  return 0;
+}
+
+}  // namespace iic::cli

@@ -1,0 +1,18 @@
+#pragma once
+// Every subcommand: int cmd(argc, argv), argv[0] = "iic <name>".
+namespace iic::cli {
+
+int cmd_resolution(int argc, char** argv);
+int cmd_map_points(int argc, char** argv);
+int cmd_predict(int argc, char** argv);
+int cmd_simulate(int argc, char** argv);
+int cmd_autocorr(int argc, char** argv);
+int cmd_condition(int argc, char** argv);
+int cmd_reconstruct(int argc, char** argv);
+int cmd_compare_losses(int argc, char** argv);
+int cmd_metrics(int argc, char** argv);
+int cmd_ssim(int argc, char** argv);
+int cmd_net(int argc, char** argv);
+int cmd_run(int argc, char** argv);
+
+}  // namespace iic::cli

@@ -1,0 +1,91 @@
+#include "cli/common.h"
+
+#include <fftw3.h>
+
+#include <thread>
+
+#include <opencv2/core/version.hpp>
+
+#include "io/atomic_file.h"
+#include "io/error.h"
+#include "io/progress.h"
+#include "io/roi.h"
+#include "recon/dip.h"
+
+namespace iic::cli {
+
+void add_common_options(cxxopts::Options& o, bool with_config) {
+  if (with_config)
+    o.add_options("config")("config", "scene/run file (YAML)", cxxopts::value<std::string>())(
+        "set", "override a config value: KEY=VALUE (e.g. scene.t=[-0.78,0,0.86]); repeatable",
+        cxxopts::value<std::vector<std::string>>());
+  o.add_options("runtime")("threads", "threads to use (default: all cores)", cxxopts::value<int>())(
+      "quiet", "no progress line")("h,help", "show this help");
+}
+
+cxxopts::ParseResult parse(cxxopts::Options& o, int argc, char** argv) {
+  try {
+    return o.parse(argc, argv);
+  } catch (const cxxopts::exceptions::exception& e) {
+    throw InputError(std::string(e.what()) + " (see 'iic " + o.program().substr(4) + " --help')");
+  }
+}
+
+void apply_runtime_options(const cxxopts::ParseResult& r) {
+  if (r.count("quiet")) set_progress_quiet(true);
+  if (r.count("threads")) {
+    const int t = r["threads"].as<int>();
+    if (t < 1) throw InputError("--threads: must be >= 1, got " + std::to_string(t));
+    set_torch_threads(t);
+  }
+}
+
+Config load_config(const cxxopts::ParseResult& r, const std::string& fallback) {
+  Config c;
+  if (r.count("config")) c = Config::load(r["config"].as<std::string>());
+  else if (!fallback.empty()) c = Config::load(fallback);
+  if (r.count("set"))
+    for (const auto& s : r["set"].as<std::vector<std::string>>()) c.set(s);
+  return c;
+}
+
+std::optional<cv::Rect> roi_option(const cxxopts::ParseResult& r) {
+  if (!r.count("roi")) return std::nullopt;
+  return parse_roi(r["roi"].as<std::string>());
+}
+
+nlohmann::json version_info() {
+  return {{"iic", IIC_VERSION},
+          {"libtorch", torch_version()},
+          {"opencv", CV_VERSION},
+          {"fftw", std::string(fftw_version)},
+          {"threads", torch_threads()},
+          {"hardware_threads", std::thread::hardware_concurrency()}};
+}
+
+RunRecord::RunRecord(std::string command, int argc, char** argv)
+    : command_(std::move(command)), argv_(argv, argv + argc), start_(std::chrono::steady_clock::now()) {}
+
+void RunRecord::open(const std::string& dir) {
+  ensure_directory(dir);
+  dir_ = dir;
+}
+
+double RunRecord::elapsed() const {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+}
+
+void RunRecord::finish(const Config& resolved) {
+  if (dir_.empty()) return;
+  write_text_atomically(path("config.yaml"), resolved.dump());
+  nlohmann::json j = summary_;
+  j["command"] = command_;
+  j["argv"] = argv_;
+  j["versions"] = version_info();
+  j["wall_seconds"] = elapsed();
+  j["config_file"] = resolved.name();
+  if (!j.contains("interrupted")) j["interrupted"] = false;
+  write_text_atomically(path("summary.json"), j.dump(2) + "\n");
+}
+
+}  // namespace iic::cli

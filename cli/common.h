@@ -1,0 +1,51 @@
+#pragma once
+// What every subcommand shares: option parsing with clear errors, the
+// config (file + --set overrides), output folders and summary.json.
+#include <chrono>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <cxxopts.hpp>
+#include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
+
+#include "io/config.h"
+
+namespace iic::cli {
+
+// Adds --config, --set, --threads, --quiet and --help.
+void add_common_options(cxxopts::Options& o, bool with_config = true);
+// Parses; cxxopts' errors become InputError (exit 2).
+cxxopts::ParseResult parse(cxxopts::Options& o, int argc, char** argv);
+// --threads and --quiet.
+void apply_runtime_options(const cxxopts::ParseResult& r);
+// --config FILE (or `fallback_config` if given and no --config) plus every --set.
+Config load_config(const cxxopts::ParseResult& r, const std::string& fallback_config = "");
+std::optional<cv::Rect> roi_option(const cxxopts::ParseResult& r);
+
+// Versions of iic, LibTorch, OpenCV, FFTW, and the thread count.
+nlohmann::json version_info();
+
+// An output folder and its summary.json / config.yaml.
+class RunRecord {
+ public:
+  RunRecord(std::string command, int argc, char** argv);
+  // Creates the folder; throws InputError if it cannot.
+  void open(const std::string& dir);
+  const std::string& dir() const { return dir_; }
+  std::string path(const std::string& name) const { return dir_ + "/" + name; }
+  nlohmann::json& summary() { return summary_; }
+  // Writes config.yaml (resolved) and summary.json (with versions, argv,
+  // wall time, and whatever the command put in summary()).
+  void finish(const Config& resolved);
+  double elapsed() const;
+
+ private:
+  std::string command_, dir_;
+  std::vector<std::string> argv_;
+  nlohmann::json summary_;
+  std::chrono::steady_clock::time_point start_;
+};
+
+}  // namespace iic::cli

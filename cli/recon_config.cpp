@@ -1,0 +1,25 @@
+#include "cli/recon_config.h"
+
+#include "io/error.h"
+
+namespace iic::cli {
+
+ReconstructSetup reconstruct_setup_from_config(const Config& c) {
+  ReconstructSetup s;
+  const ConfigSection rs = c.section("reconstruct");
+  rs.check_keys({"methods", "condition"});
+  s.methods.clear();
+  for (const auto& m : rs.get_strings("methods", {"hio", "dip"})) {
+    if (m == "both") s.methods.insert(s.methods.end(), {"hio", "dip"});
+    else if (m == "hio" || m == "dip") s.methods.push_back(m);
+    else rs.fail("methods", "a list of hio, dip (or both)");
+  }
+  s.condition = rs.get_bool("condition", true);
+  s.condition_options = condition_options_from_config(c.section("condition"));
+  s.dip = dip_options_from_config(c.section("dip"));
+  s.hio = hio_options_from_config(c.section("hio"));
+  s.dip.hio = s.hio;
+  return s;
+}
+
+}  // namespace iic::cli

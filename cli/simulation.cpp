@@ -1,0 +1,57 @@
+#include "cli/simulation.h"
+
+#include <opencv2/imgproc.hpp>
+
+#include "io/error.h"
+#include "io/image_io.h"
+#include "physics/glyphs.h"
+#include "physics/predict.h"
+#include "physics/scene.h"
+
+namespace iic::cli {
+
+bool has_simulation(const Config& c) { return c.root().has("simulate"); }
+
+SimulationSetup simulation_from_config(const Config& c) {
+  const ConfigSection s = c.section("simulate");
+  s.check_keys({"object", "size", "pitch", "subimage", "tiles", "frames", "photons", "read_noise", "bit_depth", "seed"});
+  SimulationSetup o;
+  o.object = s.get_string("object", o.object);
+  o.size = int(s.get_int("size", o.size));
+  if (o.size < 4) s.fail("size", "an integer >= 4");
+  o.pitch = s.get_double("pitch", o.pitch);
+  if (o.pitch < 0) s.fail("pitch", "a pitch >= 0 (metres; 0 = no imaging operator)");
+  o.sim.subimage = int(s.get_int("subimage", o.sim.subimage));
+  const auto tiles = s.get_doubles("tiles", 2, {double(o.sim.tiles_x), double(o.sim.tiles_y)});
+  o.sim.tiles_x = int(tiles[0]), o.sim.tiles_y = int(tiles[1]);
+  o.sim.frames = int(s.get_int("frames", o.sim.frames));
+  o.sim.photons = s.get_double("photons", o.sim.photons);
+  o.sim.read_noise = s.get_double("read_noise", o.sim.read_noise);
+  o.sim.bit_depth = int(s.get_int("bit_depth", o.sim.bit_depth));
+  o.sim.seed = uint64_t(s.get_int("seed", long(o.sim.seed)));
+  try {
+    o.sim.validate();
+  } catch (const InputError& e) {
+    throw InputError(c.name() + ": " + e.what());
+  }
+  return o;
+}
+
+cv::Mat simulated_truth(const Config& c, const SimulationSetup& s, std::optional<cv::Point>* glint) {
+  const bool is_glyph = s.object.find('/') == std::string::npos && s.object.find('.') == std::string::npos;
+  cv::Mat obj = is_glyph ? render_glyph(s.object, s.size) : read_image(s.object);
+  require_finite(obj, s.object);
+  if (glint && s.object == "N-glint" && s.pitch == 0) *glint = glint_position(s.size);
+  if (s.pitch <= 0) return obj;
+  const Scene scene = scene_from_config(c.section("scene"));
+  PredictOptions po;
+  const Prediction p = predict_image(scene, obj, s.pitch, po);
+  // Crop to the support's bounding box so the latent grid is as small as it can be.
+  cv::Mat nz;
+  cv::findNonZero(p.image > 1e-9 * cv::norm(p.image, cv::NORM_INF), nz);
+  if (nz.empty()) throw InputError(c.name() + ": simulate: the predicted image is empty (check pitch and scene)");
+  const cv::Rect box = cv::boundingRect(nz);
+  return p.image(box).clone();
+}
+
+}  // namespace iic::cli

@@ -1,0 +1,13 @@
+add_library(iic_io
+  atomic_file.cpp
+  config.cpp
+  image_io.cpp
+  interrupt.cpp
+  plot.cpp
+  progress.cpp
+  roi.cpp
+)
+target_include_directories(iic_io PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(iic_io
+  PUBLIC opencv_core yaml-cpp nlohmann_json::nlohmann_json
+  PRIVATE opencv_imgcodecs opencv_imgproc iic_options)

@@ -1,0 +1,77 @@
+#pragma once
+// YAML scene and run files, read with yaml-cpp and mapped onto typed option
+// structs by the libraries that own them. Every error names the file, the
+// line, the key and what was expected; unknown keys are errors that suggest
+// the closest valid key.
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <yaml-cpp/yaml.h>
+
+namespace iic {
+
+class ConfigSection;
+
+class Config {
+ public:
+  // Throws InputError for a missing file or a YAML syntax error (with line).
+  static Config load(const std::string& path);
+  static Config from_string(const std::string& yaml, const std::string& name = "<string>");
+  Config();
+
+  // "a.b.c=VALUE": VALUE is parsed as YAML ("[-0.78,0,0.86]", "1e-3", "ssim").
+  // A list element is addressed by index or by x/y/z ("scene.t.x=-0.5").
+  void set(const std::string& assignment);
+
+  ConfigSection section(const std::string& key) const;  // empty section if absent
+  ConfigSection root() const;
+  const std::string& name() const { return name_; }
+  std::string dump() const;  // the resolved config as YAML
+  YAML::Node node() const { return root_; }
+
+ private:
+  YAML::Node root_;
+  std::string name_;
+};
+
+// A view of one mapping inside a Config. `path` is the dotted key prefix used
+// in messages.
+class ConfigSection {
+ public:
+  ConfigSection(YAML::Node node, std::string path, std::string file);
+
+  bool has(const std::string& key) const;
+  ConfigSection child(const std::string& key) const;
+
+  double get_double(const std::string& key, double fallback) const;
+  double require_double(const std::string& key) const;
+  long get_int(const std::string& key, long fallback) const;
+  bool get_bool(const std::string& key, bool fallback) const;
+  std::string get_string(const std::string& key, const std::string& fallback) const;
+  std::string require_string(const std::string& key) const;
+  // A list of numbers; `count` > 0 requires exactly that many.
+  std::vector<double> get_doubles(const std::string& key, size_t count, std::vector<double> fallback) const;
+  std::vector<double> require_doubles(const std::string& key, size_t count) const;
+  std::vector<std::string> get_strings(const std::string& key, std::vector<std::string> fallback) const;
+
+  // Throws InputError for any key not in `allowed`, suggesting the closest.
+  void check_keys(const std::vector<std::string>& allowed) const;
+  // "file:line: key 'path.key'" for messages.
+  std::string where(const std::string& key) const;
+  [[noreturn]] void fail(const std::string& key, const std::string& expected) const;
+
+  const std::string& path() const { return path_; }
+  const std::string& file() const { return file_; }
+
+ private:
+  YAML::Node value(const std::string& key) const;
+  YAML::Node node_;
+  std::string path_;
+  std::string file_;
+};
+
+// Edit distance, for "did you mean" suggestions.
+size_t edit_distance(const std::string& a, const std::string& b);
+
+}  // namespace iic

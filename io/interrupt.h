@@ -1,0 +1,13 @@
+#pragma once
+// Ctrl-C handling for long runs: the first SIGINT sets a flag that solvers
+// poll between iterations, so they stop cleanly and write their best result;
+// a second SIGINT terminates at once.
+
+namespace iic {
+
+void install_interrupt_handler();
+bool interrupted();
+void clear_interrupt();   // for tests
+void request_interrupt(); // for tests and callers that want a clean stop
+
+}  // namespace iic

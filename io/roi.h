@@ -1,0 +1,16 @@
+#pragma once
+#include <optional>
+#include <string>
+
+#include <opencv2/core.hpp>
+
+namespace iic {
+
+// Parses "x,y,w,h" (pixels, x = column of the left edge). Throws InputError.
+cv::Rect parse_roi(const std::string& text);
+
+// Crops `img` to `roi`, checking that it lies inside; `what` names the source
+// in the error message.
+cv::Mat crop_to_roi(const cv::Mat& img, const std::optional<cv::Rect>& roi, const std::string& what);
+
+}  // namespace iic

@@ -1,0 +1,39 @@
+#pragma once
+// Differentiable losses between a predicted and a measured autocorrelation
+// (LibTorch). Include only from translation units that already use LibTorch.
+#include <functional>
+#include <string>
+#include <vector>
+
+#include <torch/torch.h>
+
+#include "losses/ssim_options.h"
+
+namespace iic {
+
+// SSIM map over the valid region. x, y: [1, 1, H, W] tensors of one dtype.
+// `weight` (same shape, 1 = use, 0 = masked; may be undefined): masked
+// pixels enter neither the local moments (normalised convolution) nor the
+// average, so they have no influence on the value or its gradient.
+// All five (six with a weight) moment maps go through one depthwise convolution.
+torch::Tensor ssim_map(const torch::Tensor& x, const torch::Tensor& y, const SsimOptions& opt,
+                       const torch::Tensor& weight = {});
+// Mean SSIM (weighted by the weight's valid-region centre values when given).
+torch::Tensor ssim(const torch::Tensor& x, const torch::Tensor& y, const SsimOptions& opt,
+                   const torch::Tensor& weight = {});
+
+// A loss: (prediction, target, weight-or-undefined) -> scalar to minimise.
+using LossFn = std::function<torch::Tensor(const torch::Tensor&, const torch::Tensor&, const torch::Tensor&)>;
+
+struct LossEntry {
+  std::string name;
+  std::string description;  // one line: when to use it
+  LossFn fn;
+};
+
+// The registry `--loss NAME` selects from.
+const std::vector<LossEntry>& loss_registry();
+// Throws InputError naming the unknown loss and listing the valid ones.
+const LossEntry& find_loss(const std::string& name);
+
+}  // namespace iic

@@ -1,0 +1,123 @@
+#include "net/unet.h"
+
+#include <sstream>
+
+#include "io/error.h"
+
+namespace iic {
+
+namespace nn = torch::nn;
+namespace F = torch::nn::functional;
+
+nn::Sequential UNetImpl::block(int64_t cin, int64_t cout) {
+  const double s = options_.leaky_slope();
+  return nn::Sequential(nn::Conv2d(nn::Conv2dOptions(cin, cout, 3).padding(1)), nn::InstanceNorm2d(cout),
+                        nn::LeakyReLU(nn::LeakyReLUOptions().negative_slope(s)),
+                        nn::Conv2d(nn::Conv2dOptions(cout, cout, 3).padding(1)), nn::InstanceNorm2d(cout),
+                        nn::LeakyReLU(nn::LeakyReLUOptions().negative_slope(s)));
+}
+
+UNetImpl::UNetImpl(const UNetOptions& options) : options_(options) {
+  if (options_.levels() < 1 || options_.levels() > 8) throw InputError("net.levels: must be in 1..8");
+  if (options_.in_channels() < 1 || options_.base_channels() < 1) throw InputError("net channels: must be >= 1");
+  const std::string o = options_.output();
+  if (o != "sigmoid" && o != "softplus" && o != "relu" && o != "square")
+    throw InputError("net.output '" + o + "': expected sigmoid, softplus, relu or square");
+  down_ = register_module("down", nn::ModuleList());
+  up_ = register_module("up", nn::ModuleList());
+  dec_ = register_module("dec", nn::ModuleList());
+  int64_t c = options_.in_channels();
+  for (int64_t l = 0; l < options_.levels(); ++l) {
+    const int64_t k = options_.base_channels() << l;
+    down_->push_back(block(c, k));
+    c = k;
+  }
+  for (int64_t l = options_.levels() - 2; l >= 0; --l) {
+    const int64_t k = options_.base_channels() << l;
+    up_->push_back(nn::ConvTranspose2d(nn::ConvTranspose2dOptions(c, k, 2).stride(2)));
+    dec_->push_back(block(2 * k, k));
+    c = k;
+  }
+  out_ = register_module("out", nn::Conv2d(nn::Conv2dOptions(c, 1, 1)));
+}
+
+torch::Tensor UNetImpl::forward(torch::Tensor x) {
+  const int64_t h = x.size(2), w = x.size(3);
+  const int64_t m = int64_t(1) << (options_.levels() - 1);
+  const int64_t ph = (m - h % m) % m, pw = (m - w % m) % m;
+  if (ph || pw) x = F::pad(x, F::PadFuncOptions({0, pw, 0, ph}));
+  std::vector<torch::Tensor> skips;
+  const size_t L = down_->size();
+  for (size_t i = 0; i < L; ++i) {
+    x = down_[i]->as<nn::Sequential>()->forward(x);
+    if (i + 1 < L) {
+      skips.push_back(x);
+      x = F::max_pool2d(x, F::MaxPool2dFuncOptions(2));
+    }
+  }
+  for (size_t i = 0; i < up_->size(); ++i) {
+    x = up_[i]->as<nn::ConvTranspose2d>()->forward(x);
+    x = dec_[i]->as<nn::Sequential>()->forward(torch::cat({x, skips[skips.size() - 1 - i]}, 1));
+  }
+  x = out_->forward(x);
+  const std::string& o = options_.output();
+  if (o == "sigmoid") x = torch::sigmoid(x);
+  else if (o == "softplus") x = F::softplus(x);
+  else if (o == "relu") x = torch::relu(x);
+  else x = x * x;
+  if (ph || pw) x = x.narrow(2, 0, h).narrow(3, 0, w);
+  return x;
+}
+
+int64_t UNetImpl::parameter_count() const {
+  int64_t n = 0;
+  for (const auto& p : parameters()) n += p.numel();
+  return n;
+}
+
+std::string UNetImpl::describe(int64_t size) {
+  std::ostringstream s;
+  const int64_t m = int64_t(1) << (options_.levels() - 1);
+  const int64_t padded = (size + m - 1) / m * m;
+  s << "U-Net: " << options_.levels() << " levels, input " << options_.in_channels() << " x " << size << " x " << size;
+  if (padded != size) s << " (padded to " << padded << ")";
+  s << ", output 1 x " << size << " x " << size << " (" << options_.output() << ")\n";
+  s << "layer                         shape (C x H x W)      parameters\n";
+  auto row = [&](const std::string& name, int64_t c, int64_t hw, torch::nn::Module& mod) {
+    int64_t n = 0;
+    for (const auto& p : mod.parameters()) n += p.numel();
+    char buf[160];
+    std::snprintf(buf, sizeof buf, "%-29s %4lld x %4lld x %4lld    %10lld\n", name.c_str(), (long long)c, (long long)hw,
+                  (long long)hw, (long long)n);
+    s << buf;
+  };
+  int64_t hw = padded;
+  for (size_t i = 0; i < down_->size(); ++i) {
+    if (i > 0) hw /= 2;
+    row("down" + std::to_string(i + 1) + " (2x conv3x3+IN+LReLU)" + (i > 0 ? "" : ""), options_.base_channels() << i, hw,
+        *down_[i]);
+  }
+  for (size_t i = 0; i < up_->size(); ++i) {
+    hw *= 2;
+    const int64_t k = options_.base_channels() << (up_->size() - 1 - i);
+    row("up" + std::to_string(i + 1) + " (convT 2x2 s2)", k, hw, *up_[i]);
+    row("dec" + std::to_string(i + 1) + " (cat skip, 2x conv)", k, hw, *dec_[i]);
+  }
+  row("out (conv1x1 + " + options_.output() + ")", 1, hw, *out_);
+  s << "total parameters: " << parameter_count() << "\n";
+  return s.str();
+}
+
+}  // namespace iic
+
+#include "net/unet_summary.h"
+
+namespace iic {
+
+std::string describe_unet(int size, int in_channels, const std::string& output) {
+  if (size < 1) throw InputError("net --size: must be >= 1");
+  UNet net(UNetOptions().in_channels(in_channels).output(output));
+  return net->describe(size);
+}
+
+}  // namespace iic

@@ -1,0 +1,75 @@
+#include "physics/autocorr.h"
+
+#include <stdexcept>
+
+#include "physics/fftw_plan.h"
+
+namespace iic {
+
+cv::Mat cross_correlation(const cv::Mat& a, const cv::Mat& b) {
+  CV_Assert(a.type() == CV_64FC1 && b.type() == CV_64FC1);
+  const int out_r = a.rows + b.rows - 1, out_c = a.cols + b.cols - 1;
+  const int P = next_fast_size(out_r), Q = next_fast_size(out_c);
+  const int Qh = Q / 2 + 1;
+  FftPlan2D fwd(FftPlan2D::Kind::kR2C, P, Q), inv(FftPlan2D::Kind::kC2R, P, Q);
+  RealBuffer ra(size_t(P) * Q), rb(size_t(P) * Q);
+  ComplexBuffer fa(size_t(P) * Qh), fb(size_t(P) * Qh);
+  for (size_t i = 0; i < ra.size(); ++i) ra[i] = rb[i] = 0.0;
+  for (int r = 0; r < a.rows; ++r)
+    for (int c = 0; c < a.cols; ++c) ra[size_t(r) * Q + c] = a.at<double>(r, c);
+  for (int r = 0; r < b.rows; ++r)
+    for (int c = 0; c < b.cols; ++c) rb[size_t(r) * Q + c] = b.at<double>(r, c);
+  fwd.r2c(ra.data(), fa.data());
+  fwd.r2c(rb.data(), fb.data());
+  // F(a) conj(F(b)) is the transform of sum_x a(x + d) b(x).
+  for (size_t i = 0; i < fa.size(); ++i) {
+    const double re = fa[i][0] * fb[i][0] + fa[i][1] * fb[i][1];
+    const double im = fa[i][1] * fb[i][0] - fa[i][0] * fb[i][1];
+    fa[i][0] = re;
+    fa[i][1] = im;
+  }
+  inv.c2r(fa.data(), ra.data());
+  const double norm = 1.0 / (double(P) * Q);
+  cv::Mat out(out_r, out_c, CV_64F);
+  for (int i = 0; i < out_r; ++i) {
+    const int dr = i - (b.rows - 1);
+    const int sr = (dr % P + P) % P;
+    for (int j = 0; j < out_c; ++j) {
+      const int dc = j - (b.cols - 1);
+      const int sc = (dc % Q + Q) % Q;
+      out.at<double>(i, j) = ra[size_t(sr) * Q + sc] * norm;
+    }
+  }
+  return out;
+}
+
+cv::Mat autocorrelation(const cv::Mat& a) { return cross_correlation(a, a); }
+
+cv::Mat autocorrelation_direct(const cv::Mat& a) {
+  CV_Assert(a.type() == CV_64FC1);
+  const int R = a.rows, C = a.cols;
+  cv::Mat out = cv::Mat::zeros(2 * R - 1, 2 * C - 1, CV_64F);
+  for (int dr = -(R - 1); dr <= R - 1; ++dr)
+    for (int dc = -(C - 1); dc <= C - 1; ++dc) {
+      double s = 0;
+      for (int r = std::max(0, -dr); r < std::min(R, R - dr); ++r)
+        for (int c = std::max(0, -dc); c < std::min(C, C - dc); ++c) s += a.at<double>(r + dr, c + dc) * a.at<double>(r, c);
+      out.at<double>(dr + R - 1, dc + C - 1) = s;
+    }
+  return out;
+}
+
+cv::Mat rotate180(const cv::Mat& a) {
+  cv::Mat out;
+  cv::flip(a, out, -1);
+  return out;
+}
+
+cv::Mat crop_center(const cv::Mat& a, int size_rows, int size_cols) {
+  if (size_rows > a.rows || size_cols > a.cols || size_rows <= 0 || size_cols <= 0)
+    throw std::invalid_argument("crop larger than the array");
+  const int r0 = a.rows / 2 - size_rows / 2, c0 = a.cols / 2 - size_cols / 2;
+  return a(cv::Rect(c0, r0, size_cols, size_rows)).clone();
+}
+
+}  // namespace iic

@@ -1,0 +1,25 @@
+#pragma once
+// Linear (zero-padded, never circular) auto- and cross-correlation of
+// CV_64FC1 images, with zero lag in the middle of the output.
+#include <opencv2/core.hpp>
+
+namespace iic {
+
+// A (2R-1) x (2C-1) for an R x C image `a`: A(d) = sum_x a(x + d) a(x),
+// zero lag at (R-1, C-1). Computed through FFTW on a padded grid >= 2R-1.
+cv::Mat autocorrelation(const cv::Mat& a);
+
+// The same by direct summation, O(R^2 C^2): the independent reference.
+cv::Mat autocorrelation_direct(const cv::Mat& a);
+
+// C(d) = sum_x a(x + d) b(x) for d from -(Rb-1) to Ra-1 (rows; columns
+// alike): a (Ra+Rb-1) x (Ca+Cb-1) array whose zero lag is at (Rb-1, Cb-1).
+cv::Mat cross_correlation(const cv::Mat& a, const cv::Mat& b);
+
+// Rotation by 180 degrees (the autocorrelation's "twin").
+cv::Mat rotate180(const cv::Mat& a);
+
+// Central crop of `size` x `size` around the centre pixel (rows/2, cols/2).
+cv::Mat crop_center(const cv::Mat& a, int size_rows, int size_cols);
+
+}  // namespace iic

@@ -1,0 +1,223 @@
+#include "physics/condition.h"
+
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+
+#include <opencv2/imgproc.hpp>
+
+#include "io/config.h"
+#include "io/error.h"
+#include "physics/autocorr.h"
+
+namespace iic {
+
+namespace {
+
+double median_of(std::vector<double> v) {
+  if (v.empty()) return 0.0;
+  const size_t k = v.size() / 2;
+  std::nth_element(v.begin(), v.begin() + k, v.end());
+  double m = v[k];
+  if (v.size() % 2 == 0) m = 0.5 * (m + *std::max_element(v.begin(), v.begin() + k));
+  return m;
+}
+
+// Median and MAD-based sigma of the pixels of `a` in the corner region.
+std::pair<double, double> background_stats(const cv::Mat& a, double radius) {
+  const int cr = a.rows / 2, cc = a.cols / 2;
+  std::vector<double> vals;
+  for (int r = 0; r < a.rows; ++r)
+    for (int c = 0; c < a.cols; ++c) {
+      const double dr = double(r - cr) / std::max(1, cr), dc = double(c - cc) / std::max(1, cc);
+      if (std::hypot(dr, dc) > radius) vals.push_back(a.at<double>(r, c));
+    }
+  if (vals.size() < 8) return {0.0, 0.0};
+  const double med = median_of(vals);
+  for (auto& v : vals) v = std::abs(v - med);
+  return {med, 1.4826 * median_of(vals)};
+}
+
+std::string fmt(double v) {
+  std::ostringstream s;
+  s.precision(4);
+  s << v;
+  return s.str();
+}
+
+// Robust z-score of the centre line's excess over its neighbours, against
+// the same statistic for every other line. `rows`: test rows (else columns).
+double centre_line_z(const cv::Mat& a, bool rows) {
+  const cv::Mat m = rows ? a : cv::Mat(a.t());
+  const int n = m.rows, c0 = n / 2;
+  if (n < 7) return 0.0;
+  std::vector<double> stat(n, 0.0);
+  for (int r = 1; r < n - 1; ++r) {
+    std::vector<double> d;
+    for (int c = 0; c < m.cols; ++c)
+      if (std::abs(c - m.cols / 2) > 2) d.push_back(m.at<double>(r, c) - 0.5 * (m.at<double>(r - 1, c) + m.at<double>(r + 1, c)));
+    stat[r] = median_of(d);
+  }
+  std::vector<double> others;
+  for (int r = 1; r < n - 1; ++r)
+    if (std::abs(r - c0) > 1) others.push_back(stat[r]);
+  const double med = median_of(others);
+  for (auto& v : others) v = std::abs(v - med);
+  const double sig = 1.4826 * median_of(others);
+  const double excess = stat[c0] - med;
+  if (sig <= 0) return excess > 0 ? 1e9 : 0.0;
+  return excess / sig;
+}
+
+}  // namespace
+
+const std::vector<std::string>& ConditionOptions::keys() {
+  static const std::vector<std::string> k = {"symmetrize", "background", "background_radius", "zero_lag",
+                                             "spike_factor", "lines",    "line_sigma",        "support",
+                                             "support_sigma", "support_margin", "min_latent"};
+  return k;
+}
+
+ConditionOptions condition_options_from_config(const ConfigSection& s) {
+  s.check_keys(ConditionOptions::keys());
+  ConditionOptions o;
+  o.symmetrize = s.get_bool("symmetrize", o.symmetrize);
+  o.background = s.get_bool("background", o.background);
+  o.background_radius = s.get_double("background_radius", o.background_radius);
+  o.zero_lag = s.get_bool("zero_lag", o.zero_lag);
+  o.spike_factor = s.get_double("spike_factor", o.spike_factor);
+  o.lines = s.get_bool("lines", o.lines);
+  o.line_sigma = s.get_double("line_sigma", o.line_sigma);
+  o.support = s.get_bool("support", o.support);
+  o.support_sigma = s.get_double("support_sigma", o.support_sigma);
+  o.support_margin = int(s.get_int("support_margin", o.support_margin));
+  o.min_latent = int(s.get_int("min_latent", o.min_latent));
+  if (o.background_radius <= 0 || o.background_radius >= 1.414) s.fail("background_radius", "a number in (0, 1.414)");
+  if (o.spike_factor <= 1) s.fail("spike_factor", "a number > 1");
+  if (o.support_margin < 0) s.fail("support_margin", "an integer >= 0");
+  if (o.min_latent < 2) s.fail("min_latent", "an integer >= 2");
+  return o;
+}
+
+Conditioned condition_autocorr(const cv::Mat& input, const ConditionOptions& opt) {
+  if (input.empty() || input.type() != CV_64FC1) throw InputError("condition: expected a non-empty single-channel image");
+  if (input.rows < 3 || input.cols < 3)
+    throw InputError("condition: autocorrelation of " + std::to_string(input.cols) + " x " + std::to_string(input.rows) +
+                     " px is too small (at least 3 x 3)");
+  for (int r = 0; r < input.rows; ++r)
+    for (int c = 0; c < input.cols; ++c)
+      if (!std::isfinite(input.at<double>(r, c))) throw InputError("condition: autocorrelation holds NaN or Inf");
+  Conditioned out;
+  ConditionReport& rep = out.report;
+  rep.input_rows = input.rows, rep.input_cols = input.cols;
+  // Make it odd and square around the zero lag (rows/2, cols/2).
+  const int half = std::min(input.rows / 2, input.cols / 2);
+  const int r0 = input.rows / 2 - half, c0 = input.cols / 2 - half;
+  cv::Mat a = input(cv::Rect(c0, r0, 2 * half + 1, 2 * half + 1)).clone();
+  if (a.size() != input.size()) rep.steps.push_back("cropped to " + std::to_string(a.cols) + " x " + std::to_string(a.rows) + " (odd, square, centred)");
+  cv::Mat mask = cv::Mat::ones(a.size(), CV_64F);
+  const int n = a.rows, c = n / 2;
+
+  if (opt.symmetrize) {
+    a = 0.5 * (a + rotate180(a));
+    rep.steps.push_back("centrosymmetrized: A = (A(x) + A(-x)) / 2");
+  }
+  if (opt.background) {
+    auto [bg, sig] = background_stats(a, opt.background_radius);
+    a -= bg;
+    rep.background = bg;
+    rep.noise_sigma = sig;
+    rep.steps.push_back("subtracted background " + fmt(bg) + " (median beyond radius " + fmt(opt.background_radius) +
+                        "), noise sigma " + fmt(sig));
+  } else {
+    rep.noise_sigma = background_stats(a, opt.background_radius).second;
+  }
+  if (opt.lines && n >= 7) {
+    rep.row_z = centre_line_z(a, true);
+    rep.col_z = centre_line_z(a, false);
+    if (rep.row_z > opt.line_sigma) {
+      rep.row_masked = true;
+      for (int q = 0; q < n; ++q) {
+        a.at<double>(c, q) = 0.5 * (a.at<double>(c - 1, q) + a.at<double>(c + 1, q));
+        mask.at<double>(c, q) = 0;
+      }
+      rep.steps.push_back("masked the centre row (z = " + fmt(rep.row_z) + "), filled from its neighbours");
+    }
+    if (rep.col_z > opt.line_sigma) {
+      rep.col_masked = true;
+      for (int q = 0; q < n; ++q) {
+        a.at<double>(q, c) = 0.5 * (a.at<double>(q, c - 1) + a.at<double>(q, c + 1));
+        mask.at<double>(q, c) = 0;
+      }
+      rep.steps.push_back("masked the centre column (z = " + fmt(rep.col_z) + "), filled from its neighbours");
+    }
+  }
+  if (opt.zero_lag) {
+    std::vector<double> nb;
+    for (int dr = -1; dr <= 1; ++dr)
+      for (int dc = -1; dc <= 1; ++dc)
+        if (dr || dc) nb.push_back(a.at<double>(c + dr, c + dc));
+    const double v0 = a.at<double>(c, c);
+    const double nmax = *std::max_element(nb.begin(), nb.end());
+    const double nmin = *std::min_element(nb.begin(), nb.end());
+    rep.zero_lag_original = v0;
+    std::string kind = "none";
+    if (nmax > 0 && v0 > opt.spike_factor * nmax) kind = "spike";
+    else if (nmin > 0 && v0 < nmin / opt.spike_factor) kind = "zeroed";
+    if (kind != "none") {
+      // The zero lag is the autocorrelation's maximum: the largest neighbour
+      // is a lower bound that stays consistent with the neighbourhood.
+      a.at<double>(c, c) = nmax;
+      mask.at<double>(c, c) = 0;
+      rep.zero_lag = kind;
+      rep.zero_lag_filled = nmax;
+      rep.steps.push_back("zero lag was " + std::string(kind == "spike" ? "a spike" : "zeroed") + " (" + fmt(v0) +
+                          "); filled with " + fmt(nmax) + " and masked");
+    }
+  }
+  if (opt.support) {
+    cv::Mat smooth;
+    cv::GaussianBlur(a, smooth, cv::Size(5, 5), 1.0, 1.0, cv::BORDER_REFLECT);
+    const double sig_s = background_stats(smooth, opt.background_radius).second;
+    const double peak = smooth.at<double>(c, c);
+    const double thr = std::max(opt.support_sigma * sig_s, 1e-3 * std::abs(peak));
+    cv::Mat above = (smooth > thr);
+    cv::Mat labels;
+    cv::connectedComponents(above, labels, 8, CV_32S);
+    const int lab = labels.at<int>(c, c);
+    int hr = 0, hc = 0;
+    if (lab > 0) {
+      for (int r = 0; r < n; ++r)
+        for (int q = 0; q < n; ++q)
+          if (labels.at<int>(r, q) == lab) hr = std::max(hr, std::abs(r - c)), hc = std::max(hc, std::abs(q - c));
+    }
+    hr += opt.support_margin, hc += opt.support_margin;
+    rep.support_half_rows = std::min(hr, c);
+    rep.support_half_cols = std::min(hc, c);
+    rep.object_extent_rows = rep.support_half_rows + 1;
+    rep.object_extent_cols = rep.support_half_cols + 1;
+    int N = std::max({rep.object_extent_rows, rep.object_extent_cols, opt.min_latent});
+    N = std::min(N, c + 1);
+    rep.latent_size = N;
+    if (2 * N - 1 < n) {
+      const cv::Rect box(c - (N - 1), c - (N - 1), 2 * N - 1, 2 * N - 1);
+      a = a(box).clone();
+      mask = mask(box).clone();
+      rep.steps.push_back("support: half-extent " + std::to_string(rep.support_half_cols) + " x " +
+                          std::to_string(rep.support_half_rows) + " lags (threshold " + fmt(thr) +
+                          "); cropped to " + std::to_string(2 * N - 1) + " x " + std::to_string(2 * N - 1) +
+                          " (latent " + std::to_string(N) + ")");
+    } else {
+      rep.steps.push_back("support fills the input; no crop (latent " + std::to_string(N) + ")");
+    }
+  } else {
+    rep.latent_size = c + 1;
+  }
+  rep.peak = a.at<double>(a.rows / 2, a.cols / 2);
+  rep.snr = rep.noise_sigma > 0 ? rep.peak / rep.noise_sigma : 0.0;
+  out.autocorr = a;
+  out.mask = mask;
+  return out;
+}
+
+}  // namespace iic

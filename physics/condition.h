@@ -1,0 +1,59 @@
+#pragma once
+// Conditioning a measured autocorrelation before phase retrieval: what labs
+// get is not the clean a * a of the textbook (offset, zero-lag spike or hole,
+// fixed-pattern lines through the centre, noise at long lags). Every step is
+// optional and reported; masks travel with the data so that losses and HIO can
+// ignore what was masked.
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+namespace iic {
+
+class ConfigSection;
+
+struct ConditionOptions {
+  bool symmetrize = true;        // A(x) = A(-x) for a real object: average the two halves
+  bool background = true;        // subtract the offset estimated outside the support
+  double background_radius = 0.92;  // pixels beyond this fraction of the half-size (corners) are background
+  bool zero_lag = true;          // detect a spike or zeroed centre, fill and mask it
+  double spike_factor = 1.5;     // centre > factor * max(neighbours): spike; < neighbours' min / factor: hole
+  bool lines = true;             // detect a bright centre row/column and mask it
+  double line_sigma = 5.0;       // robust z-score above which a centre line is an artifact
+  bool support = true;           // estimate the support and crop to 2N-1
+  double support_sigma = 3.0;    // threshold over the noise level
+  int support_margin = 2;        // pixels added to the support half-extent
+  int min_latent = 8;            // never crop below a (2*min_latent-1) autocorrelation
+
+  static const std::vector<std::string>& keys();
+};
+
+ConditionOptions condition_options_from_config(const ConfigSection& s);
+
+struct ConditionReport {
+  std::vector<std::string> steps;  // what was done, in order, in words
+  double background = 0;           // subtracted offset
+  double noise_sigma = 0;          // robust (MAD) noise level in the background region
+  double peak = 0;                 // centre value after conditioning
+  double snr = 0;                  // peak / noise_sigma (inf-free: 0 when sigma is 0)
+  std::string zero_lag = "none";   // "none", "spike", "zeroed"
+  double zero_lag_original = 0, zero_lag_filled = 0;
+  bool row_masked = false, col_masked = false;
+  double row_z = 0, col_z = 0;
+  int support_half_rows = 0, support_half_cols = 0;  // autocorrelation support half-extent (lags)
+  int object_extent_rows = 0, object_extent_cols = 0; // = half-extent + 1
+  int latent_size = 0;             // N: the output is (2N-1) x (2N-1)
+  int input_rows = 0, input_cols = 0;
+};
+
+struct Conditioned {
+  cv::Mat autocorr;  // CV_64FC1, odd square, zero lag at the centre
+  cv::Mat mask;      // CV_64FC1, 1 = use, 0 = masked out
+  ConditionReport report;
+};
+
+// `a`: a centred autocorrelation (zero lag at (rows/2, cols/2)), any size >= 3.
+Conditioned condition_autocorr(const cv::Mat& a, const ConditionOptions& opt = {});
+
+}  // namespace iic

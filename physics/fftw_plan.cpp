@@ -1,0 +1,50 @@
+#include "physics/fftw_plan.h"
+
+#include <mutex>
+#include <stdexcept>
+
+namespace iic {
+namespace {
+std::mutex& planner_mutex() {
+  static std::mutex m;
+  return m;
+}
+}  // namespace
+
+FftPlan2D::FftPlan2D(Kind kind, int rows, int cols, unsigned flags) : kind_(kind), rows_(rows), cols_(cols) {
+  if (rows <= 0 || cols <= 0) throw std::invalid_argument("FFT size must be positive");
+  const size_t n = static_cast<size_t>(rows) * cols;
+  const size_t nh = static_cast<size_t>(rows) * (cols / 2 + 1);
+  // Plan on scratch arrays: FFTW_MEASURE would overwrite the caller's data.
+  RealBuffer real(n);
+  ComplexBuffer cplx(kind == Kind::kR2C || kind == Kind::kC2R ? nh : n);
+  ComplexBuffer cplx2(kind == Kind::kR2C || kind == Kind::kC2R ? 1 : n);
+  std::lock_guard<std::mutex> lock(planner_mutex());
+  switch (kind) {
+    case Kind::kR2C: plan_ = fftw_plan_dft_r2c_2d(rows, cols, real.data(), cplx.data(), flags); break;
+    case Kind::kC2R: plan_ = fftw_plan_dft_c2r_2d(rows, cols, cplx.data(), real.data(), flags); break;
+    case Kind::kForwardC2C: plan_ = fftw_plan_dft_2d(rows, cols, cplx.data(), cplx2.data(), FFTW_FORWARD, flags); break;
+    case Kind::kBackwardC2C: plan_ = fftw_plan_dft_2d(rows, cols, cplx.data(), cplx2.data(), FFTW_BACKWARD, flags); break;
+  }
+  if (!plan_) throw std::runtime_error("FFTW could not make a plan");
+}
+
+FftPlan2D::~FftPlan2D() {
+  std::lock_guard<std::mutex> lock(planner_mutex());
+  fftw_destroy_plan(plan_);
+}
+
+void FftPlan2D::r2c(double* in, fftw_complex* out) const { fftw_execute_dft_r2c(plan_, in, out); }
+void FftPlan2D::c2r(fftw_complex* in, double* out) const { fftw_execute_dft_c2r(plan_, in, out); }
+void FftPlan2D::c2c(fftw_complex* in, fftw_complex* out) const { fftw_execute_dft(plan_, in, out); }
+
+int next_fast_size(int min_n) {
+  for (int n = std::max(1, min_n);; ++n) {
+    int m = n;
+    for (int p : {2, 3, 5, 7})
+      while (m % p == 0) m /= p;
+    if (m == 1) return n;
+  }
+}
+
+}  // namespace iic

@@ -1,0 +1,52 @@
+#pragma once
+// The speckle front end (paper Sec. 3, Fig. 5): camera frames -> S x S
+// sub-images -> ensemble statistics -> estimates of the hidden object's
+// autocorrelation and power spectrum.
+#include <memory>
+#include <optional>
+
+#include <opencv2/core.hpp>
+
+namespace iic {
+
+struct FrontEndOptions {
+  int subimage = 449;          // S; non-overlapping S x S tiles, leftover border dropped
+  std::optional<cv::Mat> dark; // subtracted from every frame (same size as the frames)
+  int threads = 0;             // 0: all cores
+};
+
+struct FrontEndResult {
+  // mean_k |F(I_k)|^2 - |F(mean_k I_k)|^2 / S^2, centred (zero lag at (S/2, S/2)).
+  cv::Mat autocorr;
+  // Circular autocovariance of the sub-images, mean_k(I_k * I_k) - (mean I)*(mean I)
+  // (the inverse transform of the above), centred.
+  cv::Mat power_spectrum;
+  long frames = 0;
+  long subimages = 0;
+  int tiles_x = 0, tiles_y = 0;  // per frame
+};
+
+// Streaming accumulator: frames are added one at a time, accumulated in
+// double precision; memory stays O(S^2) whatever the number of frames.
+class FrontEnd {
+ public:
+  explicit FrontEnd(FrontEndOptions opt);
+  ~FrontEnd();
+  FrontEnd(const FrontEnd&) = delete;
+  FrontEnd& operator=(const FrontEnd&) = delete;
+
+  // `frame`: CV_64FC1. The first frame fixes the size; a later frame of
+  // another size, or one smaller than one sub-image, throws InputError
+  // naming `what`.
+  void add_frame(const cv::Mat& frame, const std::string& what = "frame");
+  // Adds one S x S sub-image directly (the simulator's path).
+  void add_subimage(const double* data);
+  FrontEndResult finish() const;
+  long subimages() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace iic

@@ -1,0 +1,82 @@
+#include "physics/glyphs.h"
+
+#include <opencv2/imgproc.hpp>
+
+#include "io/error.h"
+
+namespace iic {
+
+namespace {
+using Stroke = std::vector<cv::Point2d>;  // polyline in unit coordinates (0..1, y down)
+
+std::vector<Stroke> strokes_of(const std::string& name) {
+  if (name == "latin-F") return {{{0.2, 0.0}, {0.2, 1.0}}, {{0.2, 0.0}, {0.85, 0.0}}, {{0.2, 0.45}, {0.7, 0.45}}};
+  if (name == "latin-N") return {{{0.15, 1.0}, {0.15, 0.0}, {0.85, 1.0}, {0.85, 0.0}}};
+  if (name == "latin-R")
+    return {{{0.2, 1.0}, {0.2, 0.0}, {0.65, 0.0}, {0.8, 0.12}, {0.8, 0.38}, {0.65, 0.5}, {0.2, 0.5}}, {{0.5, 0.5}, {0.85, 1.0}}};
+  if (name == "latin-5")
+    return {{{0.8, 0.0}, {0.25, 0.0}, {0.2, 0.45}, {0.6, 0.42}, {0.8, 0.6}, {0.8, 0.85}, {0.6, 1.0}, {0.2, 0.95}}};
+  if (name == "greek-lambda") return {{{0.15, 1.0}, {0.5, 0.35}}, {{0.25, 0.0}, {0.85, 1.0}}};
+  if (name == "greek-sigma") return {{{0.85, 0.0}, {0.15, 0.0}, {0.55, 0.5}, {0.15, 1.0}, {0.85, 1.0}}};
+  if (name == "cyrillic-zhe")
+    return {{{0.5, 0.0}, {0.5, 1.0}}, {{0.1, 0.0}, {0.5, 0.5}, {0.1, 1.0}}, {{0.9, 0.0}, {0.5, 0.5}, {0.9, 1.0}}};
+  if (name == "cjk-wang")
+    return {{{0.1, 0.05}, {0.9, 0.05}}, {{0.2, 0.5}, {0.8, 0.5}}, {{0.05, 0.95}, {0.95, 0.95}}, {{0.5, 0.05}, {0.5, 0.95}}};
+  if (name == "cjk-zhong")
+    return {{{0.15, 0.25}, {0.85, 0.25}, {0.85, 0.7}, {0.15, 0.7}, {0.15, 0.25}}, {{0.5, 0.0}, {0.5, 1.0}}};
+  if (name == "hebrew-shin")
+    return {{{0.1, 0.0}, {0.25, 1.0}, {0.9, 1.0}, {0.9, 0.0}}, {{0.5, 0.0}, {0.55, 0.8}}, {{0.2, 0.4}, {0.55, 0.6}}};
+  return {};
+}
+}  // namespace
+
+cv::Point glint_position(int size) { return {std::max(1, size / 32), std::max(1, size / 32)}; }
+
+const std::vector<std::string>& glyph_names() {
+  static const std::vector<std::string> names = {"latin-F",      "latin-N",   "latin-R",   "latin-5",
+                                                 "greek-lambda", "greek-sigma", "cyrillic-zhe", "cjk-wang",
+                                                 "cjk-zhong",    "hebrew-shin", "two-points", "N-glint"};
+  return names;
+}
+
+cv::Mat render_glyph(const std::string& name, int size, double fill) {
+  if (size < 4) throw InputError("glyph size must be >= 4 pixels, got " + std::to_string(size));
+  cv::Mat img = cv::Mat::zeros(size, size, CV_64F);
+  // With a glint the letter sits in the far corner, half the grid wide, so its
+  // holographic copy lands clear of the letter's own autocorrelation.
+  const bool glint_scene = name == "N-glint";
+  const double span = glint_scene ? 0.5 * size : fill * size;
+  const double off = glint_scene ? 0.45 * size : (size - span) / 2.0;
+  if (name == "two-points") {
+    img.at<double>(int(off), int(off)) = 1.0;
+    img.at<double>(int(off + span * 0.6), int(off + span * 0.9)) = 1.0;
+    return img;
+  }
+  auto strokes = strokes_of(glint_scene ? "latin-N" : name);
+  if (strokes.empty()) {
+    std::string all;
+    for (const auto& n : glyph_names()) all += (all.empty() ? "" : ", ") + n;
+    throw InputError("unknown glyph '" + name + "' (known: " + all + ")");
+  }
+  // Draw at 8x with anti-aliasing, then area-average down: smooth strokes.
+  const int up = 8, big = size * up;
+  cv::Mat canvas = cv::Mat::zeros(big, big, CV_8U);
+  const int thick = std::max(up, int(std::round(span * up / 8.0)));
+  for (const auto& s : strokes) {
+    std::vector<cv::Point> pts;
+    for (const auto& p : s) pts.emplace_back(int((off + p.x * span) * up), int((off + p.y * span) * up));
+    cv::polylines(canvas, pts, false, cv::Scalar(255), thick, cv::LINE_AA);
+  }
+  cv::Mat small;
+  cv::resize(canvas, small, cv::Size(size, size), 0, 0, cv::INTER_AREA);
+  small.convertTo(img, CV_64F, 1.0 / 255.0);
+  if (glint_scene) {
+    // A point reflector far from the letter, as bright as a quarter of the
+    // letter's total albedo: the cross term glint x letter is a copy of the
+    // letter directly in the autocorrelation (paper Fig. 6).
+    img.at<double>(glint_position(size).y, glint_position(size).x) = std::max(1.0, cv::sum(img)[0] / 4);
+  }
+  return img;
+}
+
+}  // namespace iic

@@ -1,0 +1,299 @@
+#include "recon/dip.h"
+
+#include <chrono>
+#include <cmath>
+#include <sstream>
+
+#include "io/config.h"
+#include "io/error.h"
+#include "io/interrupt.h"
+#include "io/progress.h"
+#include "losses/losses.h"
+#include "net/unet.h"
+#include "physics/autocorr.h"
+#include "recon/dip_model.h"
+#include "recon/metrics.h"
+
+namespace iic {
+
+torch::Tensor autocorr_torch(const torch::Tensor& l) {
+  const int64_t n = l.size(-2), m = l.size(-1);
+  const auto F = torch::fft::rfft2(l, std::vector<int64_t>{2 * n, 2 * m});
+  const auto power = torch::view_as_real(F).square().sum(-1);
+  auto ac = torch::fft::irfft2(power, std::vector<int64_t>{2 * n, 2 * m});
+  ac = torch::fft::fftshift(ac, std::vector<int64_t>{-2, -1});
+  return ac.narrow(-2, 1, 2 * n - 1).narrow(-1, 1, 2 * m - 1);
+}
+
+torch::Tensor normalize_autocorr(const torch::Tensor& a, const std::string& how) {
+  if (how == "sum") return a / a.sum().abs().clamp_min(1e-12);
+  return a / a.amax().clamp_min(1e-12);
+}
+
+void set_torch_threads(int n) {
+  if (n > 0) torch::set_num_threads(n);
+}
+int torch_threads() { return torch::get_num_threads(); }
+std::string torch_version() {
+  return std::to_string(TORCH_VERSION_MAJOR) + "." + std::to_string(TORCH_VERSION_MINOR) + "." +
+         std::to_string(TORCH_VERSION_PATCH);
+}
+
+const std::vector<std::string>& DipOptions::keys() {
+  static const std::vector<std::string> k = {
+      "size",         "iterations",     "lr",          "lr_final",    "loss",         "seed",
+      "input_channels", "input_scale",  "input_noise", "output",      "normalize",    "restarts",
+      "restart_iterations", "init",     "warm_iterations", "threads", "patience",     "tolerance",
+      "divergence_factor", "checkpoint_every"};
+  return k;
+}
+
+DipOptions dip_options_from_config(const ConfigSection& s) {
+  s.check_keys(DipOptions::keys());
+  DipOptions o;
+  o.size = int(s.get_int("size", o.size));
+  o.iterations = int(s.get_int("iterations", o.iterations));
+  o.lr = s.get_double("lr", o.lr);
+  o.lr_final = s.get_double("lr_final", o.lr_final);
+  o.loss = s.get_string("loss", o.loss);
+  o.seed = uint64_t(s.get_int("seed", long(o.seed)));
+  o.input_channels = int(s.get_int("input_channels", o.input_channels));
+  o.input_scale = s.get_double("input_scale", o.input_scale);
+  o.input_noise = s.get_double("input_noise", o.input_noise);
+  o.output = s.get_string("output", o.output);
+  o.normalize = s.get_string("normalize", o.normalize);
+  o.restarts = int(s.get_int("restarts", o.restarts));
+  o.restart_iterations = int(s.get_int("restart_iterations", o.restart_iterations));
+  o.init = s.get_string("init", o.init);
+  o.warm_iterations = int(s.get_int("warm_iterations", o.warm_iterations));
+  o.threads = int(s.get_int("threads", o.threads));
+  o.patience = int(s.get_int("patience", o.patience));
+  o.tolerance = s.get_double("tolerance", o.tolerance);
+  o.divergence_factor = s.get_double("divergence_factor", o.divergence_factor);
+  o.checkpoint_every = int(s.get_int("checkpoint_every", o.checkpoint_every));
+  return o;
+}
+
+void DipOptions::validate(int M) const {
+  auto bad = [](const std::string& k, const std::string& m) { throw InputError("dip." + k + ": " + m); };
+  if (size < 0) bad("size", "must be >= 0 (0 = automatic)");
+  const int N = size > 0 ? size : (M + 1) / 2;
+  if (2 * N - 1 > M)
+    bad("size", "latent " + std::to_string(N) + " needs a " + std::to_string(2 * N - 1) + " x " + std::to_string(2 * N - 1) +
+                    " autocorrelation; this one is " + std::to_string(M) + " x " + std::to_string(M));
+  if (iterations < 0) bad("iterations", "must be >= 0");
+  if (!(lr > 0) || !std::isfinite(lr)) bad("lr", "must be > 0");
+  if (lr_final < 0) bad("lr_final", "must be >= 0");
+  find_loss(loss);
+  if (input_channels < 1) bad("input_channels", "must be >= 1");
+  if (!(input_scale > 0)) bad("input_scale", "must be > 0");
+  if (input_noise < 0) bad("input_noise", "must be >= 0");
+  if (normalize != "peak" && normalize != "sum") bad("normalize", "expected peak or sum, got '" + normalize + "'");
+  if (restarts < 1) bad("restarts", "must be >= 1");
+  if (restart_iterations < 1) bad("restart_iterations", "must be >= 1");
+  if (init != "random" && init != "hio") bad("init", "expected random or hio, got '" + init + "'");
+  if (warm_iterations < 0) bad("warm_iterations", "must be >= 0");
+  if (patience < 0) bad("patience", "must be >= 0");
+  if (!(divergence_factor > 1)) bad("divergence_factor", "must be > 1");
+  if (threads < 0) bad("threads", "must be >= 0");
+  if (output != "sigmoid" && output != "softplus" && output != "relu" && output != "square")
+    bad("output", "expected sigmoid, softplus, relu or square, got '" + output + "'");
+}
+
+std::string DipSummary::brief_report() const {
+  std::ostringstream s;
+  s << "DIP: " << records.size() << " iterations, best loss " << best_loss << " at iteration " << best_iter << ", "
+    << seconds << " s";
+  if (warm_seconds > 0) s << " (" << warm_seconds << " s warm start)";
+  s << "; " << termination;
+  return s.str();
+}
+
+namespace {
+
+torch::Tensor to_tensor(const cv::Mat& m) {
+  cv::Mat f;
+  m.convertTo(f, CV_32F);
+  return torch::from_blob(f.data, {1, 1, f.rows, f.cols}, torch::kFloat32).clone();
+}
+
+cv::Mat to_mat(const torch::Tensor& t) {
+  auto c = t.detach().to(torch::kFloat64).contiguous().squeeze();
+  cv::Mat m(int(c.size(0)), int(c.size(1)), CV_64F);
+  std::memcpy(m.data, c.data_ptr<double>(), sizeof(double) * m.total());
+  return m;
+}
+
+struct Trial {
+  UNet net;
+  torch::Tensor z;
+  std::unique_ptr<torch::optim::Adam> adam;
+};
+
+Trial make_trial(const DipOptions& o, int N, uint64_t seed) {
+  torch::manual_seed(seed);
+  UNetOptions uo;
+  uo.in_channels(o.input_channels).output(o.output);
+  Trial t{UNet(uo), torch::rand({1, o.input_channels, N, N}) * o.input_scale, nullptr};
+  t.adam = std::make_unique<torch::optim::Adam>(t.net->parameters(), torch::optim::AdamOptions(o.lr));
+  return t;
+}
+
+void set_lr(torch::optim::Adam& adam, double lr) {
+  for (auto& g : adam.param_groups()) static_cast<torch::optim::AdamOptions&>(g.options()).lr(lr);
+}
+
+}  // namespace
+
+DipSummary solve_dip(const cv::Mat& ac_in, const DipOptions& opt, const cv::Mat& mask, const cv::Mat& truth) {
+  if (ac_in.empty() || ac_in.type() != CV_64FC1 || ac_in.rows != ac_in.cols || ac_in.rows % 2 == 0)
+    throw InputError("dip: expected a square, odd-sized, centred autocorrelation");
+  opt.validate(ac_in.rows);
+  set_torch_threads(opt.threads);
+  const int N = opt.size > 0 ? opt.size : (ac_in.rows + 1) / 2;
+  const cv::Mat ac = crop_center(ac_in, 2 * N - 1, 2 * N - 1);
+  const cv::Mat w = mask.empty() ? cv::Mat() : crop_center(mask, 2 * N - 1, 2 * N - 1);
+  double acmax;
+  cv::minMaxLoc(ac, nullptr, &acmax);
+  if (!(acmax > 0)) throw InputError("dip: the autocorrelation has no positive value; nothing to retrieve");
+  // Normalise in double before going to float32, so any dynamic range survives.
+  const cv::Mat ac_norm = opt.normalize == "sum" ? ac / std::abs(cv::sum(ac)[0] > 0 ? cv::sum(ac)[0] : acmax) : ac / acmax;
+  const torch::Tensor target = to_tensor(ac_norm);
+  const torch::Tensor weight = w.empty() ? torch::Tensor() : to_tensor(w);
+  const LossFn& loss_fn = find_loss(opt.loss).fn;
+
+  DipSummary sum;
+  sum.termination = "completed all iterations";
+  const auto t0 = std::chrono::steady_clock::now();
+  auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
+
+  auto step = [&](Trial& t, double lr, torch::Tensor* latent_out) {
+    set_lr(*t.adam, lr);
+    t.adam->zero_grad();
+    torch::Tensor zin = t.z;
+    if (opt.input_noise > 0) zin = t.z + opt.input_noise * torch::randn_like(t.z);
+    const torch::Tensor l = t.net->forward(zin);
+    const torch::Tensor pred = normalize_autocorr(autocorr_torch(l), opt.normalize);
+    torch::Tensor loss = loss_fn(pred, target, weight);
+    const double v = loss.item<double>();
+    if (std::isfinite(v)) {
+      loss.backward();
+      t.adam->step();
+    }
+    if (latent_out) *latent_out = l.detach();
+    return std::make_pair(v, pred.detach());
+  };
+
+  // Restarts: short trials from different seeds; the one with the lowest loss continues.
+  std::unique_ptr<Trial> trial;
+  if (opt.restarts > 1) {
+    double best = 1e300;
+    for (int r = 0; r < opt.restarts && !interrupted(); ++r) {
+      auto t = std::make_unique<Trial>(make_trial(opt, N, opt.seed + 1000003ULL * r));
+      double last = 1e300;
+      for (int k = 0; k < opt.restart_iterations && !interrupted(); ++k) last = step(*t, opt.lr, nullptr).first;
+      if (std::isfinite(last) && last < best) best = last, trial = std::move(t);
+    }
+  }
+  if (!trial) trial = std::make_unique<Trial>(make_trial(opt, N, opt.seed));
+
+  if (opt.init == "hio") {
+    // Warm start: fit the network's output to an HIO reconstruction (in
+    // the sigmoid's linear range), then refine with the autocorrelation loss.
+    HioOptions ho = opt.hio;
+    ho.size = N;
+    ho.seed = opt.seed;
+    const HioSummary hs = solve_hio(ac, ho, w);
+    double hmax;
+    cv::minMaxLoc(hs.best, nullptr, &hmax);
+    const torch::Tensor goal = to_tensor(hmax > 0 ? hs.best * (0.8 / hmax) : hs.best);
+    for (int k = 0; k < opt.warm_iterations && !interrupted(); ++k) {
+      trial->adam->zero_grad();
+      auto l = trial->net->forward(trial->z);
+      auto loss = (l - goal).square().mean();
+      loss.backward();
+      trial->adam->step();
+    }
+    sum.warm_seconds = elapsed();
+  }
+
+  const bool with_truth = !truth.empty();
+  Progress progress("dip", opt.iterations);
+  double best_loss = 1e300, first_loss = 0, last_improve_loss = 1e300;
+  long last_improve_it = 0;
+  int above = 0;
+  for (long it = 0; it < opt.iterations; ++it) {
+    if (interrupted()) {
+      sum.interrupted = true;
+      sum.termination = "interrupted (SIGINT) at iteration " + std::to_string(it) + "; best so far kept";
+      break;
+    }
+    double lr = opt.lr;
+    if (opt.lr_final > 0 && opt.iterations > 1)
+      lr = opt.lr_final + 0.5 * (opt.lr - opt.lr_final) * (1 + std::cos(M_PI * double(it) / (opt.iterations - 1)));
+    torch::Tensor latent;
+    auto [v, pred] = step(*trial, lr, &latent);
+    const bool finite = std::isfinite(v) && torch::isfinite(latent).all().item<bool>();
+    if (!finite) {
+      sum.diverged = true;
+      sum.termination = "diverged at iteration " + std::to_string(it) + " (non-finite loss); best iterate kept";
+      break;
+    }
+    if (it == 0) first_loss = v;
+    IterationRecord rec;
+    rec.iter = it;
+    rec.loss = v;
+    {
+      torch::NoGradGuard ng;
+      // data error: min_s ||s p - m|| / ||m|| on the normalised arrays.
+      auto p = pred.to(torch::kFloat64), m = target.to(torch::kFloat64);
+      torch::Tensor wt = weight.defined() ? weight.to(torch::kFloat64) : torch::ones_like(m);
+      const double pm = (wt * p * m).sum().item<double>(), pp = (wt * p * p).sum().item<double>(),
+                   mm = (wt * m * m).sum().item<double>();
+      const double s = pp > 0 ? std::max(0.0, pm / pp) : 0.0;
+      rec.data_error = mm > 0 ? std::sqrt(std::max(0.0, (s * s * pp - 2 * s * pm + mm) / mm)) : 0.0;
+    }
+    if (v < best_loss) {
+      best_loss = v;
+      sum.best = to_mat(latent);
+      sum.best_iter = it;
+    }
+    if (with_truth) rec.image_error = register_to_truth(to_mat(latent), truth).error;
+    rec.seconds = elapsed();
+    sum.records.push_back(rec);
+    progress.update(it + 1, v);
+    if (opt.checkpoint_every > 0 && opt.checkpoint && (it + 1) % opt.checkpoint_every == 0) opt.checkpoint(sum.best, it);
+    // Divergence: far above both the start and the best for 50 iterations in a row.
+    above = (v > std::max(1.5 * first_loss, opt.divergence_factor * best_loss)) ? above + 1 : 0;
+    if (above >= 50) {
+      sum.diverged = true;
+      sum.termination = "diverged at iteration " + std::to_string(it) + " (loss far above its best for 50 iterations); best iterate kept";
+      break;
+    }
+    if (opt.patience > 0) {
+      if (v < last_improve_loss * (1 - opt.tolerance)) last_improve_loss = v, last_improve_it = it;
+      else if (it - last_improve_it >= opt.patience) {
+        sum.termination = "converged: no relative improvement of " + std::to_string(opt.tolerance) + " in " +
+                          std::to_string(opt.patience) + " iterations";
+        break;
+      }
+    }
+  }
+  progress.finish();
+  if (sum.best.empty()) {
+    // No iteration ran (0 iterations or an immediate stop): report the
+    // network's initial output so the caller still has an image.
+    torch::NoGradGuard ng;
+    sum.best = to_mat(trial->net->forward(trial->z));
+    sum.best_iter = -1;
+    if (opt.iterations == 0) sum.termination = "zero iterations requested: the untrained network's output";
+    auto pred = normalize_autocorr(autocorr_torch(to_tensor(sum.best)), opt.normalize);
+    best_loss = loss_fn(pred, target, weight).item<double>();
+  }
+  if (!std::isfinite(best_loss)) best_loss = 1.0;
+  sum.best_loss = best_loss;
+  sum.seconds = elapsed();
+  return sum;
+}
+
+}  // namespace iic

@@ -1,0 +1,75 @@
+#pragma once
+// The self-supervised reconstruction (paper Sec. 4, a deep image prior): a
+// U-Net maps a fixed random tensor z to a latent image l >= 0; the physical
+// model computes l's autocorrelation; a loss compares it with the measured
+// one; Adam updates the weights. Options / Summary / Solve after Ceres. No
+// LibTorch in this header: the CLI includes it.
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "recon/hio.h"
+#include "recon/trace.h"
+
+namespace iic {
+
+class ConfigSection;
+
+struct DipOptions {
+  int size = 0;                 // latent N; 0: (M+1)/2 for an M x M autocorrelation
+  int iterations = 1500;
+  double lr = 1e-3;             // Adam learning rate (see README for measured alternatives)
+  double lr_final = 0;          // > 0: cosine decay of the rate to this value
+  std::string loss = "ssim";    // a name from the loss registry
+  uint64_t seed = 0;
+  int input_channels = 32;      // channels of z
+  double input_scale = 0.1;     // z ~ U(0, input_scale)
+  double input_noise = 0.0;     // sigma of fresh Gaussian noise added to z each iteration (DIP regularisation)
+  std::string output = "sigmoid";   // U-Net output non-linearity: sigmoid, softplus, relu, square
+  std::string normalize = "peak";   // autocorrelations compared at unit "peak" or unit "sum"
+  int restarts = 1;             // > 1: that many short trials with different seeds, the best continues
+  int restart_iterations = 200; // length of each trial
+  std::string init = "random";  // "random", or "hio": first fit the net's output to an HIO reconstruction
+  int warm_iterations = 300;    // iterations of that fit
+  int threads = 0;              // LibTorch intra-op threads; 0: leave as set by the process
+  // Stopping rule: stop when the best loss has not improved by `tolerance`
+  // (relative) in `patience` iterations (0: never stop early).
+  int patience = 0;
+  double tolerance = 1e-4;
+  double divergence_factor = 50;  // loss > factor * best loss (or non-finite): diverged, stop with the best
+  int checkpoint_every = 0;     // > 0: call `checkpoint` with the best so far every so many iterations
+  std::function<void(const cv::Mat& best, long iter)> checkpoint;
+  HioOptions hio;               // for init = "hio"
+
+  void validate(int autocorr_size) const;  // throws InputError naming the field
+  static const std::vector<std::string>& keys();
+};
+
+DipOptions dip_options_from_config(const ConfigSection& s);
+
+struct DipSummary {
+  cv::Mat best;                  // N x N latent image with the lowest loss
+  long best_iter = -1;
+  double best_loss = 0;
+  std::vector<IterationRecord> records;
+  double seconds = 0;
+  double warm_seconds = 0;       // HIO + fit, included in `seconds`
+  bool interrupted = false, diverged = false;
+  std::string termination;
+  std::string brief_report() const;
+};
+
+// `autocorr`: centred, odd-sized M x M; `mask` (optional, 1 = use);
+// `truth` (optional) adds the registered image error to every record.
+DipSummary solve_dip(const cv::Mat& autocorr, const DipOptions& opt, const cv::Mat& mask = cv::Mat(),
+                     const cv::Mat& truth = cv::Mat());
+
+// LibTorch's intra-op thread count and version, for --version and summaries.
+void set_torch_threads(int n);
+int torch_threads();
+std::string torch_version();
+
+}  // namespace iic

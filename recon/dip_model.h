@@ -1,0 +1,15 @@
+#pragma once
+// The physical model of the self-supervised reconstruction, in LibTorch:
+// the linear (zero-padded to 2N) autocorrelation of the latent image.
+#include <torch/torch.h>
+
+namespace iic {
+
+// l: [1, 1, N, N] -> [1, 1, 2N-1, 2N-1], zero lag at (N-1, N-1); differentiable.
+torch::Tensor autocorr_torch(const torch::Tensor& l);
+
+// Scale normalisation of an autocorrelation before comparison: "peak" (unit
+// maximum) or "sum" (unit sum). Guarded so an all-zero input stays finite.
+torch::Tensor normalize_autocorr(const torch::Tensor& a, const std::string& how);
+
+}  // namespace iic

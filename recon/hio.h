@@ -1,0 +1,57 @@
+#pragma once
+// Fienup's hybrid input-output (HIO) phase retrieval with FFTW: the baseline
+// the self-supervised reconstruction is compared against. Options / Summary /
+// Solve after Ceres.
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "recon/trace.h"
+
+namespace iic {
+
+class ConfigSection;
+
+struct HioOptions {
+  int size = 0;              // latent N; 0: (M+1)/2 for an M x M autocorrelation
+  int iterations = 400;      // HIO iterations per start
+  int er_iterations = 100;   // error-reduction iterations that finish each start
+  double beta = 0.9;         // HIO feedback
+  int starts = 4;            // random starts; the lowest final Fourier error wins
+  uint64_t seed = 0;
+  std::string support = "box";    // "box": N x N; "autocorr": half of the thresholded autocorrelation
+  double support_threshold = 0.05;  // of the peak, for support = autocorr
+  bool shrinkwrap = false;   // refine the support from the blurred estimate
+  int shrinkwrap_every = 20;
+  double shrinkwrap_sigma = 1.0, shrinkwrap_threshold = 0.1;
+  int threads = 0;           // unused by HIO (FFTs at these sizes are fastest on one core); kept for symmetry
+  bool record_image_error_every_iter = true;  // with a truth; off makes HIO time pure
+
+  void validate(int autocorr_size) const;  // throws InputError
+  static const std::vector<std::string>& keys();
+};
+
+HioOptions hio_options_from_config(const ConfigSection& s);
+
+struct HioSummary {
+  cv::Mat best;                  // N x N, non-negative
+  std::vector<IterationRecord> records;  // all starts, one after another
+  int best_start = -1;
+  double fourier_error = 1;      // of the best start's final iterate
+  double seconds = 0;
+  long iterations = 0;           // total over starts
+  bool interrupted = false;
+  std::string termination;
+  std::string brief_report() const;
+};
+
+// `autocorr`: centred, odd-sized M x M (as conditioning outputs). `mask`
+// (optional, 1 = measured, 0 = not): masked lags do not constrain the
+// solution; they are re-estimated from the current iterate every 20
+// iterations. `truth` (optional) gives image_error in the trace.
+HioSummary solve_hio(const cv::Mat& autocorr, const HioOptions& opt, const cv::Mat& mask = cv::Mat(),
+                     const cv::Mat& truth = cv::Mat());
+
+}  // namespace iic

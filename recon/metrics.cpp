@@ -1,0 +1,68 @@
+#include "recon/metrics.h"
+
+#include <cmath>
+
+#include "io/error.h"
+#include "losses/ssim_options.h"
+#include "physics/autocorr.h"
+
+namespace iic {
+
+Registration register_to_truth(const cv::Mat& recon, const cv::Mat& truth) {
+  CV_Assert(recon.type() == CV_64FC1 && truth.type() == CV_64FC1);
+  const double tt = truth.dot(truth), rr = recon.dot(recon);
+  if (!(tt > 0)) throw InputError("registered error: the true image is all zero");
+  Registration best;
+  best.aligned = cv::Mat::zeros(truth.size(), CV_64F);
+  if (!(rr > 0) || !std::isfinite(rr)) return best;  // error 1: nothing explains the truth
+  double best_c = 0;
+  for (int twin = 0; twin < 2; ++twin) {
+    const cv::Mat r = twin ? rotate180(recon) : recon;
+    // C(d) = sum_x t(x + d) r(x): r shifted by d against t.
+    const cv::Mat C = cross_correlation(truth, r);
+    double cmax;
+    cv::Point at;
+    cv::minMaxLoc(C, nullptr, &cmax, nullptr, &at);
+    if (cmax > best_c) {
+      best_c = cmax;
+      best.twin = twin == 1;
+      best.shift_rows = at.y - (r.rows - 1);
+      best.shift_cols = at.x - (r.cols - 1);
+    }
+  }
+  if (best_c <= 0) return best;
+  best.scale = best_c / rr;
+  best.error = std::sqrt(std::max(0.0, 1.0 - best_c * best_c / (rr * tt)));
+  const cv::Mat r = best.twin ? rotate180(recon) : recon;
+  for (int y = 0; y < truth.rows; ++y)
+    for (int x = 0; x < truth.cols; ++x) {
+      const int sy = y - best.shift_rows, sx = x - best.shift_cols;
+      if (sy >= 0 && sy < r.rows && sx >= 0 && sx < r.cols) best.aligned.at<double>(y, x) = best.scale * r.at<double>(sy, sx);
+    }
+  return best;
+}
+
+double registered_ssim(const Registration& reg, const cv::Mat& truth) {
+  double lo, hi;
+  cv::minMaxLoc(truth, &lo, &hi);
+  SsimOptions o;
+  o.data_range = hi > lo ? hi - lo : 1.0;
+  return ssim_value(reg.aligned, truth, o);
+}
+
+double autocorr_distance(const cv::Mat& pred, const cv::Mat& measured, const cv::Mat& mask) {
+  const int rows = std::min(pred.rows, measured.rows), cols = std::min(pred.cols, measured.cols);
+  const cv::Mat p = crop_center(pred, rows, cols), m = crop_center(measured, rows, cols);
+  cv::Mat w = mask.empty() ? cv::Mat::ones(rows, cols, CV_64F) : crop_center(mask, rows, cols);
+  const double pm = p.dot(w.mul(m)), pp = p.dot(w.mul(p)), mm = m.dot(w.mul(m));
+  if (!(mm > 0)) return 0.0;
+  const double s = pp > 0 ? std::max(0.0, pm / pp) : 0.0;
+  const cv::Mat d = s * p - m;
+  return std::sqrt(d.dot(w.mul(d)) / mm);
+}
+
+double data_error(const cv::Mat& recon, const cv::Mat& measured, const cv::Mat& mask) {
+  return autocorr_distance(autocorrelation(recon), measured, mask);
+}
+
+}  // namespace iic

@@ -1,0 +1,34 @@
+#pragma once
+// Error metrics of a reconstruction (physics-notes.md, "What the
+// reconstruction recovers"): the autocorrelation fixes an image only up to a
+// translation, the 180-degree "twin" and (for HIO) a scale, so every error
+// against a true image minimises over those.
+#include <opencv2/core.hpp>
+
+namespace iic {
+
+struct Registration {
+  cv::Mat aligned;   // s * shift(twin?(recon)), on the truth's grid
+  double error = 1;  // ||s shift(r) - t|| / ||t||, in [0, 1]
+  bool twin = false; // the 180-degree rotation fitted better
+  int shift_rows = 0, shift_cols = 0;
+  double scale = 0;  // s >= 0
+};
+
+// min over {identity, rotation by 180} x integer shifts x s >= 0 of
+// ||s shift(r) - t||_2 / ||t||_2; the best shift from an FFT
+// cross-correlation (zero-padded: shifts are not circular), the best scale in
+// closed form. r and t may differ in size. Throws InputError if t is all zero.
+Registration register_to_truth(const cv::Mat& recon, const cv::Mat& truth);
+
+// SSIM (data range = truth's max - min) between the registered reconstruction and the truth.
+double registered_ssim(const Registration& reg, const cv::Mat& truth);
+
+// The reconstruction's autocorrelation against the measured one:
+// min_s ||s A(r) - m||_w / ||m||_w over the pixels of weight w (all if
+// `mask` is empty). A(r) and m are centre-cropped to the smaller of the two.
+double data_error(const cv::Mat& recon, const cv::Mat& measured, const cv::Mat& mask = cv::Mat());
+// The same for an autocorrelation already computed.
+double autocorr_distance(const cv::Mat& predicted_ac, const cv::Mat& measured, const cv::Mat& mask = cv::Mat());
+
+}  // namespace iic

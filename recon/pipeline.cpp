@@ -1,0 +1,203 @@
+#include "recon/pipeline.h"
+
+#include <cmath>
+#include <fstream>
+#include <sstream>
+
+#include <opencv2/imgproc.hpp>
+
+#include "io/atomic_file.h"
+#include "io/error.h"
+#include "io/image_io.h"
+#include "io/plot.h"
+#include "physics/autocorr.h"
+
+namespace iic {
+
+nlohmann::json condition_report_json(const ConditionReport& r) {
+  return {{"steps", r.steps},
+          {"background", r.background},
+          {"noise_sigma", r.noise_sigma},
+          {"peak", r.peak},
+          {"snr", r.snr},
+          {"zero_lag", r.zero_lag},
+          {"zero_lag_original", r.zero_lag_original},
+          {"zero_lag_filled", r.zero_lag_filled},
+          {"row_masked", r.row_masked},
+          {"col_masked", r.col_masked},
+          {"row_z", r.row_z},
+          {"col_z", r.col_z},
+          {"support_half_extent_lags", {r.support_half_cols, r.support_half_rows}},
+          {"object_extent_px", {r.object_extent_cols, r.object_extent_rows}},
+          {"latent_size", r.latent_size},
+          {"input_size", {r.input_cols, r.input_rows}}};
+}
+
+ReconstructOutcome prepare_input(const ReconstructSetup& setup) {
+  require_finite(setup.autocorr, "autocorrelation");
+  ReconstructOutcome out;
+  if (setup.condition) {
+    Conditioned c = condition_autocorr(setup.autocorr, setup.condition_options);
+    out.input = c.autocorr;
+    out.mask = c.mask;
+    out.conditioned = true;
+    out.condition_report = c.report;
+  } else {
+    const cv::Mat& a = setup.autocorr;
+    if (a.rows < 3 || a.cols < 3) throw InputError("autocorrelation of " + std::to_string(a.cols) + " x " +
+                                                   std::to_string(a.rows) + " px is too small (at least 3 x 3)");
+    const int h = std::min(a.rows / 2, a.cols / 2);
+    out.input = crop_center(a, 2 * h + 1, 2 * h + 1);
+    out.mask = cv::Mat::ones(out.input.size(), CV_64F);
+  }
+  return out;
+}
+
+namespace {
+
+void score(MethodOutcome& m, const cv::Mat& input, const cv::Mat& mask, const cv::Mat& truth) {
+  m.data_error = data_error(m.recon, input, mask);
+  if (!truth.empty()) {
+    m.has_truth = true;
+    m.registration = register_to_truth(m.recon, truth);
+    m.registered_ssim = registered_ssim(m.registration, truth);
+  }
+}
+
+void write_method(const std::string& dir, const MethodOutcome& m) {
+  write_tiff_f32(dir + "/recon_" + m.method + ".tiff", m.recon);
+  write_png_preview(dir + "/recon_" + m.method + ".png", m.recon);
+  write_trace_csv(dir + "/trace_" + m.method + ".csv", m.records, m.has_truth);
+}
+
+}  // namespace
+
+cv::Mat labelled_row(const std::vector<std::pair<std::string, cv::Mat>>& tiles, int tile) {
+  std::vector<cv::Mat> cols;
+  for (const auto& [label, img8] : tiles) {
+    cv::Mat colour, scaled;
+    if (img8.channels() == 1) cv::cvtColor(img8, colour, cv::COLOR_GRAY2BGR);
+    else colour = img8;
+    cv::resize(colour, scaled, cv::Size(tile, tile), 0, 0, cv::INTER_NEAREST);
+    cv::Mat cell(tile + 24, tile + 6, CV_8UC3, cv::Scalar(255, 255, 255));
+    scaled.copyTo(cell(cv::Rect(3, 24, tile, tile)));
+    cv::putText(cell, label, {4, 16}, cv::FONT_HERSHEY_SIMPLEX, 0.42, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
+    cols.push_back(cell);
+  }
+  cv::Mat row;
+  cv::hconcat(cols, row);
+  return row;
+}
+
+void write_montage(const std::string& path, const cv::Mat& measured, const std::vector<MethodOutcome>& methods) {
+  PreviewOptions sq;
+  sq.contrast = Contrast::kSqrt;
+  std::vector<std::pair<std::string, cv::Mat>> tiles = {{"measured autocorr (sqrt)", to_preview_8u(measured, sq)}};
+  for (const auto& m : methods) {
+    const cv::Mat shown = m.has_truth ? m.registration.aligned : m.recon;
+    std::ostringstream lab;
+    lab.precision(3);
+    lab << m.method;
+    if (m.has_truth) lab << " err " << m.registration.error;
+    tiles.push_back({lab.str(), to_preview_8u(shown)});
+  }
+  for (const auto& m : methods) tiles.push_back({m.method + " autocorr (sqrt)", to_preview_8u(autocorrelation(m.recon), sq)});
+  write_png_8u(path, labelled_row(tiles));
+}
+
+void write_error_vs_time(const std::string& dir, const std::vector<MethodOutcome>& methods) {
+  std::ostringstream csv;
+  csv.precision(9);
+  csv << "method,seconds,error,kind\n";
+  std::vector<PlotSeries> series;
+  bool truth = false;
+  for (const auto& m : methods) {
+    PlotSeries s;
+    s.name = m.method;
+    for (const auto& r : m.records) {
+      const double e = m.has_truth ? r.image_error : r.data_error;
+      if (!std::isfinite(e)) continue;
+      csv << m.method << "," << r.seconds << "," << e << "," << (m.has_truth ? "image_error" : "data_error") << "\n";
+      s.x.push_back(std::max(r.seconds, 1e-4));
+      s.y.push_back(e);
+    }
+    truth = truth || m.has_truth;
+    series.push_back(s);
+  }
+  write_text_atomically(dir + "/error_vs_time.csv", csv.str());
+  PlotOptions po;
+  po.title = truth ? "registered image error against run time" : "data error against run time";
+  po.xlabel = "seconds";
+  po.ylabel = truth ? "image error" : "data error";
+  po.log_x = true;
+  write_line_plot(dir + "/error_vs_time.png", series, po);
+}
+
+ReconstructOutcome run_reconstruction(const ReconstructSetup& setup, const std::string& dir) {
+  for (const auto& m : setup.methods)
+    if (m != "hio" && m != "dip") throw InputError("method '" + m + "': expected hio, dip or both");
+  if (setup.methods.empty()) throw InputError("no reconstruction method given (expected hio, dip or both)");
+  if (!setup.truth.empty()) require_finite(setup.truth, "truth");
+  ReconstructOutcome out = prepare_input(setup);
+  const int M = out.input.rows;
+  // Validate every method before any runs, so a bad option fails fast.
+  for (const auto& m : setup.methods) {
+    if (m == "hio") setup.hio.validate(M);
+    else setup.dip.validate(M);
+  }
+  if (out.conditioned) {
+    write_tiff_f32(dir + "/conditioned.tiff", out.input);
+    write_tiff_f32(dir + "/mask.tiff", out.mask);
+    PreviewOptions sq;
+    sq.contrast = Contrast::kSqrt;
+    write_png_8u(dir + "/condition_preview.png",
+                 labelled_row({{"as measured (sqrt)", to_preview_8u(setup.autocorr, sq)},
+                               {"conditioned (sqrt)", to_preview_8u(out.input, sq)},
+                               {"mask", to_preview_8u(out.mask)}}));
+  }
+  for (const auto& name : setup.methods) {
+    MethodOutcome m;
+    m.method = name;
+    if (name == "hio") {
+      const HioSummary s = solve_hio(out.input, setup.hio, out.mask, setup.truth);
+      m.recon = s.best, m.records = s.records, m.seconds = s.seconds, m.interrupted = s.interrupted;
+      m.report = s.brief_report();
+    } else {
+      DipOptions d = setup.dip;
+      if (d.checkpoint_every > 0 && !d.checkpoint)
+        d.checkpoint = [&](const cv::Mat& best, long) { write_tiff_f32(dir + "/recon_dip.tiff", best); };
+      const DipSummary s = solve_dip(out.input, d, out.mask, setup.truth);
+      m.recon = s.best, m.records = s.records, m.seconds = s.seconds, m.interrupted = s.interrupted;
+      m.report = s.brief_report();
+    }
+    score(m, out.input, out.mask, setup.truth);
+    write_method(dir, m);
+    out.interrupted = out.interrupted || m.interrupted;
+    out.methods.push_back(std::move(m));
+    if (out.interrupted) break;  // keep what finished; do not start another method
+  }
+  write_montage(dir + "/montage.png", out.input, out.methods);
+  write_error_vs_time(dir, out.methods);
+  return out;
+}
+
+nlohmann::json outcome_json(const ReconstructOutcome& o) {
+  nlohmann::json j;
+  j["conditioned"] = o.conditioned;
+  if (o.conditioned) j["conditioning"] = condition_report_json(o.condition_report);
+  j["input_size"] = {o.input.cols, o.input.rows};
+  j["interrupted"] = o.interrupted;
+  for (const auto& m : o.methods) {
+    nlohmann::json mj = {{"wall_seconds", m.seconds}, {"data_error", m.data_error}, {"iterations", m.records.size()},
+                         {"interrupted", m.interrupted}, {"report", m.report}};
+    if (m.has_truth) {
+      mj["registered_error"] = m.registration.error;
+      mj["registered_ssim"] = m.registered_ssim;
+      mj["twin"] = m.registration.twin;
+    }
+    j["methods"][m.method] = mj;
+  }
+  return j;
+}
+
+}  // namespace iic

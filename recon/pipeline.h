@@ -1,0 +1,75 @@
+#pragma once
+// Reconstruction as a user runs it: condition the measured autocorrelation,
+// run the methods asked for on the same input, score them, and write every
+// result file. Shared by `iic reconstruct`, `iic compare-losses` and `iic run`.
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
+
+#include "physics/condition.h"
+#include "recon/dip.h"
+#include "recon/hio.h"
+#include "recon/metrics.h"
+
+namespace iic {
+
+struct ReconstructSetup {
+  cv::Mat autocorr;              // centred, as measured (after any ROI)
+  cv::Mat truth;                 // optional true image (for image errors)
+  bool condition = true;
+  ConditionOptions condition_options;
+  std::vector<std::string> methods{"hio", "dip"};
+  DipOptions dip;
+  HioOptions hio;
+};
+
+struct MethodOutcome {
+  std::string method;            // "hio" or "dip"
+  cv::Mat recon;
+  std::vector<IterationRecord> records;
+  double seconds = 0;
+  double data_error = 0;         // against the conditioned input, masked lags excluded
+  bool has_truth = false;
+  Registration registration;     // against the truth, when given
+  double registered_ssim = 0;
+  bool interrupted = false;
+  std::string report;            // the solver's brief report
+};
+
+struct ReconstructOutcome {
+  cv::Mat input;                 // the autocorrelation the methods saw (conditioned or as given)
+  cv::Mat mask;                  // 1 = used
+  bool conditioned = false;
+  ConditionReport condition_report;
+  std::vector<MethodOutcome> methods;
+  bool interrupted = false;
+};
+
+// Prepares the input the solvers see: conditioned (and cropped to 2N-1), or
+// made odd and square and centred as given.
+ReconstructOutcome prepare_input(const ReconstructSetup& setup);
+
+// Runs setup.methods on the prepared input and writes, into `out_dir`:
+// [conditioned.tiff, mask.tiff, condition_preview.png,] recon_M.tiff,
+// recon_M.png, trace_M.csv for each method M, montage.png,
+// error_vs_time.csv and error_vs_time.png. Returns what it did.
+ReconstructOutcome run_reconstruction(const ReconstructSetup& setup, const std::string& out_dir);
+
+// JSON for summary.json: conditioning report and each method's errors and times.
+nlohmann::json outcome_json(const ReconstructOutcome& o);
+nlohmann::json condition_report_json(const ConditionReport& r);
+
+// Montage: measured autocorrelation | each reconstruction (registered to the
+// truth when given) | each reconstruction's autocorrelation, labelled.
+void write_montage(const std::string& path, const cv::Mat& measured, const std::vector<MethodOutcome>& methods);
+
+// error_vs_time.csv (method,seconds,error) and .png (log seconds): image error
+// with a truth, data error otherwise.
+void write_error_vs_time(const std::string& dir, const std::vector<MethodOutcome>& methods);
+
+// Labelled side-by-side tiles (8-bit, each scaled to `tile` px).
+cv::Mat labelled_row(const std::vector<std::pair<std::string, cv::Mat>>& tiles, int tile = 180);
+
+}  // namespace iic

@@ -1,0 +1,21 @@
+#pragma once
+// Per-iteration records shared by the solvers, and their CSV form.
+#include <cmath>
+#include <limits>
+#include <string>
+#include <vector>
+
+namespace iic {
+
+struct IterationRecord {
+  long iter = 0;
+  double seconds = 0;     // wall time since the solver started
+  double loss = 0;        // the solver's objective (DIP: the loss; HIO: Fourier error)
+  double data_error = 0;  // autocorrelation distance of the current estimate
+  double image_error = std::numeric_limits<double>::quiet_NaN();  // registered error, if a truth is known
+};
+
+// Columns iter,seconds,loss,data_error[,image_error]; written atomically.
+void write_trace_csv(const std::string& path, const std::vector<IterationRecord>& records, bool with_image_error);
+
+}  // namespace iic
