@@ -107,10 +107,11 @@ int cmd_run(int argc, char** argv) {
       }
     }
     FrontEndResult res = fe.finish();
-    int crop = int(fe_cfg.get_int("crop", 0));
-    if (crop == 0 && !truth.empty()) crop = 2 * std::max(truth.rows, truth.cols) - 1;
-    if (crop > 0 && crop <= res.autocorr.rows) res.autocorr = crop_center(res.autocorr, crop, crop);
-    autocorr = res.autocorr;
+    // No crop by default: conditioning finds the support, and it needs lags
+    // beyond the support to tell the background and fixed-pattern lines apart.
+    const int crop = int(fe_cfg.get_int("crop", 0));
+    if (crop < 0 || crop > res.autocorr.rows) fe_cfg.fail("crop", "0 (none) or a size up to the sub-image size");
+    autocorr = crop > 0 ? crop_center(res.autocorr, crop, crop) : centered_odd_square(res.autocorr);
     write_tiff_f32(rec.path("autocorr.tiff"), autocorr);
     write_tiff_f32(rec.path("power_spectrum.tiff"), res.power_spectrum);
     PreviewOptions sq;
@@ -138,8 +139,7 @@ int cmd_run(int argc, char** argv) {
   }
   const bool do_glint = readout == "true" || (readout == "auto" && glint_pos.has_value());
   if (do_glint) {
-    const int h = std::min(autocorr.rows, autocorr.cols) / 2;
-    const cv::Mat ac = crop_center(autocorr, 2 * h + 1, 2 * h + 1);
+    const cv::Mat ac = centered_odd_square(autocorr);
     const GlintReadout g = glint_readout(ac, glint_pos);
     write_tiff_f32(rec.path("glint_readout.tiff"), g.image);
     write_png_preview(rec.path("glint_readout.png"), g.image);

@@ -65,6 +65,12 @@ cv::Mat rotate180(const cv::Mat& a) {
   return out;
 }
 
+cv::Mat centered_odd_square(const cv::Mat& a) {
+  // Pixels on both sides of the centre: (n-1)/2 for odd and even n alike.
+  const int half = std::min((a.rows - 1) / 2, (a.cols - 1) / 2);
+  return a(cv::Rect(a.cols / 2 - half, a.rows / 2 - half, 2 * half + 1, 2 * half + 1)).clone();
+}
+
 cv::Mat crop_center(const cv::Mat& a, int size_rows, int size_cols) {
   if (size_rows > a.rows || size_cols > a.cols || size_rows <= 0 || size_cols <= 0)
     throw std::invalid_argument("crop larger than the array");

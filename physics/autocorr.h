@@ -19,6 +19,10 @@ cv::Mat cross_correlation(const cv::Mat& a, const cv::Mat& b);
 // Rotation by 180 degrees (the autocorrelation's "twin").
 cv::Mat rotate180(const cv::Mat& a);
 
+// The largest odd, square, centred crop around (rows/2, cols/2): what an
+// autocorrelation of any size is reduced to before use.
+cv::Mat centered_odd_square(const cv::Mat& a);
+
 // Central crop of `size` x `size` around the centre pixel (rows/2, cols/2).
 cv::Mat crop_center(const cv::Mat& a, int size_rows, int size_cols);
 

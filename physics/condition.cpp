@@ -47,15 +47,20 @@ std::string fmt(double v) {
 
 // Robust z-score of the centre line's excess over its neighbours, against
 // the same statistic for every other line. `rows`: test rows (else columns).
+// Only the outer part of each line counts (|lag| > 0.8 of the half-size):
+// fixed-pattern noise from the sensor's readout runs through the whole
+// estimate, while a genuine ridge of the object's autocorrelation (a long
+// stroke) ends inside the support.
 double centre_line_z(const cv::Mat& a, bool rows) {
   const cv::Mat m = rows ? a : cv::Mat(a.t());
   const int n = m.rows, c0 = n / 2;
   if (n < 7) return 0.0;
+  const int inner = int(0.8 * (m.cols / 2));
   std::vector<double> stat(n, 0.0);
   for (int r = 1; r < n - 1; ++r) {
     std::vector<double> d;
     for (int c = 0; c < m.cols; ++c)
-      if (std::abs(c - m.cols / 2) > 2) d.push_back(m.at<double>(r, c) - 0.5 * (m.at<double>(r - 1, c) + m.at<double>(r + 1, c)));
+      if (std::abs(c - m.cols / 2) > inner) d.push_back(m.at<double>(r, c) - 0.5 * (m.at<double>(r - 1, c) + m.at<double>(r + 1, c)));
     stat[r] = median_of(d);
   }
   std::vector<double> others;
@@ -63,10 +68,11 @@ double centre_line_z(const cv::Mat& a, bool rows) {
     if (std::abs(r - c0) > 1) others.push_back(stat[r]);
   const double med = median_of(others);
   for (auto& v : others) v = std::abs(v - med);
-  const double sig = 1.4826 * median_of(others);
-  const double excess = stat[c0] - med;
-  if (sig <= 0) return excess > 0 ? 1e9 : 0.0;
-  return excess / sig;
+  // A floor relative to the data keeps round-off on clean input from
+  // counting as a line.
+  const double sig = std::max(1.4826 * median_of(others), 1e-9 * cv::norm(a, cv::NORM_INF));
+  if (sig <= 0) return 0.0;
+  return (stat[c0] - med) / sig;
 }
 
 }  // namespace
@@ -111,9 +117,7 @@ Conditioned condition_autocorr(const cv::Mat& input, const ConditionOptions& opt
   ConditionReport& rep = out.report;
   rep.input_rows = input.rows, rep.input_cols = input.cols;
   // Make it odd and square around the zero lag (rows/2, cols/2).
-  const int half = std::min(input.rows / 2, input.cols / 2);
-  const int r0 = input.rows / 2 - half, c0 = input.cols / 2 - half;
-  cv::Mat a = input(cv::Rect(c0, r0, 2 * half + 1, 2 * half + 1)).clone();
+  cv::Mat a = centered_odd_square(input);
   if (a.size() != input.size()) rep.steps.push_back("cropped to " + std::to_string(a.cols) + " x " + std::to_string(a.rows) + " (odd, square, centred)");
   cv::Mat mask = cv::Mat::ones(a.size(), CV_64F);
   const int n = a.rows, c = n / 2;
@@ -131,26 +135,6 @@ Conditioned condition_autocorr(const cv::Mat& input, const ConditionOptions& opt
                         "), noise sigma " + fmt(sig));
   } else {
     rep.noise_sigma = background_stats(a, opt.background_radius).second;
-  }
-  if (opt.lines && n >= 7) {
-    rep.row_z = centre_line_z(a, true);
-    rep.col_z = centre_line_z(a, false);
-    if (rep.row_z > opt.line_sigma) {
-      rep.row_masked = true;
-      for (int q = 0; q < n; ++q) {
-        a.at<double>(c, q) = 0.5 * (a.at<double>(c - 1, q) + a.at<double>(c + 1, q));
-        mask.at<double>(c, q) = 0;
-      }
-      rep.steps.push_back("masked the centre row (z = " + fmt(rep.row_z) + "), filled from its neighbours");
-    }
-    if (rep.col_z > opt.line_sigma) {
-      rep.col_masked = true;
-      for (int q = 0; q < n; ++q) {
-        a.at<double>(q, c) = 0.5 * (a.at<double>(q, c - 1) + a.at<double>(q, c + 1));
-        mask.at<double>(q, c) = 0;
-      }
-      rep.steps.push_back("masked the centre column (z = " + fmt(rep.col_z) + "), filled from its neighbours");
-    }
   }
   if (opt.zero_lag) {
     std::vector<double> nb;
@@ -173,6 +157,26 @@ Conditioned condition_autocorr(const cv::Mat& input, const ConditionOptions& opt
       rep.zero_lag_filled = nmax;
       rep.steps.push_back("zero lag was " + std::string(kind == "spike" ? "a spike" : "zeroed") + " (" + fmt(v0) +
                           "); filled with " + fmt(nmax) + " and masked");
+    }
+  }
+  if (opt.lines && n >= 7) {
+    rep.row_z = centre_line_z(a, true);
+    rep.col_z = centre_line_z(a, false);
+    if (rep.row_z > opt.line_sigma) {
+      rep.row_masked = true;
+      for (int q = 0; q < n; ++q) {
+        a.at<double>(c, q) = 0.5 * (a.at<double>(c - 1, q) + a.at<double>(c + 1, q));
+        mask.at<double>(c, q) = 0;
+      }
+      rep.steps.push_back("masked the centre row (z = " + fmt(rep.row_z) + "), filled from its neighbours");
+    }
+    if (rep.col_z > opt.line_sigma) {
+      rep.col_masked = true;
+      for (int q = 0; q < n; ++q) {
+        a.at<double>(q, c) = 0.5 * (a.at<double>(q, c - 1) + a.at<double>(q, c + 1));
+        mask.at<double>(q, c) = 0;
+      }
+      rep.steps.push_back("masked the centre column (z = " + fmt(rep.col_z) + "), filled from its neighbours");
     }
   }
   if (opt.support) {

@@ -31,7 +31,7 @@ struct FrontEnd::Impl {
   long frames = 0;
 
   Impl(FrontEndOptions o)
-      : opt(std::move(o)), S(opt.subimage), plan(FftPlan2D::Kind::kR2C, opt.subimage, opt.subimage, FFTW_MEASURE) {
+      : opt(std::move(o)), S(opt.subimage), plan(FftPlan2D::Kind::kR2C, opt.subimage, opt.subimage) {
     int t = opt.threads > 0 ? opt.threads : int(std::max(1u, std::thread::hardware_concurrency()));
     for (int k = 0; k < t; ++k) workers.push_back(std::make_unique<Worker>(S));
   }

@@ -18,10 +18,10 @@ GlintReadout glint_readout(const cv::Mat& A, std::optional<cv::Point> glint) {
     out.glint = *glint;
   } else {
     // Energy of A^2 in each candidate window, skipping the central region
-    // |d| < N/4 where the object's own autocorrelation lies; an integral
+    // |d| < N/2 where the object's own autocorrelation lies; an integral
     // image makes every window O(1).
     cv::Mat e = A.mul(A);
-    const int r0 = std::max(1, N / 4);
+    const int r0 = std::max(1, N / 2);
     e(cv::Rect(c - r0 + 1, c - r0 + 1, 2 * r0 - 1, 2 * r0 - 1)) = 0.0;
     cv::Mat integ;
     cv::integral(e, integ, CV_64F);
@@ -37,7 +37,14 @@ GlintReadout glint_readout(const cv::Mat& A, std::optional<cv::Point> glint) {
   }
   const int y0 = c - out.glint.y, x0 = c - out.glint.x;
   out.image = A(cv::Rect(x0, y0, N, N)).clone();
-  out.image.at<double>(out.glint.y, out.glint.x) = 0.0;  // the glint's own zero-lag peak
+  // Lags within N/2 of zero (both axes) hold the glint's own peak and the
+  // object's own autocorrelation, not the copy: drop them. A glint scene
+  // puts the glint more than 1.5 object widths from the object, so the copy
+  // lies outside (holography's separation condition).
+  const int r0 = std::max(1, N / 2);
+  for (int y = 0; y < N; ++y)
+    for (int x = 0; x < N; ++x)
+      if (std::abs(y - out.glint.y) < r0 && std::abs(x - out.glint.x) < r0) out.image.at<double>(y, x) = 0.0;
   out.image = cv::max(out.image, 0.0);
   return out;
 }

@@ -71,10 +71,10 @@ cv::Mat render_glyph(const std::string& name, int size, double fill) {
   cv::resize(canvas, small, cv::Size(size, size), 0, 0, cv::INTER_AREA);
   small.convertTo(img, CV_64F, 1.0 / 255.0);
   if (glint_scene) {
-    // A point reflector far from the letter, as bright as a quarter of the
+    // A point reflector far from the letter, as bright as half the
     // letter's total albedo: the cross term glint x letter is a copy of the
     // letter directly in the autocorrelation (paper Fig. 6).
-    img.at<double>(glint_position(size).y, glint_position(size).x) = std::max(1.0, cv::sum(img)[0] / 4);
+    img.at<double>(glint_position(size).y, glint_position(size).x) = std::max(1.0, cv::sum(img)[0] / 2);
   }
   return img;
 }

@@ -21,13 +21,15 @@ class ConfigSection;
 struct DipOptions {
   int size = 0;                 // latent N; 0: (M+1)/2 for an M x M autocorrelation
   int iterations = 1500;
-  double lr = 1e-3;             // Adam learning rate (see README for measured alternatives)
-  double lr_final = 0;          // > 0: cosine decay of the rate to this value
+  // Measured defaults (README, "What made the self-supervised reconstruction
+  // work"): the paper's lr 1e-3 without noise stalls in a filled blob.
+  double lr = 1e-2;             // Adam learning rate at the start
+  double lr_final = 1e-4;       // > 0: cosine decay of the rate to this value by the last iteration
   std::string loss = "ssim";    // a name from the loss registry
   uint64_t seed = 0;
   int input_channels = 32;      // channels of z
   double input_scale = 0.1;     // z ~ U(0, input_scale)
-  double input_noise = 0.0;     // sigma of fresh Gaussian noise added to z each iteration (DIP regularisation)
+  double input_noise = 0.03;    // sigma of fresh Gaussian noise added to z each iteration (DIP regularisation)
   std::string output = "sigmoid";   // U-Net output non-linearity: sigmoid, softplus, relu, square
   std::string normalize = "peak";   // autocorrelations compared at unit "peak" or unit "sum"
   int restarts = 1;             // > 1: that many short trials with different seeds, the best continues

@@ -101,7 +101,9 @@ HioSummary solve_hio(const cv::Mat& ac_in, const HioOptions& opt, const cv::Mat&
 
   const int P = next_fast_size(2 * N), Ph = P / 2 + 1;
   const size_t n = size_t(P) * P, nh = size_t(P) * Ph;
-  FftPlan2D fwd(FftPlan2D::Kind::kR2C, P, P, FFTW_MEASURE), inv(FftPlan2D::Kind::kC2R, P, P, FFTW_MEASURE);
+  // FFTW_ESTIMATE: MEASURE may pick other algorithms run to run, and a fixed
+  // seed must give the same result to the last bit.
+  FftPlan2D fwd(FftPlan2D::Kind::kR2C, P, P), inv(FftPlan2D::Kind::kC2R, P, P);
   RealBuffer g(n), gp(n), buf(n);
   ComplexBuffer G(nh), spec(nh);
   std::vector<double> mag, mhat;
@@ -120,7 +122,7 @@ HioSummary solve_hio(const cv::Mat& ac_in, const HioOptions& opt, const cv::Mat&
     for (int r = 0; r < ac.rows; ++r)
       for (int q = 0; q < ac.cols; ++q)
         if (ac.at<double>(r, q) > opt.support_threshold * acmax) h = std::max({h, std::abs(r - c), std::abs(q - c)});
-    sup_n = std::clamp(h + 1, 1, N);
+    sup_n = std::clamp(h + 1 + 2, 1, N);  // faint tails fall under any threshold: a margin
   }
   for (int r = 0; r < sup_n; ++r)
     for (int q = 0; q < sup_n; ++q) support0[size_t(r) * P + q] = 1;
@@ -203,7 +205,9 @@ HioSummary solve_hio(const cv::Mat& ac_in, const HioOptions& opt, const cv::Mat&
       if (masked && it > 0 && it % 20 == 0) {
         // Re-estimate the unmeasured lags from the current iterate.
         const cv::Mat ac_now = autocorrelation(extract(g, support));
-        const double s_fit = ac_now.at<double>(N - 1, N - 1) > 0 ? acmax / ac_now.at<double>(N - 1, N - 1) : 1.0;
+        // Scale by least squares over the measured lags only.
+        const double num = ac.dot(w.mul(ac_now)), den = ac_now.dot(w.mul(ac_now));
+        const double s_fit = den > 0 ? std::max(0.0, num / den) : 1.0;
         for (int r = 0; r < ac.rows; ++r)
           for (int q = 0; q < ac.cols; ++q)
             if (w.at<double>(r, q) == 0) ac_work.at<double>(r, q) = s_fit * ac_now.at<double>(r, q);

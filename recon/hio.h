@@ -22,7 +22,7 @@ struct HioOptions {
   int starts = 4;            // random starts; the lowest final Fourier error wins
   uint64_t seed = 0;
   std::string support = "box";    // "box": N x N; "autocorr": half of the thresholded autocorrelation
-  double support_threshold = 0.05;  // of the peak, for support = autocorr
+  double support_threshold = 0.01;  // of the peak, for support = autocorr (plus a 2-pixel margin)
   bool shrinkwrap = false;   // refine the support from the blurred estimate
   int shrinkwrap_every = 20;
   double shrinkwrap_sigma = 1.0, shrinkwrap_threshold = 0.1;

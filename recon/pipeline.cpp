@@ -46,8 +46,7 @@ ReconstructOutcome prepare_input(const ReconstructSetup& setup) {
     const cv::Mat& a = setup.autocorr;
     if (a.rows < 3 || a.cols < 3) throw InputError("autocorrelation of " + std::to_string(a.cols) + " x " +
                                                    std::to_string(a.rows) + " px is too small (at least 3 x 3)");
-    const int h = std::min(a.rows / 2, a.cols / 2);
-    out.input = crop_center(a, 2 * h + 1, 2 * h + 1);
+    out.input = centered_odd_square(a);
     out.mask = cv::Mat::ones(out.input.size(), CV_64F);
   }
   return out;

@@ -1,0 +1,427 @@
+// The `iic` executable as a user meets it: exit codes, outputs, stiff and
+// extreme cases (each with its expected behaviour), Ctrl-C.
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+
+#include "io/image_io.h"
+#include "physics/autocorr.h"
+#include "physics/glyphs.h"
+#include "test_util.h"
+
+using namespace iic;
+using iic::test::TempDir;
+namespace fs = std::filesystem;
+
+namespace {
+
+struct Result {
+  int code;
+  std::string out;
+};
+
+Result iic_cmd(const std::string& args) {
+  const std::string cmd = std::string(IIC_BINARY) + " " + args + " --quiet 2>&1";
+  FILE* p = popen(cmd.c_str(), "r");
+  std::string out;
+  char buf[4096];
+  while (p && fgets(buf, sizeof buf, p)) out += buf;
+  const int st = p ? pclose(p) : -1;
+  return {WIFEXITED(st) ? WEXITSTATUS(st) : -1, out};
+}
+
+// Runs without the trailing --quiet (for commands that take no options).
+Result iic_raw(const std::string& args) {
+  const std::string cmd = std::string(IIC_BINARY) + " " + args + " 2>&1";
+  FILE* p = popen(cmd.c_str(), "r");
+  std::string out;
+  char buf[4096];
+  while (p && fgets(buf, sizeof buf, p)) out += buf;
+  const int st = pclose(p);
+  return {WIFEXITED(st) ? WEXITSTATUS(st) : -1, out};
+}
+
+nlohmann::json read_json(const std::string& path) { return nlohmann::json::parse(iic::test::read_file(path)); }
+
+std::string scene_file(const TempDir& d, const std::string& body) {
+  const std::string p = d / ("scene" + std::to_string(std::hash<std::string>{}(body)) + ".yaml");
+  iic::test::write_file(p, body);
+  return p;
+}
+
+const char* kScene =
+    "scene:\n  wavelength: 532e-9\n  pupil_magnification: 0.11588\n  sensor_extent: [8.3065e-4, 8.3065e-4]\n"
+    "  t: [-0.78, 0, 0.86]\n  pose_deg: [-27.9, 0, 0]\n";
+
+bool all_finite_tiff(const std::string& path) { return cv::checkRange(read_image(path)); }
+
+}  // namespace
+
+TEST(Cli, UsageErrorsExitTwoWithOneClearLine) {
+  EXPECT_EQ(iic_raw("").code, 2);
+  const Result u = iic_raw("frobnicate");
+  EXPECT_EQ(u.code, 2);
+  EXPECT_NE(u.out.find("unknown subcommand 'frobnicate'"), std::string::npos);
+  const Result m = iic_cmd("reconstruct --out /tmp/x");
+  EXPECT_EQ(m.code, 2);
+  EXPECT_NE(m.out.find("--autocorr is required"), std::string::npos) << m.out;
+  EXPECT_EQ(iic_cmd("resolution --no-such-flag").code, 2);
+  EXPECT_EQ(iic_cmd("reconstruct --iters abc").code, 2);
+}
+
+TEST(Cli, VersionAndHelp) {
+  const Result v = iic_raw("--version");
+  EXPECT_EQ(v.code, 0);
+  EXPECT_NE(v.out.find("LibTorch"), std::string::npos);
+  EXPECT_NE(v.out.find("FFTW"), std::string::npos);
+  EXPECT_NE(v.out.find("threads"), std::string::npos);
+  EXPECT_EQ(iic_raw("--help").code, 0);
+  EXPECT_EQ(iic_cmd("reconstruct --help").code, 0);
+}
+
+TEST(Cli, ResolutionJsonHasTheDocumentedKeys) {
+  TempDir d;
+  const Result r = iic_cmd("resolution --config " + scene_file(d, kScene) + " --json");
+  ASSERT_EQ(r.code, 0) << r.out;
+  const auto j = nlohmann::json::parse(r.out);
+  for (const char* k : {"dx_m", "dy_m", "cutoff_x_lp_per_mm", "cutoff_y_lp_per_mm", "jacobian_px_per_m"}) EXPECT_TRUE(j.contains(k)) << k;
+  EXPECT_NEAR(j["dx_m"].get<double>() / j["dy_m"].get<double>(), 85.0 / 61.0, 1e-3);
+  // --set overrides and an edge-on pose: null plus a note, exit 0.
+  const Result e = iic_cmd("resolution --config " + scene_file(d, kScene) + " --set scene.t=[0,0,1] --set scene.pose_deg=[90,0,0] --json");
+  ASSERT_EQ(e.code, 0) << e.out;
+  const auto je = nlohmann::json::parse(e.out);
+  EXPECT_TRUE(je["dx_m"].is_null());
+  EXPECT_TRUE(je.contains("note"));
+  EXPECT_FALSE(je["dy_m"].is_null());
+}
+
+TEST(Cli, ResolutionSweepWritesCsvAndPlot) {
+  TempDir d;
+  const Result r = iic_cmd("resolution --config " + scene_file(d, kScene) + " --sweep scene.t.x:-1.0:0.0:11 --out " + d.str());
+  ASSERT_EQ(r.code, 0) << r.out;
+  const std::string csv = iic::test::read_file(d / "sweep.csv");
+  EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 12);
+  EXPECT_TRUE(fs::exists(d / "sweep.png"));
+  EXPECT_TRUE(fs::exists(d / "summary.json"));
+}
+
+TEST(Cli, MapPointsJson) {
+  TempDir d;
+  const Result r = iic_cmd("map-points --config " + scene_file(d, kScene) + " --points \"0,0;0.001,0;0,0.001\" --exact --json");
+  ASSERT_EQ(r.code, 0) << r.out;
+  const auto j = nlohmann::json::parse(r.out);
+  ASSERT_EQ(j["points"].size(), 3u);
+  EXPECT_NEAR(j["points"][0]["u"].get<double>(), 0.0, 1e-12);
+  EXPECT_NEAR(j["points"][2]["v"].get<double>(), 11.6, 0.1);  // 11.6 px per mm vertically
+  EXPECT_EQ(iic_cmd("map-points --config " + scene_file(d, kScene) + " --points \"1;2\"").code, 2);
+}
+
+TEST(Cli, PredictWritesImagesAndExtents) {
+  TempDir d;
+  const Result r = iic_cmd("predict --config " + scene_file(d, kScene) + " --albedo glyph:latin-N --albedo-size 32 --pitch 100e-6 --out " + d.str());
+  ASSERT_EQ(r.code, 0) << r.out;
+  for (const char* f : {"predicted.tiff", "predicted_autocorr.tiff", "predicted.png", "summary.json", "config.yaml"})
+    EXPECT_TRUE(fs::exists(d / f)) << f;
+  const auto j = read_json(d / "summary.json");
+  EXPECT_GT(j["extent_px"]["v"].get<double>(), j["extent_px"]["u"].get<double>());
+}
+
+TEST(Cli, SimulateThenAutocorr) {
+  TempDir d;
+  const std::string cfg = scene_file(d, "simulate:\n  object: latin-F\n  size: 16\n  subimage: 40\n  tiles: [2, 2]\n  frames: 6\n  photons: 200\n  seed: 4\n");
+  ASSERT_EQ(iic_cmd("simulate --config " + cfg + " --out " + (d / "sim")).code, 0);
+  for (const char* f : {"frames.tiff", "truth.tiff", "autocorr_true.tiff"}) EXPECT_TRUE(fs::exists(d / ("sim/" + std::string(f)))) << f;
+  const Result r = iic_cmd("autocorr --frames " + (d / "sim/frames.tiff") + " --subimage 40 --crop 31 --out " + (d / "fe"));
+  ASSERT_EQ(r.code, 0) << r.out;
+  const auto j = read_json(d / "fe/summary.json");
+  EXPECT_EQ(j["frames"].get<int>(), 6);
+  EXPECT_EQ(j["subimages"].get<int>(), 24);
+  EXPECT_EQ(read_image(d / "fe/autocorr.tiff").rows, 31);
+  EXPECT_TRUE(all_finite_tiff(d / "fe/power_spectrum.tiff"));
+}
+
+TEST(Cli, ReconstructBothWritesEveryFile) {
+  TempDir d;
+  const cv::Mat t = render_glyph("latin-F", 16);
+  write_tiff_f32(d / "truth.tiff", t);
+  write_tiff_f32(d / "ac.tiff", autocorrelation(t));
+  const Result r = iic_cmd("reconstruct --autocorr " + (d / "ac.tiff") + " --truth " + (d / "truth.tiff") +
+                           " --method both --iters 30 --set hio.starts=1 --out " + (d / "out"));
+  ASSERT_EQ(r.code, 0) << r.out;
+  for (const char* f : {"recon_hio.tiff", "recon_dip.tiff", "recon_hio.png", "recon_dip.png", "trace_hio.csv", "trace_dip.csv",
+                        "montage.png", "error_vs_time.csv", "error_vs_time.png", "summary.json", "config.yaml",
+                        "conditioned.tiff", "mask.tiff"})
+    EXPECT_TRUE(fs::exists(d / ("out/" + std::string(f)))) << f;
+  const std::string trace = iic::test::read_file(d / "out/trace_dip.csv");
+  EXPECT_EQ(trace.substr(0, trace.find('\n')), "iter,seconds,loss,data_error,image_error");
+  const auto j = read_json(d / "out/summary.json");
+  EXPECT_TRUE(j["methods"]["hio"].contains("registered_error"));
+  EXPECT_TRUE(j["methods"]["dip"].contains("wall_seconds"));
+  EXPECT_TRUE(j.contains("versions"));
+  // The resolved config says what ran.
+  const std::string cfg = iic::test::read_file(d / "out/config.yaml");
+  EXPECT_NE(cfg.find("iterations: 30"), std::string::npos) << cfg;
+  // And the metrics command agrees with the summary.
+  const Result m = iic_cmd("metrics --recon " + (d / "out/recon_hio.tiff") + " --truth " + (d / "truth.tiff") + " --json");
+  ASSERT_EQ(m.code, 0) << m.out;
+  EXPECT_NEAR(nlohmann::json::parse(m.out)["registered_error"].get<double>(), j["methods"]["hio"]["registered_error"].get<double>(), 1e-6);
+}
+
+TEST(Cli, SsimCommand) {
+  TempDir d;
+  const cv::Mat a = iic::test::random_image(30, 30, 1), b = a + 0.1 * iic::test::random_image(30, 30, 2);
+  write_tiff_f32(d / "a.tiff", a);
+  write_tiff_f32(d / "b.tiff", b);
+  const Result r = iic_cmd("ssim " + (d / "a.tiff") + " " + (d / "a.tiff") + " --data-range 1 --json");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NEAR(nlohmann::json::parse(r.out)["ssim"].get<double>(), 1.0, 1e-9);
+  EXPECT_EQ(iic_cmd("ssim " + (d / "a.tiff")).code, 2);
+}
+
+TEST(Cli, CompareLossesWritesTable) {
+  TempDir d;
+  const cv::Mat t = render_glyph("latin-F", 12);
+  write_tiff_f32(d / "ac.tiff", autocorrelation(t));
+  const Result r = iic_cmd("compare-losses --autocorr " + (d / "ac.tiff") + " --losses ssim,l1 --iters 5 --no-condition --out " + (d / "o"));
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_TRUE(fs::exists(d / "o/losses.csv"));
+  EXPECT_TRUE(fs::exists(d / "o/losses.md"));
+  EXPECT_TRUE(fs::exists(d / "o/montage.png"));
+  EXPECT_EQ(iic_cmd("compare-losses --autocorr " + (d / "ac.tiff") + " --losses ssim,bogus --out " + (d / "o2")).code, 2);
+}
+
+TEST(Cli, SigintKeepsTheBestSoFar) {
+  TempDir d;
+  const cv::Mat t = render_glyph("latin-F", 32);
+  write_tiff_f32(d / "ac.tiff", autocorrelation(t));
+  const pid_t pid = fork();
+  if (pid == 0) {
+    const std::string ac = d / "ac.tiff", out = d / "o";
+    execl(IIC_BINARY, IIC_BINARY, "reconstruct", "--autocorr", ac.c_str(), "--method", "dip", "--iters", "100000", "--out",
+          out.c_str(), "--quiet", (char*)nullptr);
+    _exit(127);
+  }
+  sleep(5);
+  kill(pid, SIGINT);
+  int st = 0;
+  waitpid(pid, &st, 0);
+  ASSERT_TRUE(WIFEXITED(st));
+  EXPECT_EQ(WEXITSTATUS(st), 130);
+  const auto j = read_json(d / "o/summary.json");
+  EXPECT_TRUE(j["interrupted"].get<bool>());
+  EXPECT_TRUE(all_finite_tiff(d / "o/recon_dip.tiff"));
+  EXPECT_EQ(read_image(d / "o/recon_dip.tiff").rows, 32);
+}
+
+// ---- Stiff and extreme cases: each line says what must happen. ----
+
+TEST(StiffInputs, NanOrInfPixelsAreAClearError) {
+  TempDir d;
+  cv::Mat a = autocorrelation(render_glyph("latin-F", 8));
+  a.at<double>(3, 4) = std::numeric_limits<double>::infinity();
+  write_tiff_f32(d / "a.tiff", a);
+  const Result r = iic_cmd("reconstruct --autocorr " + (d / "a.tiff") + " --out " + (d / "o"));
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.out.find("Inf"), std::string::npos) << r.out;
+}
+
+TEST(StiffInputs, AllZeroAndConstantAutocorrelationsAreClearErrorsOrFinite) {
+  TempDir d;
+  write_tiff_f32(d / "zero.tiff", cv::Mat::zeros(31, 31, CV_64F));
+  write_tiff_f32(d / "const.tiff", cv::Mat(31, 31, CV_64F, cv::Scalar(3.0)));
+  // All zero: nothing to retrieve -> exit 2 naming the reason.
+  const Result z = iic_cmd("reconstruct --autocorr " + (d / "zero.tiff") + " --out " + (d / "oz"));
+  EXPECT_EQ(z.code, 2) << z.out;
+  EXPECT_NE(z.out.find("no positive value"), std::string::npos) << z.out;
+  // Constant, unconditioned: a finite (meaningless) result.
+  const Result c = iic_cmd("reconstruct --autocorr " + (d / "const.tiff") + " --no-condition --iters 5 --set hio.starts=1 --out " + (d / "oc"));
+  EXPECT_EQ(c.code, 0) << c.out;
+  EXPECT_TRUE(all_finite_tiff(d / "oc/recon_dip.tiff"));
+  EXPECT_TRUE(all_finite_tiff(d / "oc/recon_hio.tiff"));
+}
+
+TEST(StiffInputs, NegativeValuesSpikeAndHugeDynamicRangeStayFinite) {
+  TempDir d;
+  cv::Mat a = autocorrelation(render_glyph("latin-F", 12));
+  a -= 0.3 * cv::mean(a)[0];                            // negative values
+  a.at<double>(11, 11) = 1e6 * cv::norm(a, cv::NORM_INF);  // zero-lag spike
+  write_tiff_f32(d / "spike.tiff", a);
+  cv::Mat range(23, 23, CV_64F);
+  for (int i = 0; i < 23 * 23; ++i) range.at<double>(i / 23, i % 23) = std::pow(10.0, -12 + 24.0 * i / (23 * 23 - 1));
+  range = 0.5 * (range + rotate180(range));
+  write_tiff_f32(d / "range.tiff", range);
+  for (const char* f : {"spike.tiff", "range.tiff"}) {
+    const Result r = iic_cmd("reconstruct --autocorr " + (d / f) + " --iters 10 --set hio.starts=1 --out " + (d / ("o_" + std::string(f))));
+    EXPECT_EQ(r.code, 0) << f << r.out;
+    EXPECT_TRUE(all_finite_tiff(d / ("o_" + std::string(f) + "/recon_dip.tiff"))) << f;
+    EXPECT_EQ(iic::test::read_file(d / ("o_" + std::string(f) + "/summary.json")).find("NaN"), std::string::npos);
+  }
+}
+
+TEST(StiffInputs, TinyOddEvenAndNonSquareSizes) {
+  TempDir d;
+  // 1 x 1 and 2 x 2: too small to hold an autocorrelation -> exit 2.
+  for (int n : {1, 2}) {
+    write_tiff_f32(d / "t.tiff", cv::Mat::ones(n, n, CV_64F));
+    const Result r = iic_cmd("reconstruct --autocorr " + (d / "t.tiff") + " --out " + (d / "o"));
+    EXPECT_EQ(r.code, 2) << n << r.out;
+    EXPECT_NE(r.out.find("too small"), std::string::npos) << r.out;
+  }
+  // 15 x 15, 16 x 16 (even) and 15 x 21 (non-square): centred crop, finite result.
+  for (auto [rows, cols] : {std::pair{15, 15}, {16, 16}, {15, 21}}) {
+    cv::Mat a = cv::Mat::zeros(rows, cols, CV_64F);
+    const cv::Mat ac = autocorrelation(render_glyph("latin-F", 7));  // 13 x 13
+    ac.copyTo(a(cv::Rect(cols / 2 - 6, rows / 2 - 6, 13, 13)));
+    write_tiff_f32(d / "s.tiff", a);
+    const Result r = iic_cmd("reconstruct --autocorr " + (d / "s.tiff") + " --iters 5 --set hio.starts=1 --out " + (d / "os"));
+    EXPECT_EQ(r.code, 0) << rows << "x" << cols << r.out;
+    EXPECT_TRUE(all_finite_tiff(d / "os/recon_hio.tiff"));
+  }
+}
+
+TEST(StiffInputs, LargeAutocorrelationStaysWithinMemory) {
+  TempDir d;
+  cv::Mat obj = cv::Mat::zeros(512, 512, CV_64F);
+  render_glyph("latin-F", 200).copyTo(obj(cv::Rect(0, 0, 200, 200)));
+  write_tiff_f32(d / "big.tiff", autocorrelation(obj));  // 1023 x 1023
+  const Result r = iic_cmd("reconstruct --autocorr " + (d / "big.tiff") +
+                           " --method hio --set hio.iterations=5 --set hio.er_iterations=2 --set hio.starts=1 --out " + (d / "o"));
+  EXPECT_EQ(r.code, 0) << r.out;
+  const auto j = read_json(d / "o/summary.json");
+  EXPECT_LE(j["conditioning"]["latent_size"].get<int>(), 512);
+}
+
+TEST(StiffInputs, CorruptFilesEmptyFolderMixedSizesWrongDepth) {
+  TempDir d;
+  iic::test::write_file(d / "bad.png", "\x89PNG\r\n\x1a\n garbage");
+  EXPECT_EQ(iic_cmd("reconstruct --autocorr " + (d / "bad.png") + " --out " + (d / "o")).code, 2);
+  fs::create_directories(d / "empty");
+  const Result e = iic_cmd("autocorr --frames " + (d / "empty") + " --out " + (d / "o"));
+  EXPECT_EQ(e.code, 2);
+  EXPECT_NE(e.out.find("no image files"), std::string::npos) << e.out;
+  fs::create_directories(d / "mixed");
+  write_tiff_f32(d / "mixed/a.tiff", iic::test::random_image(40, 40, 1));
+  write_tiff_f32(d / "mixed/b.tiff", iic::test::random_image(40, 44, 2));
+  const Result m = iic_cmd("autocorr --frames " + (d / "mixed") + " --subimage 20 --out " + (d / "o"));
+  EXPECT_EQ(m.code, 2);
+  EXPECT_NE(m.out.find("differs from the first frame"), std::string::npos) << m.out;
+  cv::Mat s32(10, 10, CV_32S, cv::Scalar(5));
+  ASSERT_TRUE(cv::imwrite(d / "s32.tiff", s32));
+  const Result w = iic_cmd("reconstruct --autocorr " + (d / "s32.tiff") + " --out " + (d / "o"));
+  EXPECT_EQ(w.code, 2);
+  EXPECT_NE(w.out.find("unsupported pixel type"), std::string::npos) << w.out;
+  const Result s = iic_cmd("autocorr --frames " + (d / "mixed/a.tiff") + " --subimage 64 --out " + (d / "o"));
+  EXPECT_EQ(s.code, 2);
+  EXPECT_NE(s.out.find("smaller than one"), std::string::npos) << s.out;
+}
+
+TEST(StiffPhysics, InvalidScenesExitTwoNamingTheField) {
+  TempDir d;
+  const std::string cfg = scene_file(d, kScene);
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"scene.t=[0,0,0]", "t = 0"},           {"scene.t=[0.1,0,-0.5]", "t_z must be > 0"},
+      {"scene.wavelength=0", "wavelength"},  {"scene.pupil_magnification=-1", "pupil_magnification"},
+  };
+  for (const auto& [set, expect] : cases) {
+    const Result r = iic_cmd("resolution --config " + cfg + " --set " + set);
+    EXPECT_EQ(r.code, 2) << set;
+    EXPECT_NE(r.out.find(expect), std::string::npos) << set << ": " << r.out;
+  }
+  const std::string rcfg = scene_file(d, "scene:\n  t: [0, 0, 1]\n  R: [1, 0, 0, 0, 1, 0.2, 0, 0, 1]\n");
+  const Result r = iic_cmd("resolution --config " + rcfg);
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.out.find("orthonormal"), std::string::npos) << r.out;
+  // An object larger than |t|: the first-order operator breaks down -> a warning, exit 0.
+  const Result big = iic_cmd("predict --config " + cfg + " --albedo glyph:latin-N --albedo-size 16 --pitch 0.1 --exact --grid 64 --out " + (d / "big"));
+  EXPECT_EQ(big.code, 0) << big.out;
+  EXPECT_NE(big.out.find("warning"), std::string::npos) << big.out;
+}
+
+TEST(StiffSolvers, ZeroIterationsBadRatesUnknownLossTooLargeLatent) {
+  TempDir d;
+  write_tiff_f32(d / "ac.tiff", autocorrelation(render_glyph("latin-F", 12)));
+  const std::string ac = d / "ac.tiff";
+  const Result z = iic_cmd("reconstruct --autocorr " + ac + " --method dip --iters 0 --out " + (d / "z"));
+  EXPECT_EQ(z.code, 0) << z.out;
+  EXPECT_TRUE(all_finite_tiff(d / "z/recon_dip.tiff"));
+  EXPECT_EQ(iic_cmd("reconstruct --autocorr " + ac + " --method dip --lr 0 --out " + (d / "o")).code, 2);
+  EXPECT_EQ(iic_cmd("reconstruct --autocorr " + ac + " --method dip --lr -1 --out " + (d / "o")).code, 2);
+  const Result huge = iic_cmd("reconstruct --autocorr " + ac + " --method dip --lr 1e3 --iters 100 --out " + (d / "h"));
+  EXPECT_EQ(huge.code, 0) << huge.out;
+  EXPECT_TRUE(all_finite_tiff(d / "h/recon_dip.tiff"));
+  const Result l = iic_cmd("reconstruct --autocorr " + ac + " --method dip --loss ssmi --out " + (d / "o"));
+  EXPECT_EQ(l.code, 2);
+  EXPECT_NE(l.out.find("did you mean 'ssim'"), std::string::npos) << l.out;
+  const Result big = iic_cmd("reconstruct --autocorr " + ac + " --no-condition --size 40 --out " + (d / "o"));
+  EXPECT_EQ(big.code, 2);
+  EXPECT_NE(big.out.find("needs a 79 x 79"), std::string::npos) << big.out;
+  // Empty support: an autocorrelation with no positive value after conditioning.
+  write_tiff_f32(d / "neg.tiff", cv::Mat(21, 21, CV_64F, cv::Scalar(-1.0)));
+  const Result e = iic_cmd("reconstruct --autocorr " + (d / "neg.tiff") + " --method hio --no-condition --out " + (d / "o"));
+  EXPECT_EQ(e.code, 2) << e.out;
+}
+
+TEST(StiffConfigs, UnknownKeysWrongTypesMissingKeys) {
+  TempDir d;
+  const Result u = iic_cmd("resolution --config " + scene_file(d, "scene:\n  t: [0, 0, 1]\n  wavelenght: 5e-7\n"));
+  EXPECT_EQ(u.code, 2);
+  EXPECT_NE(u.out.find("did you mean 'wavelength'"), std::string::npos) << u.out;
+  const Result t = iic_cmd("resolution --config " + scene_file(d, "scene:\n  t: fast\n"));
+  EXPECT_EQ(t.code, 2);
+  EXPECT_NE(t.out.find("expected a list of 3 numbers"), std::string::npos) << t.out;
+  const Result m = iic_cmd("run --config " + scene_file(d, "reconstruct:\n  methods: [hio]\n") + " --out " + (d / "o"));
+  EXPECT_EQ(m.code, 2);
+  EXPECT_NE(m.out.find("give exactly one source"), std::string::npos) << m.out;
+  const Result s = iic_cmd("run --config " + scene_file(d, "simulate:\n  object: latin-F\n  size: many\n") + " --out " + (d / "o"));
+  EXPECT_EQ(s.code, 2);
+  EXPECT_NE(s.out.find("simulate.size"), std::string::npos) << s.out;
+  const Result f = iic_cmd("run --config /nonexistent.yaml --out " + (d / "o"));
+  EXPECT_EQ(f.code, 2);
+}
+
+TEST(Run, DefaultConfigProducesItsReport) {
+  TempDir d;
+  const Result r = iic_cmd("run --config " + std::string(IIC_SOURCE_DIR) + "/configs/default.yaml --out " + (d / "run"));
+  ASSERT_EQ(r.code, 0) << r.out;
+  for (const char* f : {"report.md", "summary.json", "config.yaml", "montage.png", "error_vs_time.png", "recon_hio.tiff",
+                        "recon_dip.tiff", "truth.tiff", "autocorr.tiff"})
+    EXPECT_TRUE(fs::exists(d / ("run/" + std::string(f)))) << f;
+  const auto j = read_json(d / "run/summary.json");
+  EXPECT_TRUE(j["reconstruction"]["methods"]["dip"].contains("registered_error"));
+  const std::string report = iic::test::read_file(d / "run/report.md");
+  EXPECT_NE(report.find("| front end | yes |"), std::string::npos) << report;
+}
+
+TEST(Run, AutocorrelationInputSkipsTheFrontEndAndGlintSceneIsReadOut) {
+  TempDir d;
+  const cv::Mat obj = render_glyph("N-glint", 32);
+  write_tiff_f32(d / "ac.tiff", autocorrelation(obj));
+  const std::string cfg = scene_file(d, "input:\n  autocorr: " + (d / "ac.tiff") +
+                                            "\nglint:\n  position: [1, 1]\nreconstruct:\n  methods: [hio]\nhio:\n  starts: 1\n");
+  const Result r = iic_cmd("run --config " + cfg + " --out " + (d / "o"));
+  ASSERT_EQ(r.code, 0) << r.out;
+  const std::string report = iic::test::read_file(d / "o/report.md");
+  EXPECT_NE(report.find("| front end | no | the input is already an autocorrelation |"), std::string::npos) << report;
+  EXPECT_NE(report.find("| glint readout | yes |"), std::string::npos) << report;
+  EXPECT_TRUE(fs::exists(d / "o/glint_readout.tiff"));
+}
+
+TEST(RealData, MetzlerPngReadsThroughRoi) {
+  const std::string f = std::string(IIC_SHARED_DIR) + "/data/metzler/SubsampledData/F_n50_corr_x100_nzero1.png";
+  if (!fs::exists(f)) GTEST_SKIP() << "shared data not found at " << f;
+  TempDir d;
+  const Result r = iic_cmd("condition --autocorr " + f + " --roi 0,0,127,127 --out " + d.str());
+  ASSERT_EQ(r.code, 0) << r.out;
+  const auto j = read_json(d / "summary.json");
+  EXPECT_EQ(j["conditioning"]["zero_lag"].get<std::string>(), "zeroed");
+  EXPECT_GT(j["conditioning"]["snr"].get<double>(), 5.0);
+}

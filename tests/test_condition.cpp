@@ -1,0 +1,135 @@
+// Conditioning a measured autocorrelation, and the glint readout.
+#include <gtest/gtest.h>
+
+#include <random>
+
+#include "io/config.h"
+#include "io/error.h"
+#include "physics/autocorr.h"
+#include "physics/condition.h"
+#include "physics/glint.h"
+#include "physics/glyphs.h"
+#include "recon/metrics.h"
+#include "test_util.h"
+
+using namespace iic;
+
+namespace {
+cv::Mat clean_autocorr(const std::string& glyph, int n) {
+  cv::Mat a = autocorrelation(render_glyph(glyph, n));
+  double mx;
+  cv::minMaxLoc(a, nullptr, &mx);
+  return a / mx;
+}
+
+cv::Mat symmetric_noise(int n, double sigma, uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> g(0, sigma);
+  cv::Mat m(n, n, CV_64F);
+  for (int r = 0; r < n; ++r)
+    for (int c = 0; c < n; ++c) m.at<double>(r, c) = g(rng);
+  return m;
+}
+}  // namespace
+
+TEST(Condition, RecoversCleanAutocorrelationFromOffsetNoiseHoleAndLine) {
+  const int N = 32;
+  const cv::Mat clean = clean_autocorr("latin-F", N);
+  const int n = clean.rows, c = n / 2;
+  const double sigma = 0.002;
+  cv::Mat measured = clean + 0.2 + symmetric_noise(n, sigma, 1);
+  measured.at<double>(c, c) = 0.0;                        // zeroed centre
+  measured.row(c) += 0.3;                                 // bright centre row (fixed pattern)
+  ConditionOptions opt;
+  opt.support = false;
+  const Conditioned out = condition_autocorr(measured, opt);
+  EXPECT_NEAR(out.report.background, 0.2, 3 * sigma);
+  EXPECT_NEAR(out.report.noise_sigma, sigma / std::sqrt(2.0), 0.5 * sigma);  // after symmetrization
+  EXPECT_EQ(out.report.zero_lag, "zeroed");
+  EXPECT_TRUE(out.report.row_masked);
+  EXPECT_FALSE(out.report.col_masked);
+  ASSERT_EQ(out.autocorr.size(), clean.size());
+  // Outside the masked pixels the result is the clean one within the noise.
+  double worst = 0;
+  for (int r = 0; r < n; ++r)
+    for (int q = 0; q < n; ++q)
+      if (out.mask.at<double>(r, q) > 0) worst = std::max(worst, std::abs(out.autocorr.at<double>(r, q) - clean.at<double>(r, q)));
+  EXPECT_LT(worst, 6 * sigma);
+  EXPECT_EQ(out.mask.at<double>(c, c), 0.0);
+  EXPECT_EQ(out.mask.at<double>(c, 3), 0.0);
+  EXPECT_EQ(out.mask.at<double>(3, c), 1.0);
+}
+
+TEST(Condition, DetectsASpikeAtZeroLag) {
+  cv::Mat a = clean_autocorr("cjk-wang", 24);
+  const int c = a.rows / 2;
+  a.at<double>(c, c) = 1e6;
+  const Conditioned out = condition_autocorr(a);
+  EXPECT_EQ(out.report.zero_lag, "spike");
+  EXPECT_LE(out.autocorr.at<double>(out.autocorr.rows / 2, out.autocorr.cols / 2), 1.0 + 1e-9);
+}
+
+TEST(Condition, CentrosymmetrizationIsExactOnSymmetricInputAndHalvesNoiseVariance) {
+  const cv::Mat clean = clean_autocorr("greek-lambda", 24);
+  ConditionOptions only;
+  only.background = only.zero_lag = only.lines = only.support = false;
+  EXPECT_LT(iic::test::max_abs_diff(condition_autocorr(clean, only).autocorr, clean), 1e-15);
+  const cv::Mat noise = symmetric_noise(201, 1.0, 7);
+  const cv::Mat sym = condition_autocorr(noise, only).autocorr;
+  cv::Scalar m0, s0, m1, s1;
+  cv::meanStdDev(noise, m0, s0);
+  cv::meanStdDev(sym, m1, s1);
+  EXPECT_NEAR(s1[0] * s1[0] / (s0[0] * s0[0]), 0.5, 0.02);
+}
+
+TEST(Condition, SupportBracketsTheTrueExtent) {
+  for (int N : {20, 32, 40}) {
+    cv::Mat big = cv::Mat::zeros(64, 64, CV_64F);
+    render_glyph("latin-N", N).copyTo(big(cv::Rect(0, 0, N, N)));
+    cv::Mat a = autocorrelation(big);  // 127 x 127, support 2N-1 of it
+    double mx;
+    cv::minMaxLoc(a, nullptr, &mx);
+    a = a / mx + symmetric_noise(a.rows, 1e-3, N);
+    const Conditioned out = condition_autocorr(a);
+    // The glyph fills 70% of its N x N box; its true extent lies in [0.6 N, N].
+    EXPECT_GE(out.report.latent_size, int(0.7 * N) - 1) << N;
+    EXPECT_LE(out.report.latent_size, N + 4) << N;
+    EXPECT_EQ(out.autocorr.rows, 2 * out.report.latent_size - 1);
+  }
+}
+
+TEST(Condition, OptionsFromConfigAreValidated) {
+  const Config good = Config::from_string("condition:\n  lines: false\n  support_margin: 4\n");
+  const ConditionOptions o = condition_options_from_config(good.section("condition"));
+  EXPECT_FALSE(o.lines);
+  EXPECT_EQ(o.support_margin, 4);
+  const Config bad = Config::from_string("condition:\n  line: false\n");
+  EXPECT_THROW(condition_options_from_config(bad.section("condition")), InputError);
+  EXPECT_THROW(condition_autocorr(cv::Mat::zeros(2, 2, CV_64F)), InputError);
+}
+
+TEST(Condition, HandlesEvenAndNonSquareInput) {
+  const cv::Mat a = clean_autocorr("latin-F", 16);  // 31 x 31
+  cv::Mat padded = cv::Mat::zeros(40, 36, CV_64F);
+  a.copyTo(padded(cv::Rect(18 - 15, 20 - 15, 31, 31)));  // centre at (rows/2, cols/2)
+  const Conditioned out = condition_autocorr(padded);
+  EXPECT_EQ(out.autocorr.rows % 2, 1);
+  EXPECT_EQ(out.autocorr.rows, out.autocorr.cols);
+  EXPECT_NEAR(out.autocorr.at<double>(out.autocorr.rows / 2, out.autocorr.cols / 2), 1.0, 0.05);
+}
+
+TEST(Glint, ReadsTheObjectOutWithoutPhaseRetrieval) {
+  const int N = 64;
+  const cv::Mat obj = render_glyph("N-glint", N);
+  const cv::Point g = glint_position(N);
+  cv::Mat letter = obj.clone();
+  letter.at<double>(g.y, g.x) = 0;
+  const cv::Mat ac = autocorrelation(obj);
+  for (bool given : {true, false}) {
+    const GlintReadout r = given ? glint_readout(ac, g) : glint_readout(ac);
+    // The copy (or, detected, possibly its twin) matches the letter up to
+    // the overlap with the letter's own autocorrelation at short lags.
+    EXPECT_LT(register_to_truth(r.image, letter).error, 0.3) << (given ? "given" : "detected");
+  }
+  EXPECT_THROW(glint_readout(ac, cv::Point(N, 0)), InputError);
+}

@@ -1,0 +1,213 @@
+// The imaging operator (Eqs. 3-12) against closed forms and its own exact form.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "io/config.h"
+#include "io/error.h"
+#include "physics/glyphs.h"
+#include "physics/imaging_operator.h"
+#include "physics/predict.h"
+
+using namespace iic;
+
+namespace {
+Scene frontal(double z = 1.0) {
+  Scene s;
+  s.t = {0, 0, z};
+  s.R = Eigen::Matrix3d::Identity();
+  return s;
+}
+}  // namespace
+
+TEST(ImagingOperator, FrontalOnAxisResolutionIsDiffractionLimit) {
+  const Scene s = frontal(1.3);
+  const Resolution r = resolution(s);
+  EXPECT_NEAR(r.x.d_m, s.wavelength * 1.3 / (s.sensor_extent.x() / s.pupil_magnification), 1e-15);
+  EXPECT_NEAR(r.y.d_m, s.wavelength * 1.3 / (s.sensor_extent.y() / s.pupil_magnification), 1e-15);
+  EXPECT_NEAR(r.x.cutoff_lp_per_m, 1.0 / (2 * r.x.d_m), 1e-9);
+  EXPECT_FALSE(r.x.mirrored);
+}
+
+TEST(ImagingOperator, JacobianReproducesEqs11And12AsAOnePixelStep) {
+  Scene s;
+  s.t = {-0.7, 0.2, 0.9};
+  s.R = rotation_from_pose_deg(-30, 10, 5);
+  const Eigen::Matrix2d J = jacobian_px_per_m(s);
+  const Resolution r = resolution(s);
+  // Moving dx along the object's x axis moves u by exactly one pixel (Eq. 11).
+  EXPECT_NEAR(std::abs(map_point_first_order(s, r.x.d_m, 0).x()), 1.0, 1e-12);
+  EXPECT_NEAR(std::abs(map_point_first_order(s, 0, r.y.d_m).y()), 1.0, 1e-12);
+  // And the brace terms are Eq. 11's and (t_y-corrected) Eq. 12's.
+  const double tn2 = s.t.squaredNorm();
+  const auto& R = s.R;
+  const double bx = R(0, 0) - s.t.x() * (s.t.x() * R(0, 0) + s.t.y() * R(1, 0) + s.t.z() * R(2, 0)) / tn2;
+  const double by = R(1, 1) - s.t.y() * (s.t.x() * R(0, 1) + s.t.y() * R(1, 1) + s.t.z() * R(2, 1)) / tn2;
+  EXPECT_NEAR(r.x.brace, bx, 1e-15);
+  EXPECT_NEAR(r.y.brace, by, 1e-15);
+  EXPECT_NEAR(J(0, 0), s.vd_extent().x() / s.wavelength * bx / s.t.norm(), 1e-6);
+}
+
+TEST(ImagingOperator, FirstOrderAgreesWithExactToSecondOrder) {
+  Scene s;
+  s.t = {-0.78, 0.1, 0.86};
+  s.R = rotation_from_pose_deg(-25, 8, 0);
+  double prev = 0;
+  for (int k = 0; k < 4; ++k) {
+    // Object half-size (m). Eq. 8's n-hat adds a third-order term with a
+    // large 1 / m_p^2 coefficient, so second order is clean below ~5 mm.
+    const double size = 0.004 / std::pow(2.0, k);
+    double worst = 0;
+    for (double fx : {-1.0, 0.0, 1.0})
+      for (double fy : {-1.0, 0.0, 1.0}) {
+        const Eigen::Vector2d e = map_point_exact(s, fx * size, fy * size), f = map_point_first_order(s, fx * size, fy * size);
+        worst = std::max(worst, (e - f).norm());
+      }
+    if (k > 0) {
+      const double ratio = prev / worst;
+      EXPECT_GT(ratio, 3.5) << "size " << size;  // ~4x per halving: second order
+      EXPECT_LT(ratio, 4.5) << "size " << size;
+    }
+    prev = worst;
+  }
+  EXPECT_LT(prev, 0.01);  // at 0.5 mm the two differ by a hundredth of a pixel
+}
+
+TEST(ImagingOperator, SymmetricScenesGiveSymmetricResults) {
+  Scene a, b;
+  a.t = {-0.6, 0, 0.9};
+  b.t = {0.6, 0, 0.9};
+  a.R = rotation_from_pose_deg(-20, 0, 0);
+  b.R = rotation_from_pose_deg(20, 0, 0);
+  const Resolution ra = resolution(a), rb = resolution(b);
+  EXPECT_NEAR(ra.x.d_m, rb.x.d_m, 1e-15);
+  EXPECT_NEAR(ra.y.d_m, rb.y.d_m, 1e-15);
+  const Eigen::Vector2d pa = map_point_exact(a, 0.01, 0.004), pb = map_point_exact(b, -0.01, 0.004);
+  EXPECT_NEAR(pa.x(), -pb.x(), 1e-9);
+  EXPECT_NEAR(pa.y(), pb.y(), 1e-9);
+}
+
+TEST(ImagingOperator, EdgeOnIsUnresolvableNotNaN) {
+  Scene s = frontal(1.0);
+  s.R = rotation_from_pose_deg(90, 0, 0);  // object x axis along z: seen edge-on
+  const Resolution r = resolution(s);
+  EXPECT_FALSE(r.x.resolvable);
+  EXPECT_TRUE(std::isinf(r.x.d_m));
+  EXPECT_EQ(r.x.cutoff_lp_per_m, 0.0);
+  EXPECT_TRUE(r.y.resolvable);
+  EXPECT_TRUE(std::isfinite(r.y.d_m));
+}
+
+TEST(ImagingOperator, MirroredAxisHasPositiveResolution) {
+  Scene s = frontal(1.0);
+  s.R = rotation_from_pose_deg(180, 0, 0);  // back side: x mirrored
+  s.t = {0.1, 0, 1.0};
+  const Resolution r = resolution(s);
+  EXPECT_TRUE(r.x.mirrored);
+  EXPECT_GT(r.x.d_m, 0.0);
+}
+
+TEST(ImagingOperator, InvalidScenesAreErrors) {
+  Scene s = frontal(1.0);
+  s.t = {0, 0, 0};
+  EXPECT_THROW(resolution(s), InputError);
+  s = frontal(1.0);
+  s.t = {0.1, 0, -0.5};
+  EXPECT_THROW(resolution(s), InputError);  // behind the wall
+  s = frontal(1.0);
+  s.wavelength = 0;
+  EXPECT_THROW(resolution(s), InputError);
+  s = frontal(1.0);
+  s.pupil_magnification = -0.1;
+  EXPECT_THROW(resolution(s), InputError);
+  s = frontal(1.0);
+  s.R(0, 1) = 0.3;
+  EXPECT_THROW(resolution(s), InputError);  // not orthonormal
+  s = frontal(1.0);
+  s.R(0, 0) = -1;
+  EXPECT_THROW(resolution(s), InputError);  // reflection
+}
+
+TEST(ImagingOperator, PrintedEq12CoincidesWithCorrectedFormWhenTyIsZero) {
+  Scene s;
+  s.t = {-0.78, 0, 0.86};
+  // t_y = 0 and a yaw-only pose (r12 = r32 = 0), as in the paper's experiments.
+  s.R = rotation_from_pose_deg(-30, 0, 0);
+  EXPECT_NEAR(brace_y(s), brace_y_as_printed(s), 1e-15);
+  // Off the camera's height, or pitched, the printed t_x form is wrong.
+  s.t = {-0.78, 0.3, 0.86};
+  EXPECT_GT(std::abs(brace_y(s) - brace_y_as_printed(s)), 1e-3);
+  s.t = {-0.78, 0, 0.86};
+  s.R = rotation_from_pose_deg(-30, 15, 0);
+  EXPECT_GT(std::abs(brace_y(s) - brace_y_as_printed(s)), 1e-3);
+}
+
+TEST(ImagingOperator, PoseAnglesFollowTheStatedConvention) {
+  const Eigen::Matrix3d R = rotation_from_pose_deg(30, 0, 0);
+  // Positive yaw turns the object's +x axis towards -z.
+  EXPECT_NEAR(R(0, 0), std::cos(M_PI / 6), 1e-15);
+  EXPECT_NEAR(R(2, 0), -std::sin(M_PI / 6), 1e-15);
+  const Eigen::Matrix3d P = rotation_from_pose_deg(0, 30, 0);
+  EXPECT_NEAR(P(2, 1), std::sin(M_PI / 6), 1e-15);  // pitch tilts +y towards +z
+  const Eigen::Matrix3d all = rotation_from_pose_deg(20, 30, 40);
+  EXPECT_NEAR((all.transpose() * all - Eigen::Matrix3d::Identity()).norm(), 0, 1e-14);
+  EXPECT_NEAR(all.determinant(), 1, 1e-14);
+}
+
+TEST(ImagingOperator, Fig6PoseReproducesTheExtentRatio) {
+  Scene s;  // defaults: the paper's optics, t = [-0.78, 0, 0.86]
+  const auto yaws = yaw_for_extent_ratio(s, 61.0 / 85.0);
+  ASSERT_EQ(yaws.size(), 2u);
+  for (double y : yaws) {
+    s.R = rotation_from_pose_deg(y, 0, 0);
+    const Eigen::Matrix2d J = jacobian_px_per_m(s);
+    EXPECT_NEAR(std::abs(J(0, 0) / J(1, 1)), 61.0 / 85.0, 1e-9);
+  }
+  // Facing the VD (yaw ~ -42.2) foreshortens least; neither root is that.
+  EXPECT_LT(yaws[0], -42.2);
+  EXPECT_GT(yaws[1], -42.2);
+}
+
+TEST(ImagingOperator, SceneFromConfigAcceptsEitherExtentAndPoseForm) {
+  const Config a = Config::from_string(
+      "scene:\n  vd_extent: [0.0075, 0.0075]\n  pupil_magnification: 0.1\n  t: [-0.5, 0, 1]\n  pose_deg: [-20, 0, 0]\n", "a.yaml");
+  const Scene s = scene_from_config(a.section("scene"));
+  EXPECT_NEAR(s.sensor_extent.x(), 0.00075, 1e-15);
+  EXPECT_NEAR(s.R(0, 0), std::cos(20 * M_PI / 180), 1e-15);
+  const Config b = Config::from_string("scene:\n  R: [1, 0, 0, 0, 1, 0, 0, 0.5, 1]\n", "b.yaml");
+  EXPECT_THROW(scene_from_config(b.section("scene")), InputError);
+  const Config c = Config::from_string("scene:\n  sensor_extent: [1e-3, 1e-3]\n  vd_extent: [1e-2, 1e-2]\n", "c.yaml");
+  EXPECT_THROW(scene_from_config(c.section("scene")), InputError);
+  const Config d = Config::from_string("scene:\n  t: [0, 0]\n", "d.yaml");
+  EXPECT_THROW(scene_from_config(d.section("scene")), InputError);
+}
+
+TEST(PredictImage, FrontalOnAxisObjectIsOnlyScaled) {
+  const Scene s = frontal(1.0);
+  const cv::Mat albedo = cv::Mat::ones(32, 32, CV_64F);
+  const double pitch = 20e-6;
+  const Prediction p = predict_image(s, albedo, pitch);
+  const Eigen::Matrix2d J = jacobian_px_per_m(s);
+  // Extents scale by J (diagonal, equal) and energy is conserved.
+  EXPECT_NEAR(J(0, 1), 0.0, 1e-9);
+  EXPECT_NEAR(p.extent_u_px / p.extent_v_px, 1.0, 0.05);
+  EXPECT_NEAR(cv::sum(p.image)[0], cv::sum(albedo)[0], 1e-6 * cv::sum(albedo)[0]);
+  EXPECT_TRUE(p.warnings.empty());
+}
+
+TEST(PredictImage, OffAxisObjectIsForeshortened) {
+  Scene s;
+  s.t = {-0.78, 0, 0.86};
+  s.R = rotation_from_pose_deg(-27.9, 0, 0);
+  cv::Mat square = cv::Mat::ones(40, 40, CV_64F);
+  const Prediction p = predict_image(s, square, 100e-6);
+  EXPECT_NEAR(p.extent_u_px / p.extent_v_px, 61.0 / 85.0, 0.01);
+  const Prediction e = predict_image(s, square, 100e-6, PredictOptions{true, 0, 2});
+  EXPECT_NEAR(e.extent_u_px, p.extent_u_px, 0.05);
+}
+
+TEST(PredictImage, LargeObjectWarns) {
+  const Scene s = frontal(0.2);
+  const Prediction p = predict_image(s, cv::Mat::ones(10, 10, CV_64F), 5e-3, PredictOptions{true, 64, 1});
+  EXPECT_FALSE(p.warnings.empty());
+}

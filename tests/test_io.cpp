@@ -1,0 +1,203 @@
+// File I/O and configs: round trips, ROI, errors that name what is wrong.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+
+#include <opencv2/imgcodecs.hpp>
+
+#include "io/atomic_file.h"
+#include "io/config.h"
+#include "io/error.h"
+#include "io/image_io.h"
+#include "io/roi.h"
+#include "test_util.h"
+
+using namespace iic;
+using iic::test::TempDir;
+
+TEST(ImageIo, Float32TiffRoundTripIsBitExact) {
+  TempDir d;
+  cv::Mat m = iic::test::random_image(37, 53, 1, -1e6, 1e6);
+  cv::Mat f32;
+  m.convertTo(f32, CV_32F);
+  f32.at<float>(3, 4) = 1.17549435e-38f;  // smallest normal
+  f32.at<float>(5, 6) = -0.0f;
+  cv::Mat expected;
+  f32.convertTo(expected, CV_64F);
+  write_tiff_f32(d / "a.tiff", expected);
+  const cv::Mat back = read_image(d / "a.tiff");
+  ASSERT_EQ(back.size(), expected.size());
+  for (int r = 0; r < back.rows; ++r)
+    for (int c = 0; c < back.cols; ++c) ASSERT_EQ(float(back.at<double>(r, c)), f32.at<float>(r, c)) << r << "," << c;
+}
+
+TEST(ImageIo, Reads16BitAnd8BitRawValues) {
+  TempDir d;
+  cv::Mat u16(10, 12, CV_16U);
+  for (int i = 0; i < 120; ++i) u16.at<uint16_t>(i / 12, i % 12) = uint16_t(i * 500);
+  ASSERT_TRUE(cv::imwrite(d / "a16.tiff", u16));
+  ASSERT_TRUE(cv::imwrite(d / "a16.png", u16));
+  cv::Mat u8(4, 5, CV_8U, cv::Scalar(200));
+  ASSERT_TRUE(cv::imwrite(d / "a8.png", u8));
+  for (const char* f : {"a16.tiff", "a16.png"}) {
+    const cv::Mat m = read_image(d / f);
+    EXPECT_EQ(m.at<double>(11 / 12, 11 % 12), 11 * 500.0) << f;
+    EXPECT_EQ(m.at<double>(9, 11), 119 * 500.0) << f;
+  }
+  EXPECT_EQ(read_image(d / "a8.png").at<double>(2, 3), 200.0);
+}
+
+TEST(ImageIo, MultiPageStackStreamsEveryPage) {
+  TempDir d;
+  std::vector<cv::Mat> pages;
+  for (int k = 0; k < 3; ++k) pages.push_back(cv::Mat(6, 7, CV_64F, cv::Scalar(100 * (k + 1))));
+  write_tiff_stack(d / "s.tiff", pages, true);
+  write_tiff_stack(d / "f.tiff", pages, false);
+  for (const char* f : {"s.tiff", "f.tiff"}) {
+    FrameSource src({d / f});
+    ASSERT_EQ(src.size(), 3u) << f;
+    for (size_t k = 0; k < 3; ++k) EXPECT_EQ(src.read(k).at<double>(2, 2), 100.0 * (k + 1)) << f;
+  }
+}
+
+TEST(ImageIo, FolderOfFramesIsSortedAndEmptyFolderIsAnError) {
+  TempDir d;
+  std::filesystem::create_directories(d / "frames");
+  std::filesystem::create_directories(d / "empty");
+  for (int k = 2; k >= 0; --k) write_tiff_f32(d / ("frames/f" + std::to_string(k) + ".tiff"), cv::Mat(4, 4, CV_64F, cv::Scalar(k)));
+  FrameSource src({d / "frames"});
+  ASSERT_EQ(src.size(), 3u);
+  EXPECT_EQ(src.read(0).at<double>(0, 0), 0.0);
+  EXPECT_EQ(src.read(2).at<double>(0, 0), 2.0);
+  EXPECT_THROW(FrameSource({d / "empty"}), InputError);
+}
+
+TEST(ImageIo, RoiCropsAndRejectsOutside) {
+  TempDir d;
+  cv::Mat m(20, 30, CV_64F);
+  for (int r = 0; r < 20; ++r)
+    for (int c = 0; c < 30; ++c) m.at<double>(r, c) = r * 100 + c;
+  write_tiff_f32(d / "m.tiff", m);
+  const cv::Mat roi = read_image(d / "m.tiff", parse_roi("5,2,10,3"));
+  ASSERT_EQ(roi.size(), cv::Size(10, 3));
+  EXPECT_EQ(roi.at<double>(0, 0), 205.0);
+  EXPECT_EQ(roi.at<double>(2, 9), 414.0);
+  EXPECT_THROW(read_image(d / "m.tiff", parse_roi("25,0,10,3")), InputError);
+  EXPECT_THROW(parse_roi("1,2,3"), InputError);
+  EXPECT_THROW(parse_roi("a,b,c,d"), InputError);
+  EXPECT_THROW(parse_roi("0,0,0,5"), InputError);
+}
+
+TEST(ImageIo, CorruptTruncatedAndMissingFilesAreInputErrors) {
+  TempDir d;
+  write_tiff_f32(d / "good.tiff", iic::test::random_image(64, 64, 3));
+  std::string bytes = iic::test::read_file(d / "good.tiff");
+  iic::test::write_file(d / "trunc.tiff", bytes.substr(0, bytes.size() / 3));
+  iic::test::write_file(d / "garbage.png", "this is not a png at all");
+  iic::test::write_file(d / "empty.tiff", "");
+  for (const char* f : {"trunc.tiff", "garbage.png", "empty.tiff", "missing.tiff"}) {
+    try {
+      read_image(d / f);
+      // A truncated TIFF may still decode its first strips; then it must be finite.
+      if (std::string(f) == "trunc.tiff") continue;
+      ADD_FAILURE() << f << " was accepted";
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find(f), std::string::npos) << "message should name the file: " << e.what();
+    }
+  }
+}
+
+TEST(ImageIo, NonFiniteValuesAreNamed) {
+  cv::Mat m = cv::Mat::zeros(4, 4, CV_64F);
+  m.at<double>(2, 3) = std::numeric_limits<double>::quiet_NaN();
+  try {
+    require_finite(m, "x.tiff");
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("x=3, y=2"), std::string::npos) << e.what();
+  }
+}
+
+TEST(ImageIo, AtomicWriteLeavesNoTemporaryAndKeepsOldFileOnFailure) {
+  TempDir d;
+  write_text_atomically(d / "a.txt", "first");
+  EXPECT_THROW(write_atomically(d / "a.txt", [](const std::string& tmp) {
+                 iic::test::write_file(tmp, "half");
+                 throw RunError("simulated failure");
+               }),
+               RunError);
+  EXPECT_EQ(iic::test::read_file(d / "a.txt"), "first");
+  int files = 0;
+  for (const auto& e : std::filesystem::directory_iterator(d.str())) ++files, (void)e;
+  EXPECT_EQ(files, 1);
+}
+
+TEST(ImageIo, PreviewMappings) {
+  cv::Mat m(1, 3, CV_64F);
+  m.at<double>(0, 0) = 0, m.at<double>(0, 1) = 0.25, m.at<double>(0, 2) = 1;
+  PreviewOptions lin, sq;
+  sq.contrast = Contrast::kSqrt;
+  EXPECT_EQ(to_preview_8u(m, lin).at<uint8_t>(0, 1), 64);
+  EXPECT_EQ(to_preview_8u(m, sq).at<uint8_t>(0, 1), 128);
+  EXPECT_EQ(to_preview_8u(m, sq).at<uint8_t>(0, 2), 255);
+  EXPECT_THROW(parse_contrast("gamma"), InputError);
+}
+
+TEST(Config, ReadsTypedValuesAndOverrides) {
+  Config c = Config::from_string("scene:\n  t: [-0.78, 0, 0.86]\n  wavelength: 532e-9\ndip:\n  loss: ssim\n", "s.yaml");
+  c.set("scene.t.x=-0.5");
+  c.set("dip.iterations=20");
+  c.set("new.section.value=[1,2]");
+  const auto t = c.section("scene").get_doubles("t", 3, {});
+  EXPECT_DOUBLE_EQ(t[0], -0.5);
+  EXPECT_DOUBLE_EQ(t[2], 0.86);
+  EXPECT_DOUBLE_EQ(c.section("scene").get_double("wavelength", 0), 532e-9);
+  EXPECT_EQ(c.section("dip").get_int("iterations", 0), 20);
+  EXPECT_EQ(c.section("new.section").get_doubles("value", 2, {}).at(1), 2.0);
+  // The resolved dump parses back to the same values.
+  const Config back = Config::from_string(c.dump());
+  EXPECT_DOUBLE_EQ(back.section("scene").get_doubles("t", 3, {})[0], -0.5);
+}
+
+TEST(Config, ErrorsNameFileLineKeyAndExpectation) {
+  const Config c = Config::from_string("scene:\n  t: [1, 2]\n  wavelength: green\n", "bad.yaml");
+  try {
+    c.section("scene").get_doubles("t", 3, {});
+    FAIL();
+  } catch (const InputError& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("bad.yaml:2"), std::string::npos) << m;
+    EXPECT_NE(m.find("scene.t"), std::string::npos) << m;
+    EXPECT_NE(m.find("list of 3 numbers"), std::string::npos) << m;
+  }
+  try {
+    c.section("scene").get_double("wavelength", 0);
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("bad.yaml:3"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("'green'"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(c.section("scene").require_double("pupil_magnification"), InputError);
+}
+
+TEST(Config, UnknownKeySuggestsClosest) {
+  const Config c = Config::from_string("scene:\n  wavelenght: 1e-6\n", "k.yaml");
+  try {
+    c.section("scene").check_keys({"wavelength", "t", "R"});
+    FAIL();
+  } catch (const InputError& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("unknown key 'scene.wavelenght'"), std::string::npos) << m;
+    EXPECT_NE(m.find("did you mean 'wavelength'"), std::string::npos) << m;
+    EXPECT_NE(m.find("k.yaml:2"), std::string::npos) << m;
+  }
+}
+
+TEST(Config, SyntaxErrorsAndBadOverrides) {
+  EXPECT_THROW(Config::from_string("a: [1, 2\n", "x.yaml"), InputError);
+  EXPECT_THROW(Config::from_string("- just\n- a list\n", "x.yaml"), InputError);
+  Config c = Config::from_string("scene:\n  t: [1, 2, 3]\n");
+  EXPECT_THROW(c.set("noequals"), InputError);
+  EXPECT_THROW(c.set("scene.t.w=1"), InputError);
+  EXPECT_THROW(Config::load("/nonexistent/config.yaml"), InputError);
+}

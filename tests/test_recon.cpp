@@ -1,0 +1,120 @@
+// HIO and the error metrics.
+#include <gtest/gtest.h>
+
+#include "io/error.h"
+#include "physics/autocorr.h"
+#include "physics/glyphs.h"
+#include "recon/hio.h"
+#include "recon/metrics.h"
+#include "test_util.h"
+
+using namespace iic;
+
+TEST(Metrics, RegisteredErrorIsZeroForShiftedTwinnedScaledCopies) {
+  const cv::Mat t = render_glyph("latin-R", 24);
+  cv::Mat big = cv::Mat::zeros(32, 32, CV_64F);
+  cv::Mat scaled = 3.5 * t;
+  scaled.copyTo(big(cv::Rect(5, 2, 24, 24)));
+  EXPECT_LT(register_to_truth(big, t).error, 1e-7);
+  const Registration tw = register_to_truth(rotate180(big), t);
+  EXPECT_LT(tw.error, 1e-7);
+  EXPECT_TRUE(tw.twin);
+  EXPECT_NEAR(tw.scale, 1 / 3.5, 1e-9);
+  EXPECT_LT(iic::test::max_abs_diff(tw.aligned, t), 1e-9);
+}
+
+TEST(Metrics, RegisteredErrorIsPositiveOtherwise) {
+  const cv::Mat t = render_glyph("latin-R", 24);
+  cv::Mat mirrored;
+  cv::flip(t, mirrored, 1);  // a mirror image is not an ambiguity of the autocorrelation
+  EXPECT_GT(register_to_truth(mirrored, t).error, 0.2);
+  EXPECT_GT(register_to_truth(render_glyph("cjk-wang", 24), t).error, 0.2);
+  EXPECT_EQ(register_to_truth(cv::Mat::zeros(24, 24, CV_64F), t).error, 1.0);
+  EXPECT_THROW(register_to_truth(t, cv::Mat::zeros(24, 24, CV_64F)), InputError);
+  // A closed form: a half-energy copy, r = t + u with u orthogonal, gives sqrt(1/2).
+  cv::Mat a = cv::Mat::zeros(1, 9, CV_64F), b = cv::Mat::zeros(1, 9, CV_64F);
+  a.at<double>(0, 4) = 1;
+  b.at<double>(0, 4) = 1, b.at<double>(0, 0) = 1;
+  EXPECT_NEAR(register_to_truth(b, a).error, std::sqrt(0.5), 1e-12);
+}
+
+TEST(Metrics, DataErrorIsZeroForTheTrueAutocorrelationAndRespectsTheMask) {
+  const cv::Mat t = render_glyph("greek-sigma", 20);
+  const cv::Mat ac = 7.0 * autocorrelation(t);
+  EXPECT_LT(data_error(t, ac), 1e-12);
+  cv::Mat corrupt = ac.clone(), mask = cv::Mat::ones(ac.size(), CV_64F);
+  corrupt.at<double>(19, 19) = 1e9;
+  mask.at<double>(19, 19) = 0;
+  EXPECT_GT(data_error(t, corrupt), 0.5);
+  EXPECT_LT(data_error(t, corrupt, mask), 1e-12);
+}
+
+TEST(Hio, RecoversACleanObject) {
+  for (const char* g : {"latin-F", "cjk-zhong"}) {
+    const cv::Mat t = render_glyph(g, 32);
+    HioOptions o;
+    o.seed = 1;
+    const HioSummary s = solve_hio(autocorrelation(t), o, cv::Mat(), t);
+    EXPECT_LT(register_to_truth(s.best, t).error, 0.01) << g;
+    ASSERT_FALSE(s.records.empty());
+    EXPECT_EQ(long(s.records.size()), s.iterations);
+    EXPECT_TRUE(std::isfinite(s.records.back().image_error));
+    double mn;
+    cv::minMaxLoc(s.best, &mn, nullptr);
+    EXPECT_GE(mn, 0.0);
+  }
+}
+
+TEST(Hio, SameSeedSameResult) {
+  const cv::Mat t = render_glyph("latin-5", 24);
+  HioOptions o;
+  o.iterations = 50, o.er_iterations = 10, o.starts = 2, o.seed = 9;
+  const HioSummary a = solve_hio(autocorrelation(t), o), b = solve_hio(autocorrelation(t), o);
+  EXPECT_EQ(cv::norm(a.best - b.best), 0.0);
+}
+
+TEST(Hio, ShrinkwrapAndAutocorrSupportRun) {
+  const cv::Mat t = render_glyph("latin-F", 24);
+  HioOptions o;
+  o.support = "autocorr";
+  o.shrinkwrap = true;
+  const HioSummary s = solve_hio(autocorrelation(t), o, cv::Mat(), t);
+  EXPECT_LT(register_to_truth(s.best, t).error, 0.2);
+}
+
+TEST(Hio, MaskedLagsDoNotConstrain) {
+  const cv::Mat t = render_glyph("cjk-zhong", 24);
+  cv::Mat ac = autocorrelation(t), mask = cv::Mat::ones(ac.size(), CV_64F);
+  ac.row(23) *= 0.0;    // centre row (zero lag included) destroyed ...
+  mask.row(23) *= 0.0;  // ... and masked
+  HioOptions o;
+  o.seed = 2;
+  const double masked = register_to_truth(solve_hio(ac, o, mask, t).best, t).error;
+  const double trusted = register_to_truth(solve_hio(ac, o, cv::Mat(), t).best, t).error;
+  EXPECT_LT(masked, 0.3);
+  EXPECT_LT(masked, 0.6 * trusted) << "masking must beat trusting the destroyed row";
+}
+
+TEST(Hio, InvalidOptionsAreErrors) {
+  const cv::Mat ac = autocorrelation(render_glyph("latin-F", 16));
+  HioOptions o;
+  o.size = 40;  // needs a 79 x 79 autocorrelation
+  EXPECT_THROW(solve_hio(ac, o), InputError);
+  o = HioOptions();
+  o.beta = 0;
+  EXPECT_THROW(solve_hio(ac, o), InputError);
+  o = HioOptions();
+  o.support = "circle";
+  EXPECT_THROW(solve_hio(ac, o), InputError);
+  EXPECT_THROW(solve_hio(cv::Mat::zeros(31, 31, CV_64F), HioOptions()), InputError);  // nothing to retrieve
+  EXPECT_THROW(solve_hio(cv::Mat::ones(30, 30, CV_64F), HioOptions()), InputError);   // even size
+}
+
+TEST(Hio, ZeroIterationsGiveTheStartingGuess) {
+  const cv::Mat ac = autocorrelation(render_glyph("latin-F", 16));
+  HioOptions o;
+  o.iterations = 0, o.er_iterations = 0, o.starts = 1;
+  const HioSummary s = solve_hio(ac, o);
+  EXPECT_EQ(s.best.rows, 16);
+  EXPECT_TRUE(cv::checkRange(s.best));
+}

@@ -1,0 +1,217 @@
+// Autocorrelation, the speckle front end and the simulator.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include <opencv2/imgcodecs.hpp>
+
+#include "io/error.h"
+#include "io/image_io.h"
+#include "physics/autocorr.h"
+#include "physics/frontend.h"
+#include "physics/glyphs.h"
+#include "physics/simulator.h"
+#include "test_util.h"
+
+using namespace iic;
+
+namespace {
+double correlation(const cv::Mat& a, const cv::Mat& b) {
+  cv::Scalar ma, sa, mb, sb;
+  cv::meanStdDev(a, ma, sa);
+  cv::meanStdDev(b, mb, sb);
+  return cv::mean((a - ma[0]).mul(b - mb[0]))[0] / (sa[0] * sb[0]);
+}
+
+// Front-end estimate from `realizations` noiseless speckle sub-images,
+// cropped to the object's (2N-1) lags. Its zero lag is 0 by construction:
+// every realization has the same total intensity (Parseval), so
+// mean |F I_k|^2 and |F mean I|^2 agree exactly there.
+cv::Mat estimate(const cv::Mat& obj, int realizations, uint64_t seed, int S = 64) {
+  SimulatorOptions so;
+  so.subimage = S;
+  so.tiles_x = so.tiles_y = 1;
+  so.frames = realizations;
+  so.bit_depth = 0;
+  so.seed = seed;
+  FrontEndOptions fo;
+  fo.subimage = S;
+  FrontEnd fe(fo);
+  simulate_frames(obj, so, [&](int, const cv::Mat& f) { fe.add_frame(f); });
+  return crop_center(fe.finish().autocorr, 2 * obj.rows - 1, 2 * obj.cols - 1);
+}
+
+// min_s ||s est - exact|| / ||exact|| over every lag but zero; `est` is
+// returned scaled by that s.
+double error_off_zero_lag(cv::Mat& est, cv::Mat exact) {
+  cv::Mat w = cv::Mat::ones(est.size(), CV_64F);
+  w.at<double>(est.rows / 2, est.cols / 2) = 0;
+  exact = exact.mul(w);
+  const cv::Mat e = est.mul(w);
+  const double s = e.dot(exact) / e.dot(e);
+  est = s * e;
+  return cv::norm(est - exact) / cv::norm(exact);
+}
+}  // namespace
+
+TEST(Autocorr, FftEqualsDirectSummation) {
+  for (auto [r, c] : {std::pair{1, 1}, {2, 2}, {5, 7}, {8, 8}, {15, 15}, {6, 11}}) {
+    const cv::Mat a = iic::test::random_image(r, c, 7 + r * c, -1, 2);
+    const cv::Mat f = autocorrelation(a), d = autocorrelation_direct(a);
+    ASSERT_EQ(f.size(), cv::Size(2 * c - 1, 2 * r - 1));
+    EXPECT_LT(iic::test::max_abs_diff(f, d), 1e-11 * cv::norm(d, cv::NORM_INF)) << r << "x" << c;
+  }
+}
+
+TEST(Autocorr, CrossCorrelationLagConvention) {
+  cv::Mat a = cv::Mat::zeros(5, 5, CV_64F), b = cv::Mat::zeros(3, 3, CV_64F);
+  a.at<double>(3, 4) = 1;  // a(x + d) b(x) peaks at d = (3,4) - (1,1)
+  b.at<double>(1, 1) = 1;
+  const cv::Mat C = cross_correlation(a, b);
+  cv::Point at;
+  cv::minMaxLoc(C, nullptr, nullptr, nullptr, &at);
+  EXPECT_EQ(at.y - (b.rows - 1), 2);
+  EXPECT_EQ(at.x - (b.cols - 1), 3);
+}
+
+TEST(Autocorr, TwoPointObjectGivesThreePeaksAtTheRightLags) {
+  // Sec. 2: two points give a zero-lag peak and two peaks at +-(separation).
+  cv::Mat obj = cv::Mat::zeros(16, 16, CV_64F);
+  obj.at<double>(3, 2) = 1.0;
+  obj.at<double>(10, 12) = 1.0;
+  cv::Mat ac = estimate(obj, 400, 11);
+  const int c = 15;
+  EXPECT_NEAR(ac.at<double>(c, c), 0.0, 1e-6 * cv::norm(ac, cv::NORM_INF));  // see estimate()
+  double mx;
+  cv::minMaxLoc(ac, nullptr, &mx);
+  ac /= mx;
+  EXPECT_NEAR(ac.at<double>(c + 7, c + 10), 1.0, 1e-9);
+  EXPECT_NEAR(ac.at<double>(c - 7, c - 10), 1.0, 1e-9);
+  // Nothing else stands out.
+  cv::Mat rest = ac.clone();
+  for (auto [dr, dc] : {std::pair{0, 0}, {7, 10}, {-7, -10}}) rest.at<double>(c + dr, c + dc) = 0;
+  cv::minMaxLoc(cv::abs(rest), nullptr, &mx);
+  EXPECT_LT(mx, 0.15);
+}
+
+TEST(FrontEnd, ConvergesToTheExactAutocorrelationAsOneOverSqrtRealizations) {
+  const cv::Mat obj = render_glyph("latin-F", 16);
+  const cv::Mat exact = autocorrelation(obj);
+  std::vector<double> err;
+  const std::vector<int> counts = {25, 100, 400, 1600};
+  for (int k : counts) {
+    double e = 0;
+    const int trials = 3;
+    for (int t = 0; t < trials; ++t) {
+      cv::Mat est = estimate(obj, k, 100 + t);
+      e += error_off_zero_lag(est, exact);
+    }
+    err.push_back(e / trials);
+  }
+  cv::Mat best = estimate(obj, 1600, 5);
+  error_off_zero_lag(best, exact);
+  cv::Mat exact_off = exact.clone();
+  exact_off.at<double>(exact.rows / 2, exact.cols / 2) = 0;
+  EXPECT_GT(correlation(best, exact_off), 0.99);
+  for (size_t i = 1; i < err.size(); ++i) {
+    const double ratio = err[i - 1] / err[i];  // 4x realizations: ~2x less error
+    EXPECT_GT(ratio, 1.5) << counts[i];
+    EXPECT_LT(ratio, 2.7) << counts[i];
+  }
+}
+
+TEST(FrontEnd, SplitsFramesIntoTilesAndDropsLeftovers) {
+  FrontEndOptions fo;
+  fo.subimage = 10;
+  FrontEnd fe(fo);
+  fe.add_frame(iic::test::random_image(35, 47, 1));  // 3 x 4 tiles, leftovers dropped
+  fe.add_frame(iic::test::random_image(35, 47, 2));
+  const FrontEndResult r = fe.finish();
+  EXPECT_EQ(r.subimages, 24);
+  EXPECT_EQ(r.tiles_x, 4);
+  EXPECT_EQ(r.tiles_y, 3);
+  EXPECT_EQ(r.frames, 2);
+  EXPECT_THROW(fe.add_frame(iic::test::random_image(30, 47, 3)), InputError);  // another size
+  FrontEnd small(fo);
+  EXPECT_THROW(small.add_frame(iic::test::random_image(9, 40, 3)), InputError);
+}
+
+TEST(FrontEnd, MatchesAReferenceComputationAndIsThreadCountIndependent) {
+  // Reference: per tile |DFT|^2 via cv::dft, mean minus |DFT(mean)|^2.
+  const int S = 12;
+  std::vector<cv::Mat> frames = {iic::test::random_image(24, 36, 4), iic::test::random_image(24, 36, 5)};
+  std::vector<cv::Mat> tiles;
+  for (const auto& f : frames)
+    for (int r = 0; r < 2; ++r)
+      for (int c = 0; c < 3; ++c) tiles.push_back(f(cv::Rect(c * S, r * S, S, S)).clone());
+  cv::Mat meanP = cv::Mat::zeros(S, S, CV_64F), meanI = cv::Mat::zeros(S, S, CV_64F);
+  for (const auto& t : tiles) {
+    cv::Mat F, mag;
+    cv::dft(t, F, cv::DFT_COMPLEX_OUTPUT);
+    std::vector<cv::Mat> ch;
+    cv::split(F, ch);
+    meanP += ch[0].mul(ch[0]) + ch[1].mul(ch[1]);
+    meanI += t;
+  }
+  meanP /= double(tiles.size());
+  meanI /= double(tiles.size());
+  cv::Mat F;
+  cv::dft(meanI, F, cv::DFT_COMPLEX_OUTPUT);
+  std::vector<cv::Mat> ch;
+  cv::split(F, ch);
+  cv::Mat D = (meanP - (ch[0].mul(ch[0]) + ch[1].mul(ch[1]))) / double(S * S);
+  for (int threads : {1, 2}) {
+    FrontEndOptions fo;
+    fo.subimage = S;
+    fo.threads = threads;
+    FrontEnd fe(fo);
+    for (const auto& f : frames) fe.add_frame(f);
+    const FrontEndResult r = fe.finish();
+    for (int i = 0; i < S; ++i)
+      for (int j = 0; j < S; ++j)
+        ASSERT_NEAR(r.autocorr.at<double>((i + S / 2) % S, (j + S / 2) % S), D.at<double>(i, j), 1e-9) << threads;
+  }
+}
+
+TEST(FrontEnd, AcceptsEightSixteenBitAndFloatFrames) {
+  iic::test::TempDir d;
+  const cv::Mat base = iic::test::random_image(20, 20, 9, 0, 200);
+  cv::Mat u8, u16;
+  base.convertTo(u8, CV_8U);
+  base.convertTo(u16, CV_16U, 100);
+  cv::imwrite(d / "a8.png", u8);
+  cv::imwrite(d / "a16.tiff", u16);
+  write_tiff_f32(d / "af.tiff", base);
+  std::vector<cv::Mat> results;
+  for (const char* f : {"a8.png", "a16.tiff", "af.tiff"}) {
+    FrontEndOptions fo;
+    fo.subimage = 10;
+    FrontEnd fe(fo);
+    FrameSource src({d / f});
+    fe.add_frame(src.read(0));
+    cv::Mat ac = fe.finish().autocorr;
+    results.push_back(ac / cv::norm(ac));
+  }
+  EXPECT_LT(cv::norm(results[0] - results[2]), 0.05);   // 8-bit rounding only
+  EXPECT_LT(cv::norm(results[1] - results[2]), 1e-3);  // 16-bit at 100x
+}
+
+TEST(Simulator, IsReproducibleAndValidatesItsInput) {
+  const cv::Mat obj = render_glyph("latin-F", 16);
+  SimulatorOptions so;
+  so.subimage = 32, so.frames = 2, so.photons = 50, so.read_noise = 1, so.bit_depth = 12, so.seed = 3;
+  std::vector<cv::Mat> a, b;
+  simulate_frames(obj, so, [&](int, const cv::Mat& f) { a.push_back(f.clone()); });
+  simulate_frames(obj, so, [&](int, const cv::Mat& f) { b.push_back(f.clone()); });
+  ASSERT_EQ(a.size(), 2u);
+  EXPECT_EQ(cv::norm(a[1] - b[1]), 0.0);
+  double mn, mx;
+  cv::minMaxLoc(a[0], &mn, &mx);
+  EXPECT_GE(mn, 0.0);
+  EXPECT_LE(mx, 4095.0);
+  EXPECT_NEAR(cv::mean(a[0])[0], 50.0, 5.0);
+  so.subimage = 24;  // < 2N: lags would wrap
+  EXPECT_THROW(simulate_frames(obj, so, [](int, const cv::Mat&) {}), InputError);
+  so.subimage = 32;
+  EXPECT_THROW(simulate_frames(cv::Mat::zeros(8, 8, CV_64F), so, [](int, const cv::Mat&) {}), InputError);
+}

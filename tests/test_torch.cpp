@@ -1,0 +1,244 @@
+// Everything that needs LibTorch, in one translation unit (they compile
+// slowly): SSIM and the losses, the U-Net, the differentiable model, DIP.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "io/error.h"
+#include "losses/losses.h"
+#include "net/unet.h"
+#include "physics/autocorr.h"
+#include "physics/glyphs.h"
+#include "recon/dip.h"
+#include "recon/dip_model.h"
+#include "recon/metrics.h"
+#include "test_util.h"
+
+using namespace iic;
+
+namespace {
+
+torch::Tensor to_t(const cv::Mat& m) {
+  cv::Mat d;
+  m.convertTo(d, CV_64F);
+  return torch::from_blob(d.data, {1, 1, d.rows, d.cols}, torch::kFloat64).clone();
+}
+
+// Independent SSIM: explicit window loops in double (Wang et al. 2004).
+double ssim_reference(const cv::Mat& x, const cv::Mat& y, double L, int win = 11, double sigma = 1.5) {
+  std::vector<double> g(win);
+  double gs = 0;
+  for (int i = 0; i < win; ++i) gs += g[i] = std::exp(-double((i - win / 2) * (i - win / 2)) / (2 * sigma * sigma));
+  const double C1 = std::pow(0.01 * L, 2), C2 = std::pow(0.03 * L, 2);
+  double total = 0;
+  int count = 0;
+  for (int i = 0; i + win <= x.rows; ++i)
+    for (int j = 0; j + win <= x.cols; ++j) {
+      double mx = 0, my = 0, xx = 0, yy = 0, xy = 0;
+      for (int a = 0; a < win; ++a)
+        for (int b = 0; b < win; ++b) {
+          const double w = g[a] * g[b] / (gs * gs), u = x.at<double>(i + a, j + b), v = y.at<double>(i + a, j + b);
+          mx += w * u, my += w * v, xx += w * u * u, yy += w * v * v, xy += w * u * v;
+        }
+      const double sx = xx - mx * mx, sy = yy - my * my, sxy = xy - mx * my;
+      total += ((2 * mx * my + C1) * (2 * sxy + C2)) / ((mx * mx + my * my + C1) * (sx + sy + C2));
+      ++count;
+    }
+  return total / count;
+}
+
+double fd_check(const LossFn& fn, const torch::Tensor& p0, const torch::Tensor& t, const torch::Tensor& w, int probes,
+                uint64_t seed) {
+  auto p = p0.clone().set_requires_grad(true);
+  fn(p, t, w).backward();
+  const auto grad = p.grad();
+  std::mt19937_64 rng(seed);
+  double worst = 0;
+  for (int k = 0; k < probes; ++k) {
+    const int64_t i = rng() % p0.size(2), j = rng() % p0.size(3);
+    const double h = 1e-6;
+    auto a = p0.clone(), b = p0.clone();
+    a[0][0][i][j] += h;
+    b[0][0][i][j] -= h;
+    const double num = (fn(a, t, w).item<double>() - fn(b, t, w).item<double>()) / (2 * h);
+    const double ana = grad[0][0][i][j].item<double>();
+    worst = std::max(worst, std::abs(num - ana) / std::max(1e-6, std::abs(num) + std::abs(ana)));
+  }
+  return worst;
+}
+
+}  // namespace
+
+TEST(Ssim, MatchesAnIndependentImplementation) {
+  for (uint64_t seed : {1, 2, 3}) {
+    const cv::Mat a = iic::test::random_image(31, 27, seed), b = iic::test::random_image(31, 27, seed + 10);
+    SsimOptions o;
+    EXPECT_NEAR(ssim_value(a, b, o), ssim_reference(a, b, 1.0), 1e-6);
+    const cv::Mat g1 = render_glyph("latin-F", 40), g2 = render_glyph("latin-R", 40);
+    EXPECT_NEAR(ssim_value(g1, g2, o), ssim_reference(g1, g2, 1.0), 1e-6);
+    const cv::Mat noisy = g1 + 0.2 * iic::test::random_image(40, 40, seed + 20);
+    EXPECT_NEAR(ssim_value(g1, noisy, o), ssim_reference(g1, noisy, 1.0), 1e-6);
+  }
+  const cv::Mat x = 5.0 * iic::test::random_image(20, 20, 4), y = x + iic::test::random_image(20, 20, 5);
+  SsimOptions o;
+  o.data_range = 6.0;
+  EXPECT_NEAR(ssim_value(x, y, o), ssim_reference(x, y, 6.0), 1e-6);
+}
+
+TEST(Ssim, IdenticalImagesGiveOneAndSmallImagesStayDefined) {
+  const cv::Mat a = iic::test::random_image(25, 25, 7);
+  EXPECT_NEAR(ssim_value(a, a), 1.0, 1e-12);
+  for (int n : {1, 2, 5}) {
+    const cv::Mat s = iic::test::random_image(n, n, 8);
+    EXPECT_TRUE(std::isfinite(ssim_value(s, s * 0.5))) << n;
+  }
+  EXPECT_THROW(ssim_value(a, a(cv::Rect(0, 0, 5, 5))), InputError);
+  SsimOptions bad;
+  bad.window = 10;
+  EXPECT_THROW(ssim_value(a, a, bad), InputError);
+}
+
+TEST(Losses, GradientsMatchCentralDifferences) {
+  const auto p = to_t(iic::test::random_image(23, 23, 11, 0.05, 1.0));
+  const auto t = to_t(iic::test::random_image(23, 23, 12, 0.05, 1.0));
+  cv::Mat wm = cv::Mat::ones(23, 23, CV_64F);
+  wm.at<double>(11, 11) = 0;
+  const auto w = to_t(wm);
+  for (const auto& e : loss_registry()) {
+    EXPECT_LT(fd_check(e.fn, p, t, torch::Tensor(), 12, 1), 1e-4) << e.name;
+    EXPECT_LT(fd_check(e.fn, p, t, w, 12, 2), 1e-4) << e.name << " (masked)";
+  }
+}
+
+TEST(Losses, MaskedPixelsHaveNoInfluence) {
+  const auto t = to_t(iic::test::random_image(25, 25, 3));
+  cv::Mat wm = cv::Mat::ones(25, 25, CV_64F);
+  wm.row(12) = 0.0;
+  const auto w = to_t(wm);
+  auto p = to_t(iic::test::random_image(25, 25, 4));
+  for (const auto& e : loss_registry()) {
+    auto p1 = p.clone().set_requires_grad(true);
+    const auto l1 = e.fn(p1, t, w);
+    l1.backward();
+    EXPECT_EQ(p1.grad()[0][0][12].abs().max().item<double>(), 0.0) << e.name;
+    auto p2 = p.clone();
+    p2[0][0][12] = 1e3;  // change only masked pixels, in both inputs
+    auto t2 = t.clone();
+    t2[0][0][12] = -5.0;
+    EXPECT_NEAR(e.fn(p2, t2, w).item<double>(), l1.item<double>(), 1e-12) << e.name;
+  }
+}
+
+TEST(Losses, StableOnStiffInputs) {
+  const int n = 31;
+  std::vector<std::pair<std::string, torch::Tensor>> cases;
+  cases.push_back({"constant", torch::full({1, 1, n, n}, 0.5, torch::kFloat32)});
+  cases.push_back({"zeros", torch::zeros({1, 1, n, n}, torch::kFloat32)});
+  cases.push_back({"negative", torch::rand({1, 1, n, n}) - 0.7});
+  auto spike = torch::rand({1, 1, n, n}) * 1e-6;
+  spike[0][0][n / 2][n / 2] = 1.0;
+  cases.push_back({"zero-lag spike 1e6", spike});
+  // 1e-12 .. 1e12, normalised as the solver does before comparing.
+  auto range = torch::pow(10.0, torch::linspace(-12, 12, n * n)).reshape({1, 1, n, n}).to(torch::kFloat32);
+  cases.push_back({"dynamic range 1e-12..1e12", normalize_autocorr(range, "peak")});
+  cases.push_back({"all-zero normalised", normalize_autocorr(torch::zeros({1, 1, n, n}), "peak")});
+  for (const auto& e : loss_registry())
+    for (const auto& [name, x] : cases) {
+      auto p = x.clone().set_requires_grad(true);
+      const auto l = e.fn(p, x.flip({2, 3}).contiguous(), torch::Tensor());
+      l.backward();
+      EXPECT_TRUE(std::isfinite(l.item<double>())) << e.name << " / " << name;
+      EXPECT_TRUE(torch::isfinite(p.grad()).all().item<bool>()) << e.name << " / " << name;
+    }
+}
+
+TEST(Losses, RegistryNamesUnknownOnes) {
+  EXPECT_NO_THROW(find_loss("ssim"));
+  try {
+    find_loss("ssmi");
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("did you mean 'ssim'"), std::string::npos) << e.what();
+  }
+}
+
+TEST(Model, TorchAutocorrelationEqualsTheFftwOne) {
+  const cv::Mat a = iic::test::random_image(13, 13, 21);
+  const auto t = autocorr_torch(to_t(a));
+  const cv::Mat ref = autocorrelation(a);
+  ASSERT_EQ(t.size(2), 25);
+  double worst = 0;
+  for (int r = 0; r < 25; ++r)
+    for (int c = 0; c < 25; ++c) worst = std::max(worst, std::abs(t[0][0][r][c].item<double>() - ref.at<double>(r, c)));
+  EXPECT_LT(worst, 1e-10);
+  // And its gradient against central differences.
+  const LossFn fn = [](const torch::Tensor& l, const torch::Tensor& m, const torch::Tensor&) {
+    return (autocorr_torch(l) - m).square().sum();
+  };
+  EXPECT_LT(fd_check(fn, to_t(a), to_t(iic::test::random_image(25, 25, 5)), torch::Tensor(), 10, 3), 1e-5);
+}
+
+TEST(UNet, ShapesParameterCountAndNonNegativeOutput) {
+  UNet net(UNetOptions{});
+  // Independent count: 3x3 conv = 9 cin cout + cout; 2x2 transposed = 4 cin cout + cout.
+  auto conv = [](int64_t i, int64_t o, int64_t k) { return k * k * i * o + o; };
+  const int64_t ch[5] = {16, 32, 64, 128, 256};
+  int64_t expect = 0, cin = 32;
+  for (int64_t c : ch) expect += conv(cin, c, 3) + conv(c, c, 3), cin = c;
+  for (int l = 3; l >= 0; --l) expect += conv(ch[l + 1], ch[l], 2) + conv(2 * ch[l], ch[l], 3) + conv(ch[l], ch[l], 3);
+  expect += conv(16, 1, 1);
+  EXPECT_EQ(net->parameter_count(), expect);
+  torch::manual_seed(0);
+  for (int n : {64, 50, 15, 1}) {
+    const auto y = net->forward(torch::rand({1, 32, n, n}));
+    ASSERT_EQ(y.size(2), n);
+    ASSERT_EQ(y.size(3), n);
+    EXPECT_GE(y.min().item<double>(), 0.0);
+  }
+  for (const char* o : {"softplus", "relu", "square"}) {
+    UNet other(UNetOptions().output(o));
+    EXPECT_GE(other->forward(torch::rand({1, 32, 16, 16})).min().item<double>(), 0.0) << o;
+  }
+  EXPECT_THROW(UNet(UNetOptions().output("tanh")), InputError);
+}
+
+TEST(Dip, SameSeedSameResultAndLossDecreases) {
+  const cv::Mat t = render_glyph("latin-F", 16);
+  const cv::Mat ac = autocorrelation(t);
+  DipOptions o;
+  o.iterations = 25, o.seed = 3, o.lr = 1e-2, o.threads = 1;
+  const DipSummary a = solve_dip(ac, o, cv::Mat(), t), b = solve_dip(ac, o, cv::Mat(), t);
+  EXPECT_EQ(cv::norm(a.best - b.best), 0.0);
+  ASSERT_EQ(a.records.size(), 25u);
+  EXPECT_LT(a.best_loss, a.records.front().loss);
+  EXPECT_TRUE(std::isfinite(a.records.back().image_error));
+}
+
+TEST(Dip, HugeLearningRateStopsWithAFiniteBest) {
+  const cv::Mat ac = autocorrelation(render_glyph("latin-F", 16));
+  DipOptions o;
+  o.iterations = 200, o.lr = 1e3, o.threads = 1;
+  const DipSummary s = solve_dip(ac, o);
+  EXPECT_TRUE(cv::checkRange(s.best));
+  EXPECT_TRUE(std::isfinite(s.best_loss));
+  for (const auto& r : s.records) ASSERT_TRUE(std::isfinite(r.loss));
+}
+
+TEST(Dip, ZeroIterationsAndBadOptions) {
+  const cv::Mat ac = autocorrelation(render_glyph("latin-F", 16));
+  DipOptions o;
+  o.iterations = 0;
+  const DipSummary s = solve_dip(ac, o);
+  EXPECT_EQ(s.best.rows, 16);
+  EXPECT_TRUE(cv::checkRange(s.best));
+  o = DipOptions();
+  o.loss = "nope";
+  EXPECT_THROW(solve_dip(ac, o), InputError);
+  o = DipOptions();
+  o.lr = 0;
+  EXPECT_THROW(solve_dip(ac, o), InputError);
+  o = DipOptions();
+  o.size = 17;  // needs 33 x 33
+  EXPECT_THROW(solve_dip(ac, o), InputError);
+  EXPECT_THROW(solve_dip(cv::Mat::zeros(31, 31, CV_64F), DipOptions()), InputError);
+}
