@@ -110,7 +110,12 @@ int cmd_resolution(int argc, char** argv) {
         throw InputError("--sweep at " + sw.key + " = " + std::to_string(v) + ": " + e.what());
       }
       const Resolution res = resolution(s);
-      auto num = [](double x) { return std::isfinite(x) ? std::to_string(x) : std::string(""); };
+      auto num = [](double x) {
+        std::ostringstream o;
+        o.precision(10);
+        if (std::isfinite(x)) o << x;
+        return o.str();  // empty: unresolvable (infinite)
+      };
       csv << v << "," << num(res.x.d_m) << "," << num(res.y.d_m) << "," << res.x.cutoff_lp_per_m / 1000 << ","
           << res.y.cutoff_lp_per_m / 1000 << "\n";
       sx.x.push_back(v), sx.y.push_back(res.x.cutoff_lp_per_m / 1000);

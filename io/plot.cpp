@@ -10,7 +10,8 @@
 namespace iic {
 
 void write_line_plot(const std::string& path, const std::vector<PlotSeries>& series, const PlotOptions& opt) {
-  const int W = opt.width, H = opt.height, L = 80, R = 20, T = 40, B = 60;
+  // The legend sits above the plot box, one row per series, clear of the lines.
+  const int W = opt.width, H = opt.height, L = 80, R = 20, T = 40 + 18 * int(series.size()), B = 60;
   cv::Mat img(H, W, CV_8UC3, cv::Scalar(255, 255, 255));
   auto tx = [&](double v) { return opt.log_x ? std::log10(v) : v; };
   auto ty = [&](double v) { return opt.log_y ? std::log10(v) : v; };
@@ -47,7 +48,7 @@ void write_line_plot(const std::string& path, const std::vector<PlotSeries>& ser
   cv::putText(img, opt.title, {L, 25}, cv::FONT_HERSHEY_SIMPLEX, 0.55, black, 1, cv::LINE_AA);
   cv::putText(img, opt.xlabel + (opt.log_x ? " (log)" : ""), {W / 2 - 60, H - 20}, cv::FONT_HERSHEY_SIMPLEX, 0.5, black, 1,
               cv::LINE_AA);
-  cv::putText(img, opt.ylabel + (opt.log_y ? " (log)" : ""), {5, T - 8}, cv::FONT_HERSHEY_SIMPLEX, 0.45, black, 1,
+  cv::putText(img, opt.ylabel + (opt.log_y ? " (log)" : ""), {5, T - 6}, cv::FONT_HERSHEY_SIMPLEX, 0.45, black, 1,
               cv::LINE_AA);
   static const cv::Scalar colours[] = {{200, 80, 0}, {0, 100, 230}, {40, 160, 40}, {160, 0, 160}, {0, 160, 200}, {90, 90, 90}};
   for (size_t k = 0; k < series.size(); ++k) {
@@ -62,9 +63,9 @@ void write_line_plot(const std::string& path, const std::vector<PlotSeries>& ser
       else if (s.x.size() == 1) cv::circle(img, p, 3, c, -1);
       prev = p, have = true;
     }
-    const int ly = T + 18 + 18 * int(k);
-    cv::line(img, {W - R - 150, ly - 4}, {W - R - 130, ly - 4}, c, 2);
-    cv::putText(img, s.name, {W - R - 125, ly}, cv::FONT_HERSHEY_SIMPLEX, 0.45, black, 1, cv::LINE_AA);
+    const int ly = 40 + 18 * int(k) + 10;
+    cv::line(img, {W - R - 200, ly - 4}, {W - R - 180, ly - 4}, c, 2);
+    cv::putText(img, s.name, {W - R - 175, ly}, cv::FONT_HERSHEY_SIMPLEX, 0.45, black, 1, cv::LINE_AA);
   }
   write_png_8u(path, img);
 }

@@ -34,8 +34,15 @@ std::pair<double, double> background_stats(const cv::Mat& a, double radius) {
     }
   if (vals.size() < 8) return {0.0, 0.0};
   const double med = median_of(vals);
+  double mean = 0, sq = 0;
+  for (double v : vals) mean += v, sq += v * v;
+  mean /= vals.size();
+  const double sd = std::sqrt(std::max(0.0, sq / vals.size() - mean * mean));
   for (auto& v : vals) v = std::abs(v - med);
-  return {med, 1.4826 * median_of(vals)};
+  const double mad = 1.4826 * median_of(vals);
+  // 8-bit data can put most background pixels on one value (MAD = 0): fall
+  // back to the standard deviation then.
+  return {med, mad > 0 ? mad : sd};
 }
 
 std::string fmt(double v) {
@@ -80,7 +87,7 @@ double centre_line_z(const cv::Mat& a, bool rows) {
 const std::vector<std::string>& ConditionOptions::keys() {
   static const std::vector<std::string> k = {"symmetrize", "background", "background_radius", "zero_lag",
                                              "spike_factor", "lines",    "line_sigma",        "support",
-                                             "support_sigma", "support_margin", "min_latent"};
+                                             "support_sigma", "support_margin", "support_slack", "min_latent"};
   return k;
 }
 
@@ -98,6 +105,8 @@ ConditionOptions condition_options_from_config(const ConfigSection& s) {
   o.support_sigma = s.get_double("support_sigma", o.support_sigma);
   o.support_margin = int(s.get_int("support_margin", o.support_margin));
   o.min_latent = int(s.get_int("min_latent", o.min_latent));
+  o.support_slack = s.get_double("support_slack", o.support_slack);
+  if (o.support_slack < 1) s.fail("support_slack", "a factor >= 1");
   if (o.background_radius <= 0 || o.background_radius >= 1.414) s.fail("background_radius", "a number in (0, 1.414)");
   if (o.spike_factor <= 1) s.fail("spike_factor", "a number > 1");
   if (o.support_margin < 0) s.fail("support_margin", "an integer >= 0");
@@ -200,7 +209,8 @@ Conditioned condition_autocorr(const cv::Mat& input, const ConditionOptions& opt
     rep.support_half_cols = std::min(hc, c);
     rep.object_extent_rows = rep.support_half_rows + 1;
     rep.object_extent_cols = rep.support_half_cols + 1;
-    int N = std::max({rep.object_extent_rows, rep.object_extent_cols, opt.min_latent});
+    int N = std::max({int(std::ceil(opt.support_slack * std::max(rep.object_extent_rows, rep.object_extent_cols))),
+                      opt.min_latent});
     N = std::min(N, c + 1);
     rep.latent_size = N;
     if (2 * N - 1 < n) {

@@ -24,6 +24,9 @@ struct ConditionOptions {
   bool support = true;           // estimate the support and crop to 2N-1
   double support_sigma = 3.0;    // threshold over the noise level
   int support_margin = 2;        // pixels added to the support half-extent
+  // Latent N = slack x the estimated object extent: measured, a latent just
+  // as large as the object hurts the self-supervised reconstruction (README).
+  double support_slack = 1.25;
   int min_latent = 8;            // never crop below a (2*min_latent-1) autocorrelation
 
   static const std::vector<std::string>& keys();

@@ -30,6 +30,12 @@ torch::Tensor normalize_autocorr(const torch::Tensor& a, const std::string& how)
   return a / a.amax().clamp_min(1e-12);
 }
 
+torch::Tensor fit_scale(const torch::Tensor& pred, const torch::Tensor& target, const torch::Tensor& weight) {
+  const torch::Tensor w = weight.defined() ? weight : torch::ones_like(target);
+  const auto num = (w * pred * target).sum(), den = (w * pred * pred).sum().clamp_min(1e-30);
+  return pred * (num / den).clamp_min(0.0);
+}
+
 void set_torch_threads(int n) {
   if (n > 0) torch::set_num_threads(n);
 }
@@ -88,7 +94,8 @@ void DipOptions::validate(int M) const {
   if (input_channels < 1) bad("input_channels", "must be >= 1");
   if (!(input_scale > 0)) bad("input_scale", "must be > 0");
   if (input_noise < 0) bad("input_noise", "must be >= 0");
-  if (normalize != "peak" && normalize != "sum") bad("normalize", "expected peak or sum, got '" + normalize + "'");
+  if (normalize != "peak" && normalize != "sum" && normalize != "fit")
+    bad("normalize", "expected fit, peak or sum, got '" + normalize + "'");
   if (restarts < 1) bad("restarts", "must be >= 1");
   if (restart_iterations < 1) bad("restart_iterations", "must be >= 1");
   if (init != "random" && init != "hio") bad("init", "expected random or hio, got '" + init + "'");
@@ -157,6 +164,9 @@ DipSummary solve_dip(const cv::Mat& ac_in, const DipOptions& opt, const cv::Mat&
   cv::minMaxLoc(ac, nullptr, &acmax);
   if (!(acmax > 0)) throw InputError("dip: the autocorrelation has no positive value; nothing to retrieve");
   // Normalise in double before going to float32, so any dynamic range survives.
+  // The target is at unit peak (or unit sum); with "fit" the prediction is
+  // scaled onto it by least squares over the unmasked lags, so a masked or
+  // biased zero lag does not set the scale.
   const cv::Mat ac_norm = opt.normalize == "sum" ? ac / std::abs(cv::sum(ac)[0] > 0 ? cv::sum(ac)[0] : acmax) : ac / acmax;
   const torch::Tensor target = to_tensor(ac_norm);
   const torch::Tensor weight = w.empty() ? torch::Tensor() : to_tensor(w);
@@ -173,7 +183,8 @@ DipSummary solve_dip(const cv::Mat& ac_in, const DipOptions& opt, const cv::Mat&
     torch::Tensor zin = t.z;
     if (opt.input_noise > 0) zin = t.z + opt.input_noise * torch::randn_like(t.z);
     const torch::Tensor l = t.net->forward(zin);
-    const torch::Tensor pred = normalize_autocorr(autocorr_torch(l), opt.normalize);
+    const torch::Tensor pred = opt.normalize == "fit" ? fit_scale(autocorr_torch(l), target, weight)
+                                                      : normalize_autocorr(autocorr_torch(l), opt.normalize);
     torch::Tensor loss = loss_fn(pred, target, weight);
     const double v = loss.item<double>();
     if (std::isfinite(v)) {
@@ -287,7 +298,8 @@ DipSummary solve_dip(const cv::Mat& ac_in, const DipOptions& opt, const cv::Mat&
     sum.best = to_mat(trial->net->forward(trial->z));
     sum.best_iter = -1;
     if (opt.iterations == 0) sum.termination = "zero iterations requested: the untrained network's output";
-    auto pred = normalize_autocorr(autocorr_torch(to_tensor(sum.best)), opt.normalize);
+    auto ac0 = autocorr_torch(to_tensor(sum.best));
+    auto pred = opt.normalize == "fit" ? fit_scale(ac0, target, weight) : normalize_autocorr(ac0, opt.normalize);
     best_loss = loss_fn(pred, target, weight).item<double>();
   }
   if (!std::isfinite(best_loss)) best_loss = 1.0;

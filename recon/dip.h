@@ -31,7 +31,10 @@ struct DipOptions {
   double input_scale = 0.1;     // z ~ U(0, input_scale)
   double input_noise = 0.03;    // sigma of fresh Gaussian noise added to z each iteration (DIP regularisation)
   std::string output = "sigmoid";   // U-Net output non-linearity: sigmoid, softplus, relu, square
-  std::string normalize = "peak";   // autocorrelations compared at unit "peak" or unit "sum"
+  // How the predicted autocorrelation is scaled onto the measured one (at
+  // unit peak): "peak", "sum", or "fit" (least squares over the unmasked
+  // lags; measured worse with SSIM: README).
+  std::string normalize = "peak";
   int restarts = 1;             // > 1: that many short trials with different seeds, the best continues
   int restart_iterations = 200; // length of each trial
   std::string init = "random";  // "random", or "hio": first fit the net's output to an HIO reconstruction

@@ -12,4 +12,8 @@ torch::Tensor autocorr_torch(const torch::Tensor& l);
 // maximum) or "sum" (unit sum). Guarded so an all-zero input stays finite.
 torch::Tensor normalize_autocorr(const torch::Tensor& a, const std::string& how);
 
+// pred scaled by s = max(0, sum w p m / sum w p^2): the least-squares scale
+// onto the target over the unmasked lags (weight undefined: all lags).
+torch::Tensor fit_scale(const torch::Tensor& pred, const torch::Tensor& target, const torch::Tensor& weight);
+
 }  // namespace iic

@@ -207,15 +207,15 @@ TEST(Cli, SigintKeepsTheBestSoFar) {
   if (pid == 0) {
     const std::string ac = d / "ac.tiff", out = d / "o";
     execl(IIC_BINARY, IIC_BINARY, "reconstruct", "--autocorr", ac.c_str(), "--method", "dip", "--iters", "100000", "--out",
-          out.c_str(), "--quiet", (char*)nullptr);
+          out.c_str(), "--no-condition", "--quiet", (char*)nullptr);
     _exit(127);
   }
   sleep(5);
   kill(pid, SIGINT);
   int st = 0;
   waitpid(pid, &st, 0);
-  ASSERT_TRUE(WIFEXITED(st));
-  EXPECT_EQ(WEXITSTATUS(st), 130);
+  ASSERT_TRUE(WIFEXITED(st)) << "status " << st;
+  EXPECT_EQ(WEXITSTATUS(st), 130) << "status " << st;
   const auto j = read_json(d / "o/summary.json");
   EXPECT_TRUE(j["interrupted"].get<bool>());
   EXPECT_TRUE(all_finite_tiff(d / "o/recon_dip.tiff"));
@@ -259,8 +259,10 @@ TEST(StiffInputs, NegativeValuesSpikeAndHugeDynamicRangeStayFinite) {
   for (int i = 0; i < 23 * 23; ++i) range.at<double>(i / 23, i % 23) = std::pow(10.0, -12 + 24.0 * i / (23 * 23 - 1));
   range = 0.5 * (range + rotate180(range));
   write_tiff_f32(d / "range.tiff", range);
+  // The ramp has no background to subtract (its corners hold 1e12): as given.
   for (const char* f : {"spike.tiff", "range.tiff"}) {
-    const Result r = iic_cmd("reconstruct --autocorr " + (d / f) + " --iters 10 --set hio.starts=1 --out " + (d / ("o_" + std::string(f))));
+    const std::string extra = std::string(f) == "range.tiff" ? " --no-condition" : "";
+    const Result r = iic_cmd("reconstruct --autocorr " + (d / f) + extra + " --iters 10 --set hio.starts=1 --out " + (d / ("o_" + std::string(f))));
     EXPECT_EQ(r.code, 0) << f << r.out;
     EXPECT_TRUE(all_finite_tiff(d / ("o_" + std::string(f) + "/recon_dip.tiff"))) << f;
     EXPECT_EQ(iic::test::read_file(d / ("o_" + std::string(f) + "/summary.json")).find("NaN"), std::string::npos);

@@ -3,6 +3,8 @@
 
 #include <random>
 
+#include <opencv2/imgproc.hpp>
+
 #include "io/config.h"
 #include "io/error.h"
 #include "physics/autocorr.h"
@@ -91,9 +93,16 @@ TEST(Condition, SupportBracketsTheTrueExtent) {
     cv::minMaxLoc(a, nullptr, &mx);
     a = a / mx + symmetric_noise(a.rows, 1e-3, N);
     const Conditioned out = condition_autocorr(a);
-    // The glyph fills 70% of its N x N box; its true extent lies in [0.6 N, N].
-    EXPECT_GE(out.report.latent_size, int(0.7 * N) - 1) << N;
-    EXPECT_LE(out.report.latent_size, N + 4) << N;
+    // The estimate brackets the glyph's true extent (its bounding box),
+    // from a little under (faint tails) to the 2-pixel margin over.
+    cv::Mat nz;
+    cv::findNonZero(render_glyph("latin-N", N) > 1e-3, nz);
+    const cv::Rect box = cv::boundingRect(nz);
+    const int truth = std::max(box.width, box.height);
+    const int extent = std::max(out.report.object_extent_rows, out.report.object_extent_cols);
+    EXPECT_GE(extent, truth - 2) << N;
+    EXPECT_LE(extent, truth + 3) << N;
+    EXPECT_EQ(out.report.latent_size, std::min(64, int(std::ceil(1.25 * extent))));
     EXPECT_EQ(out.autocorr.rows, 2 * out.report.latent_size - 1);
   }
 }

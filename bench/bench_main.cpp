@@ -1,0 +1,100 @@
+// iic_bench: speed of the hot paths, medians over repeats (these machines
+// are noisy; compare only figures from one run). Usage:
+//   iic_bench frontend [--frames 20] [--rows 3000 --cols 4000 --subimage 449]
+//   iic_bench hio [--size 64] [--iters 300]
+//   iic_bench dip [--size 64] [--iters 200]
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "physics/autocorr.h"
+#include "physics/fftw_plan.h"
+#include "physics/frontend.h"
+#include "physics/glyphs.h"
+#include "recon/dip.h"
+#include "recon/hio.h"
+
+using namespace iic;
+using clk = std::chrono::steady_clock;
+
+namespace {
+
+int arg(int argc, char** argv, const char* name, int fallback) {
+  for (int i = 2; i + 1 < argc; ++i)
+    if (!std::strcmp(argv[i], name)) return std::atoi(argv[i + 1]);
+  return fallback;
+}
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v.empty() ? 0 : v[v.size() / 2];
+}
+
+int frontend(int argc, char** argv) {
+  const int rows = arg(argc, argv, "--rows", 3000), cols = arg(argc, argv, "--cols", 4000);
+  const int S = arg(argc, argv, "--subimage", 449), frames = arg(argc, argv, "--frames", 20);
+  const int threads = arg(argc, argv, "--threads", 0);
+  cv::Mat frame(rows, cols, CV_64F);
+  cv::randu(frame, 0, 4095);
+  FrontEndOptions o;
+  o.subimage = S;
+  o.threads = threads;
+  FrontEnd fe(o);
+  fe.add_frame(frame);  // warm-up (plans, pages)
+  std::vector<double> t;
+  for (int k = 0; k < frames; ++k) {
+    const auto a = clk::now();
+    fe.add_frame(frame);
+    t.push_back(std::chrono::duration<double>(clk::now() - a).count());
+  }
+  const double m = median(t);
+  std::printf("frontend %dx%d S=%d (%d sub-images/frame), threads=%d: median %.4f s/frame = %.2f frames/s\n", cols, rows, S,
+              (rows / S) * (cols / S), threads ? threads : int(std::thread::hardware_concurrency()), m, 1.0 / m);
+  return 0;
+}
+
+int hio(int argc, char** argv) {
+  const int N = arg(argc, argv, "--size", 64), iters = arg(argc, argv, "--iters", 300);
+  const cv::Mat ac = autocorrelation(render_glyph("latin-F", N));
+  HioOptions o;
+  o.iterations = iters, o.er_iterations = 0, o.starts = 1;
+  solve_hio(ac, o);  // warm-up
+  const HioSummary s = solve_hio(ac, o);
+  std::vector<double> dt;
+  for (size_t i = 1; i < s.records.size(); ++i) dt.push_back(s.records[i].seconds - s.records[i - 1].seconds);
+  const double m = median(dt);
+  std::printf("hio N=%d (grid %d): median %.3f ms/iteration = %.0f iterations/s (trace includes the data error)\n", N,
+              next_fast_size(2 * N), 1e3 * m, 1.0 / m);
+  return 0;
+}
+
+int dip(int argc, char** argv) {
+  const int N = arg(argc, argv, "--size", 64), iters = arg(argc, argv, "--iters", 200);
+  const int threads = arg(argc, argv, "--threads", int(std::thread::hardware_concurrency()));
+  const cv::Mat ac = autocorrelation(render_glyph("latin-F", N));
+  DipOptions o;
+  o.iterations = iters;
+  o.threads = threads;
+  const DipSummary s = solve_dip(ac, o);
+  std::vector<double> dt;
+  for (size_t i = 1; i < s.records.size(); ++i) dt.push_back(s.records[i].seconds - s.records[i - 1].seconds);
+  std::printf("dip N=%d threads=%d: median %.2f ms/iteration over %d iterations (1500 iterations: %.1f s)\n", N,
+              torch_threads(), 1e3 * median(dt), iters, 1500 * median(dt));
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const std::string what = argc > 1 ? argv[1] : "";
+  if (what == "frontend") return frontend(argc, argv);
+  if (what == "hio") return hio(argc, argv);
+  if (what == "dip") return dip(argc, argv);
+  std::fprintf(stderr, "usage: iic_bench frontend|hio|dip [--size N] [--iters K] [--frames F] [--threads T]\n");
+  return 2;
+}
