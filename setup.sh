@@ -4,7 +4,9 @@
 #
 #   ./setup.sh          set up and build only
 #   ./setup.sh run      ... then the main job on the bundled default scene
-#   ./setup.sh test     ... then the whole test suite (CTest)
+#   ./setup.sh test     ... then the whole test suite (CTest); under CI (CI=true)
+#                       or with IIC_SANITIZE_TESTS=1 also the fast tests built
+#                       with ASan + UBSan (preset debug-sanitize, build-asan/)
 #
 # Idempotent: with everything installed and built it only checks and exits fast.
 set -euo pipefail
@@ -38,7 +40,15 @@ cmake --build --preset release
 
 case "${1:-}" in
   run)  shift; exec build/bin/iic run --config configs/default.yaml --out runs/default "$@" ;;
-  test) shift; exec ctest --preset release "$@" ;;
+  test)
+    shift
+    ctest --preset release "$@"
+    if [ "${CI:-}" = "true" ] || [ "${IIC_SANITIZE_TESTS:-0}" = "1" ]; then
+      [ -f build-asan/CMakeCache.txt ] || cmake --preset debug-sanitize
+      cmake --build --preset debug-sanitize
+      ctest --preset debug-sanitize
+    fi
+    ;;
   "")   echo "setup: built build/bin/iic" ;;
   *)    echo "usage: ./setup.sh [run|test]" >&2; exit 2 ;;
 esac

@@ -1,0 +1,15 @@
+#!/usr/bin/env bash
+# Builds a libFuzzer target with clang (ASan + libFuzzer) from the io sources
+# and runs it for a fixed number of inputs. Called by CTest when clang's
+# libFuzzer is present. usage: run_fuzz.sh TARGET SOURCE_DIR WORK_DIR RUNS
+set -euo pipefail
+target=$1 src=$2 work=$3 runs=$4
+mkdir -p "$work/corpus_$target"
+case $target in
+  fuzz_config) printf 'scene:\n  t: [-0.78, 0, 0.86]\n  wavelength: 532e-9\n' > "$work/corpus_$target/seed.yaml" ;;
+  fuzz_image) cp "$src/docs/sim_frame0.png" "$work/corpus_$target/seed.png" 2>/dev/null || true ;;
+esac
+clang++ -std=c++17 -O1 -g -fsanitize=fuzzer,address,undefined -I"$src" $(pkg-config --cflags opencv4 yaml-cpp) \
+  "$src/tests/fuzz/$target.cpp" "$src/io/config.cpp" "$src/io/image_io.cpp" "$src/io/roi.cpp" "$src/io/atomic_file.cpp" \
+  -o "$work/$target" $(pkg-config --libs yaml-cpp) -lopencv_core -lopencv_imgcodecs -lopencv_imgproc
+ASAN_OPTIONS=detect_leaks=0 "$work/$target" -runs="$runs" -max_len=4096 -seed=1 "$work/corpus_$target"
