@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Reconstructs the shared real/simulated Metzler estimates with HIO and DIP,
+# Reconstructs the noisiest and the cleanest of the shared real/simulated
+# Metzler estimates of each object (the rest of the folder works the same way) with HIO and DIP,
 # with and without conditioning, and scores each against the reconstruction
 # of the cleanest estimate of the same object (DIP, conditioned): the
 # registered error between the two (no ground truth exists for these data).
@@ -17,10 +18,10 @@ declare -A CLEAN=(
   [N]=$D/SimData/Sim_corr_est_with_2_distinct_1_sec_images_letterN.png)
 files=()
 for c in 5 7 F t; do
-  files+=("$D/SubsampledData/${c}_n2_corr_x100_nzero1_npatch1.png" "$D/SubsampledData/${c}_n2_corr_x100_nzero1_npatch5.png" "${CLEAN[$c]}")
+  files+=("$D/SubsampledData/${c}_n2_corr_x100_nzero1_npatch1.png" "${CLEAN[$c]}")
 done
 for c in L N; do
-  for e in 0.0039062 0.0625; do files+=("$D/SimData/Sim_corr_est_with_2_distinct_${e}_sec_images_letter$c.png"); done
+  files+=("$D/SimData/Sim_corr_est_with_2_distinct_0.0625_sec_images_letter$c.png")
   files+=("${CLEAN[$c]}")
 done
 object_of() {

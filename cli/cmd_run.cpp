@@ -49,7 +49,7 @@ int cmd_run(int argc, char** argv) {
   const ConfigSection in = cfg.section("input");
   in.check_keys({"autocorr", "roi", "frames", "dark", "truth"});
   const ConfigSection fe_cfg = cfg.section("frontend");
-  fe_cfg.check_keys({"subimage", "crop"});
+  fe_cfg.check_keys({"subimage", "crop", "fft_plan"});
   const ConfigSection gl = cfg.section("glint");
   gl.check_keys({"readout", "position"});
   ReconstructSetup setup = reconstruct_setup_from_config(cfg);  // validates those sections up front
@@ -80,6 +80,7 @@ int cmd_run(int argc, char** argv) {
   if (sim || frames) {
     FrontEndOptions fo;
     fo.subimage = int(fe_cfg.get_int("subimage", sim ? simulation_from_config(cfg).sim.subimage : 449));
+    fo.fft_plan = fe_cfg.get_string("fft_plan", fo.fft_plan);
     if (in.has("dark")) fo.dark = read_image(in.get_string("dark", ""));
     FrontEnd fe(fo);
     if (sim) {

@@ -55,7 +55,8 @@ int cmd_autocorr(int argc, char** argv) {
       "dark", "dark frame to subtract", cxxopts::value<std::string>())(
       "crop", "keep the central CROP x CROP lags (e.g. 127 for a 64 x 64 object)", cxxopts::value<int>()->default_value("0"))(
       "roi", "x,y,w,h of each frame to use", cxxopts::value<std::string>())(
-      "out", "output folder", cxxopts::value<std::string>());
+      "fft-plan", "patient (measured once per machine, cached) or estimate",
+      cxxopts::value<std::string>()->default_value("patient"))("out", "output folder", cxxopts::value<std::string>());
   o.parse_positional({"frames"});
   const auto r = parse(o, argc, argv);
   if (r.count("help")) return std::cout << o.help(), 0;
@@ -63,6 +64,7 @@ int cmd_autocorr(int argc, char** argv) {
   if (!r.count("frames") || !r.count("out")) throw InputError("--frames and --out are required");
   FrontEndOptions fo;
   fo.subimage = r["subimage"].as<int>();
+  fo.fft_plan = r["fft-plan"].as<std::string>();
   if (r.count("threads")) fo.threads = r["threads"].as<int>();
   if (r.count("dark")) fo.dark = read_image(r["dark"].as<std::string>(), roi_option(r));
   const int crop = r["crop"].as<int>();

@@ -1,5 +1,10 @@
 #include "physics/fftw_plan.h"
 
+#include <unistd.h>
+
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
 #include <mutex>
 #include <stdexcept>
 
@@ -11,7 +16,20 @@ std::mutex& planner_mutex() {
 }
 }  // namespace
 
-FftPlan2D::FftPlan2D(Kind kind, int rows, int cols, unsigned flags) : kind_(kind), rows_(rows), cols_(cols) {
+std::string fftw_wisdom_path() {
+  if (const char* p = std::getenv("IIC_FFTW_WISDOM")) return p;
+  std::filesystem::path dir;
+  if (const char* x = std::getenv("XDG_CACHE_HOME"); x && *x) dir = x;
+  else if (const char* h = std::getenv("HOME"); h && *h) dir = std::filesystem::path(h) / ".cache";
+  else return "";
+  dir /= "iic";
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  return ec ? "" : (dir / "fftw-wisdom").string();
+}
+
+FftPlan2D::FftPlan2D(Kind kind, int rows, int cols, unsigned flags, bool use_wisdom)
+    : kind_(kind), rows_(rows), cols_(cols) {
   if (rows <= 0 || cols <= 0) throw std::invalid_argument("FFT size must be positive");
   const size_t n = static_cast<size_t>(rows) * cols;
   const size_t nh = static_cast<size_t>(rows) * (cols / 2 + 1);
@@ -20,6 +38,8 @@ FftPlan2D::FftPlan2D(Kind kind, int rows, int cols, unsigned flags) : kind_(kind
   ComplexBuffer cplx(kind == Kind::kR2C || kind == Kind::kC2R ? nh : n);
   ComplexBuffer cplx2(kind == Kind::kR2C || kind == Kind::kC2R ? 1 : n);
   std::lock_guard<std::mutex> lock(planner_mutex());
+  const std::string wisdom = use_wisdom && flags != FFTW_ESTIMATE ? fftw_wisdom_path() : "";
+  if (!wisdom.empty()) fftw_import_wisdom_from_filename(wisdom.c_str());  // absent on first use: fine
   switch (kind) {
     case Kind::kR2C: plan_ = fftw_plan_dft_r2c_2d(rows, cols, real.data(), cplx.data(), flags); break;
     case Kind::kC2R: plan_ = fftw_plan_dft_c2r_2d(rows, cols, cplx.data(), real.data(), flags); break;
@@ -27,6 +47,11 @@ FftPlan2D::FftPlan2D(Kind kind, int rows, int cols, unsigned flags) : kind_(kind
     case Kind::kBackwardC2C: plan_ = fftw_plan_dft_2d(rows, cols, cplx.data(), cplx2.data(), FFTW_BACKWARD, flags); break;
   }
   if (!plan_) throw std::runtime_error("FFTW could not make a plan");
+  if (!wisdom.empty()) {
+    // Write beside and rename, so concurrent runs never read a torn file.
+    const std::string tmp = wisdom + ".tmp" + std::to_string(::getpid());
+    if (fftw_export_wisdom_to_filename(tmp.c_str())) std::rename(tmp.c_str(), wisdom.c_str());
+  }
 }
 
 FftPlan2D::~FftPlan2D() {

@@ -7,6 +7,7 @@
 
 #include <cstddef>
 #include <memory>
+#include <string>
 
 namespace iic {
 
@@ -41,7 +42,11 @@ using ComplexBuffer = FftwBuffer<fftw_complex>;
 class FftPlan2D {
  public:
   enum class Kind { kR2C, kC2R, kForwardC2C, kBackwardC2C };
-  FftPlan2D(Kind kind, int rows, int cols, unsigned flags = FFTW_ESTIMATE);
+  // `flags` FFTW_ESTIMATE plans at once. With FFTW_MEASURE or FFTW_PATIENT
+  // and `use_wisdom`, the wisdom file (fftw_wisdom_path()) is read first and
+  // written after planning: the measuring is paid once per machine, and every
+  // later run gets the same plan, hence the same result to the last bit.
+  FftPlan2D(Kind kind, int rows, int cols, unsigned flags = FFTW_ESTIMATE, bool use_wisdom = false);
   ~FftPlan2D();
   FftPlan2D(const FftPlan2D&) = delete;
   FftPlan2D& operator=(const FftPlan2D&) = delete;
@@ -59,6 +64,10 @@ class FftPlan2D {
   int rows_, cols_;
   fftw_plan plan_ = nullptr;
 };
+
+// $IIC_FFTW_WISDOM, else $XDG_CACHE_HOME/iic/fftw-wisdom, else
+// ~/.cache/iic/fftw-wisdom ("" if none can be made).
+std::string fftw_wisdom_path();
 
 // Smallest n >= min_n of the form 2^a 3^b 5^c 7^d (fast FFT sizes).
 int next_fast_size(int min_n);

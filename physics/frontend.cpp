@@ -31,7 +31,10 @@ struct FrontEnd::Impl {
   long frames = 0;
 
   Impl(FrontEndOptions o)
-      : opt(std::move(o)), S(opt.subimage), plan(FftPlan2D::Kind::kR2C, opt.subimage, opt.subimage) {
+      : opt(std::move(o)),
+        S(opt.subimage),
+        plan(FftPlan2D::Kind::kR2C, opt.subimage, opt.subimage, opt.fft_plan == "patient" ? FFTW_PATIENT : FFTW_ESTIMATE,
+             opt.fft_plan == "patient") {
     int t = opt.threads > 0 ? opt.threads : int(std::max(1u, std::thread::hardware_concurrency()));
     for (int k = 0; k < t; ++k) workers.push_back(std::make_unique<Worker>(S));
   }
@@ -48,6 +51,8 @@ struct FrontEnd::Impl {
 
 FrontEnd::FrontEnd(FrontEndOptions opt) {
   if (opt.subimage < 2) throw InputError("subimage size must be >= 2, got " + std::to_string(opt.subimage));
+  if (opt.fft_plan != "patient" && opt.fft_plan != "estimate")
+    throw InputError("--fft-plan '" + opt.fft_plan + "': expected patient or estimate");
   impl_ = std::make_unique<Impl>(std::move(opt));
 }
 FrontEnd::~FrontEnd() = default;

@@ -13,6 +13,10 @@ struct FrontEndOptions {
   int subimage = 449;          // S; non-overlapping S x S tiles, leftover border dropped
   std::optional<cv::Mat> dark; // subtracted from every frame (same size as the frames)
   int threads = 0;             // 0: all cores
+  // FFTW planning for the S x S transform: "patient" (the default: measured
+  // once per machine and size, then read from the wisdom file; 449 is prime
+  // and the measured plan is ~1.5x faster) or "estimate" (no file, no wait).
+  std::string fft_plan = "patient";
 };
 
 struct FrontEndResult {

@@ -2,6 +2,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdlib>
+#include <filesystem>
 
 #include <opencv2/imgcodecs.hpp>
 
@@ -35,6 +37,7 @@ cv::Mat estimate(const cv::Mat& obj, int realizations, uint64_t seed, int S = 64
   so.bit_depth = 0;
   so.seed = seed;
   FrontEndOptions fo;
+  fo.fft_plan = "estimate";  // no wisdom file from the tests
   fo.subimage = S;
   FrontEnd fe(fo);
   simulate_frames(obj, so, [&](int, const cv::Mat& f) { fe.add_frame(f); });
@@ -122,6 +125,7 @@ TEST(FrontEnd, ConvergesToTheExactAutocorrelationAsOneOverSqrtRealizations) {
 
 TEST(FrontEnd, SplitsFramesIntoTilesAndDropsLeftovers) {
   FrontEndOptions fo;
+  fo.fft_plan = "estimate";  // no wisdom file from the tests
   fo.subimage = 10;
   FrontEnd fe(fo);
   fe.add_frame(iic::test::random_image(35, 47, 1));  // 3 x 4 tiles, leftovers dropped
@@ -162,6 +166,7 @@ TEST(FrontEnd, MatchesAReferenceComputationAndIsThreadCountIndependent) {
   cv::Mat D = (meanP - (ch[0].mul(ch[0]) + ch[1].mul(ch[1]))) / double(S * S);
   for (int threads : {1, 2}) {
     FrontEndOptions fo;
+    fo.fft_plan = "estimate";  // no wisdom file from the tests
     fo.subimage = S;
     fo.threads = threads;
     FrontEnd fe(fo);
@@ -171,6 +176,28 @@ TEST(FrontEnd, MatchesAReferenceComputationAndIsThreadCountIndependent) {
       for (int j = 0; j < S; ++j)
         ASSERT_NEAR(r.autocorr.at<double>((i + S / 2) % S, (j + S / 2) % S), D.at<double>(i, j), 1e-9) << threads;
   }
+}
+
+TEST(FrontEnd, PatientPlansAreCachedAndReproducible) {
+  iic::test::TempDir d;
+  setenv("IIC_FFTW_WISDOM", (d / "wisdom").c_str(), 1);
+  const cv::Mat frame = iic::test::random_image(60, 60, 8);
+  cv::Mat first;
+  for (int k = 0; k < 2; ++k) {
+    FrontEndOptions fo;
+    fo.subimage = 30;
+    fo.fft_plan = "patient";
+    FrontEnd fe(fo);
+    fe.add_frame(frame);
+    const cv::Mat ac = fe.finish().autocorr;
+    if (k == 0) first = ac;
+    else EXPECT_EQ(cv::norm(ac - first, cv::NORM_INF), 0.0);
+  }
+  EXPECT_TRUE(std::filesystem::exists(d / "wisdom"));
+  unsetenv("IIC_FFTW_WISDOM");
+  FrontEndOptions bad;
+  bad.fft_plan = "exhaustive";
+  EXPECT_THROW(FrontEnd{bad}, InputError);
 }
 
 TEST(FrontEnd, AcceptsEightSixteenBitAndFloatFrames) {
@@ -185,6 +212,7 @@ TEST(FrontEnd, AcceptsEightSixteenBitAndFloatFrames) {
   std::vector<cv::Mat> results;
   for (const char* f : {"a8.png", "a16.tiff", "af.tiff"}) {
     FrontEndOptions fo;
+    fo.fft_plan = "estimate";  // no wisdom file from the tests
     fo.subimage = 10;
     FrontEnd fe(fo);
     FrameSource src({d / f});
