@@ -67,9 +67,9 @@ int hio(int argc, char** argv) {
   const HioSummary s = solve_hio(ac, o);
   std::vector<double> dt;
   for (size_t i = 1; i < s.records.size(); ++i) dt.push_back(s.records[i].seconds - s.records[i - 1].seconds);
-  const double m = median(dt);
-  std::printf("hio N=%d (grid %d): median %.3f ms/iteration = %.0f iterations/s (trace includes the data error)\n", N,
-              next_fast_size(2 * N), 1e3 * m, 1.0 / m);
+  const double m = median(dt), mean = s.seconds / s.iterations;
+  std::printf("hio N=%d (grid %d): median %.3f ms/iteration = %.0f iterations/s; mean %.3f ms with the trace's data error every %d\n",
+              N, next_fast_size(2 * N), 1e3 * m, 1.0 / m, 1e3 * mean, o.trace_every);
   return 0;
 }
 

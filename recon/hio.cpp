@@ -1,6 +1,7 @@
 #include "recon/hio.h"
 
 #include <chrono>
+#include <limits>
 #include <cmath>
 #include <random>
 #include <sstream>
@@ -20,7 +21,7 @@ namespace iic {
 const std::vector<std::string>& HioOptions::keys() {
   static const std::vector<std::string> k = {"size", "iterations", "er_iterations", "beta", "starts", "seed", "support",
                                              "support_threshold", "shrinkwrap", "shrinkwrap_every",
-                                             "shrinkwrap_sigma", "shrinkwrap_threshold"};
+                                             "shrinkwrap_sigma", "shrinkwrap_threshold", "trace_every"};
   return k;
 }
 
@@ -39,6 +40,7 @@ HioOptions hio_options_from_config(const ConfigSection& s) {
   o.shrinkwrap_every = int(s.get_int("shrinkwrap_every", o.shrinkwrap_every));
   o.shrinkwrap_sigma = s.get_double("shrinkwrap_sigma", o.shrinkwrap_sigma);
   o.shrinkwrap_threshold = s.get_double("shrinkwrap_threshold", o.shrinkwrap_threshold);
+  o.trace_every = int(s.get_int("trace_every", o.trace_every));
   return o;
 }
 
@@ -54,6 +56,7 @@ void HioOptions::validate(int M) const {
   if (support != "box" && support != "autocorr") bad("support", "expected box or autocorr, got '" + support + "'");
   if (!(support_threshold > 0 && support_threshold < 1)) bad("support_threshold", "must be in (0, 1)");
   if (shrinkwrap_every < 1) bad("shrinkwrap_every", "must be >= 1");
+  if (trace_every < 1) bad("trace_every", "must be >= 1");
 }
 
 std::string HioSummary::brief_report() const {
@@ -101,13 +104,33 @@ HioSummary solve_hio(const cv::Mat& ac_in, const HioOptions& opt, const cv::Mat&
 
   const int P = next_fast_size(2 * N), Ph = P / 2 + 1;
   const size_t n = size_t(P) * P, nh = size_t(P) * Ph;
-  // FFTW_ESTIMATE: MEASURE may pick other algorithms run to run, and a fixed
-  // seed must give the same result to the last bit.
-  FftPlan2D fwd(FftPlan2D::Kind::kR2C, P, P), inv(FftPlan2D::Kind::kC2R, P, P);
+  // Measured plans from the wisdom file: faster than FFTW_ESTIMATE, and the
+  // same plan every run, so a fixed seed gives the same result to the last bit.
+  FftPlan2D fwd(FftPlan2D::Kind::kR2C, P, P, FFTW_MEASURE, true), inv(FftPlan2D::Kind::kC2R, P, P, FFTW_MEASURE, true);
   RealBuffer g(n), gp(n), buf(n);
   ComplexBuffer G(nh), spec(nh);
   std::vector<double> mag, mhat;
-  cv::Mat ac_work = ac.clone();
+  // Masked lags start from their unmasked neighbours (nearest along the row
+  // and the column, averaged) and are refined from the iterate later.
+  cv::Mat ac_start = ac.clone();
+  if (masked)
+    for (int r = 0; r < ac.rows; ++r)
+      for (int q = 0; q < ac.cols; ++q) {
+        if (w.at<double>(r, q) != 0) continue;
+        double sum_v = 0;
+        int cnt = 0;
+        for (auto [dr, dq] : {std::pair{1, 0}, {-1, 0}, {0, 1}, {0, -1}})
+          for (int k = 1; k < ac.rows; ++k) {
+            const int rr = r + k * dr, qq = q + k * dq;
+            if (rr < 0 || qq < 0 || rr >= ac.rows || qq >= ac.cols) break;
+            if (w.at<double>(rr, qq) != 0) {
+              sum_v += ac.at<double>(rr, qq), ++cnt;
+              break;
+            }
+          }
+        ac_start.at<double>(r, q) = cnt ? sum_v / cnt : 0.0;
+      }
+  cv::Mat ac_work = ac_start.clone();
   magnitude_from_autocorr(ac_work, P, fwd, buf, spec, mag, mhat);
   double mag_norm = 0;
   for (size_t i = 0; i < nh; ++i) mag_norm += mag[i] * mag[i];
@@ -161,7 +184,7 @@ HioSummary solve_hio(const cv::Mat& ac_in, const HioOptions& opt, const cv::Mat&
     const double sc = e > 0 ? std::sqrt(target_e / e) : 1.0;
     for (size_t i = 0; i < n; ++i) g[i] *= sc;
     if (masked) {
-      ac_work = ac.clone();
+      ac_work = ac_start.clone();
       magnitude_from_autocorr(ac_work, P, fwd, buf, spec, mag, mhat);
     }
     double ferr = 1;
@@ -172,11 +195,10 @@ HioSummary solve_hio(const cv::Mat& ac_in, const HioOptions& opt, const cv::Mat&
         break;
       }
       const bool hio_step = it < opt.iterations;
-      for (size_t i = 0; i < n; ++i) buf[i] = g[i];
-      fwd.r2c(buf.data(), G.data());
+      fwd.r2c(g.data(), G.data());  // out-of-place r2c leaves g intact
       double fe = 0;
       for (size_t i = 0; i < nh; ++i) {
-        const double a = std::hypot(G[i][0], G[i][1]);
+        const double a = std::sqrt(G[i][0] * G[i][0] + G[i][1] * G[i][1]);
         // Column 0 and (for even P) column P/2 appear once in the half
         // spectrum, the rest twice; the relative error ignores this weighting.
         fe += (a - mag[i]) * (a - mag[i]);
@@ -202,7 +224,7 @@ HioSummary solve_hio(const cv::Mat& ac_in, const HioOptions& opt, const cv::Mat&
         for (size_t i = 0; i < n; ++i)
           support[i] = support0[i] && blurred.at<double>(int(i / P), int(i % P)) > opt.shrinkwrap_threshold * bmax;
       }
-      if (masked && it > 0 && it % 20 == 0) {
+      if (masked && it >= 100 && it % 50 == 0) {
         // Re-estimate the unmeasured lags from the current iterate.
         const cv::Mat ac_now = autocorrelation(extract(g, support));
         // Scale by least squares over the measured lags only.
@@ -216,8 +238,13 @@ HioSummary solve_hio(const cv::Mat& ac_in, const HioOptions& opt, const cv::Mat&
       IterationRecord rec;
       rec.iter = sum.iterations++;
       rec.loss = ferr;
-      const cv::Mat est = extract(g, support);
-      if (masked) {
+      // The data and image errors cost a transform each: every
+      // `trace_every` iterations and at the end of each start (NaN between).
+      const bool traced = it % opt.trace_every == 0 || it + 1 == per_start;
+      rec.data_error = std::numeric_limits<double>::quiet_NaN();
+      const cv::Mat est = traced ? extract(g, support) : cv::Mat();
+      if (!traced) {
+      } else if (masked) {
         rec.data_error = data_error(est, ac, w);
       } else {
         // Parseval on the P x P grid (>= 2N: no wrap-around), one r2c:
@@ -236,8 +263,7 @@ HioSummary solve_hio(const cv::Mat& ac_in, const HioOptions& opt, const cv::Mat&
         const double sfit = pp > 0 ? std::max(0.0, pm / pp) : 0.0;
         rec.data_error = mm > 0 ? std::sqrt(std::max(0.0, (sfit * sfit * pp - 2 * sfit * pm + mm) / mm)) : 0.0;
       }
-      if (with_truth && (opt.record_image_error_every_iter || it + 1 == per_start))
-        rec.image_error = register_to_truth(est, truth).error;
+      if (with_truth && traced) rec.image_error = register_to_truth(est, truth).error;
       rec.seconds = elapsed();
       sum.records.push_back(rec);
       progress.update(s * per_start + it + 1, ferr);

@@ -26,8 +26,9 @@ struct HioOptions {
   bool shrinkwrap = false;   // refine the support from the blurred estimate
   int shrinkwrap_every = 20;
   double shrinkwrap_sigma = 1.0, shrinkwrap_threshold = 0.1;
-  int threads = 0;           // unused by HIO (FFTs at these sizes are fastest on one core); kept for symmetry
-  bool record_image_error_every_iter = true;  // with a truth; off makes HIO time pure
+  // Data error (and, with a truth, image error) every so many iterations;
+  // the Fourier error is recorded every iteration.
+  int trace_every = 10;
 
   void validate(int autocorr_size) const;  // throws InputError
   static const std::vector<std::string>& keys();
@@ -49,8 +50,8 @@ struct HioSummary {
 
 // `autocorr`: centred, odd-sized M x M (as conditioning outputs). `mask`
 // (optional, 1 = measured, 0 = not): masked lags do not constrain the
-// solution; they are re-estimated from the current iterate every 20
-// iterations. `truth` (optional) gives image_error in the trace.
+// solution; they start from their unmasked neighbours and are re-estimated
+// from the current iterate every 50 iterations after the first 100. `truth` (optional) gives image_error in the trace.
 HioSummary solve_hio(const cv::Mat& autocorr, const HioOptions& opt, const cv::Mat& mask = cv::Mat(),
                      const cv::Mat& truth = cv::Mat());
 

@@ -29,8 +29,9 @@ struct Result {
   std::string out;
 };
 
-Result iic_cmd(const std::string& args) {
-  const std::string cmd = std::string(IIC_BINARY) + " " + args + " --quiet 2>&1";
+// Runs `iic ARGS` with stderr folded into the output.
+Result iic_raw(const std::string& args) {
+  const std::string cmd = std::string(IIC_BINARY) + " " + args + " 2>&1";
   FILE* p = popen(cmd.c_str(), "r");
   std::string out;
   char buf[4096];
@@ -39,16 +40,8 @@ Result iic_cmd(const std::string& args) {
   return {WIFEXITED(st) ? WEXITSTATUS(st) : -1, out};
 }
 
-// Runs without the trailing --quiet (for commands that take no options).
-Result iic_raw(const std::string& args) {
-  const std::string cmd = std::string(IIC_BINARY) + " " + args + " 2>&1";
-  FILE* p = popen(cmd.c_str(), "r");
-  std::string out;
-  char buf[4096];
-  while (p && fgets(buf, sizeof buf, p)) out += buf;
-  const int st = pclose(p);
-  return {WIFEXITED(st) ? WEXITSTATUS(st) : -1, out};
-}
+// The same with --quiet (every subcommand takes it).
+Result iic_cmd(const std::string& args) { return iic_raw(args + " --quiet"); }
 
 nlohmann::json read_json(const std::string& path) { return nlohmann::json::parse(iic::test::read_file(path)); }
 

@@ -89,6 +89,7 @@ TEST(Hio, MaskedLagsDoNotConstrain) {
   mask.row(23) *= 0.0;  // ... and masked
   HioOptions o;
   o.seed = 2;
+  o.starts = 8;
   const double masked = register_to_truth(solve_hio(ac, o, mask, t).best, t).error;
   const double trusted = register_to_truth(solve_hio(ac, o, cv::Mat(), t).best, t).error;
   EXPECT_LT(masked, 0.3);
