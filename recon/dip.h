@@ -25,7 +25,9 @@ struct DipOptions {
   // work"): the paper's lr 1e-3 without noise stalls in a filled blob.
   double lr = 1e-2;             // Adam learning rate at the start
   double lr_final = 1e-4;       // > 0: cosine decay of the rate to this value by the last iteration
-  std::string loss = "ssim";    // a name from the loss registry
+  // A name from the loss registry. sqrt_ssim measured best on noisy data
+  // (README); "ssim" is the paper's.
+  std::string loss = "sqrt_ssim";
   uint64_t seed = 0;
   int input_channels = 32;      // channels of z
   double input_scale = 0.1;     // z ~ U(0, input_scale)

@@ -104,9 +104,10 @@ HioSummary solve_hio(const cv::Mat& ac_in, const HioOptions& opt, const cv::Mat&
 
   const int P = next_fast_size(2 * N), Ph = P / 2 + 1;
   const size_t n = size_t(P) * P, nh = size_t(P) * Ph;
-  // Measured plans from the wisdom file: faster than FFTW_ESTIMATE, and the
-  // same plan every run, so a fixed seed gives the same result to the last bit.
-  FftPlan2D fwd(FftPlan2D::Kind::kR2C, P, P, FFTW_MEASURE, true), inv(FftPlan2D::Kind::kC2R, P, P, FFTW_MEASURE, true);
+  // FFTW_ESTIMATE: measured plans (even from wisdom) gave results that
+  // differed in the last bits between two solves in one process, and a
+  // fixed seed must reproduce a result exactly. At these sizes it costs little.
+  FftPlan2D fwd(FftPlan2D::Kind::kR2C, P, P), inv(FftPlan2D::Kind::kC2R, P, P);
   RealBuffer g(n), gp(n), buf(n);
   ComplexBuffer G(nh), spec(nh);
   std::vector<double> mag, mhat;
