@@ -134,7 +134,7 @@ torch::Tensor soft_sqrt(const torch::Tensor& x) {
 
 const std::vector<LossEntry>& loss_registry() {
   static const std::vector<LossEntry> reg = {
-      {"ssim", "1 - SSIM (Wang 2004, 11x11 Gaussian, sigma 1.5): the paper's loss; structure-driven, the default",
+      {"ssim", "1 - SSIM (Wang 2004, 11x11 Gaussian, sigma 1.5): the paper's loss; structure-driven",
        [](const torch::Tensor& p, const torch::Tensor& t, const torch::Tensor& w) { return 1 - ssim(p, t, SsimOptions{}, w); }},
       {"l1", "mean |p - m|: robust to outliers and spikes, weak at long (faint) lags",
        [](const torch::Tensor& p, const torch::Tensor& t, const torch::Tensor& w) { return weighted_mean((p - t).abs(), w); }},
@@ -142,7 +142,7 @@ const std::vector<LossEntry>& loss_registry() {
        [](const torch::Tensor& p, const torch::Tensor& t, const torch::Tensor& w) { return weighted_mean((p - t).square(), w); }},
       {"msssim", "1 - multi-scale SSIM (3 scales at 127x127, weighted mean): when coarse and fine structure both matter",
        [](const torch::Tensor& p, const torch::Tensor& t, const torch::Tensor& w) { return ms_ssim_loss(p, t, w); }},
-      {"sqrt_ssim", "1 - SSIM of signed square roots: tames the dynamic range so faint long lags count; for noisy data",
+      {"sqrt_ssim", "1 - SSIM of signed square roots: tames the dynamic range so faint long lags count; the default, best measured on noisy data",
        [](const torch::Tensor& p, const torch::Tensor& t, const torch::Tensor& w) {
          SsimOptions o;
          return 1 - ssim(soft_sqrt(p), soft_sqrt(t), o, w);
