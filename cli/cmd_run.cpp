@@ -1,5 +1,6 @@
 // The main job: one scene file in, every stage it needs run, a report out.
 #include <cmath>
+#include <optional>
 #include <iostream>
 #include <sstream>
 
@@ -78,13 +79,15 @@ int cmd_run(int argc, char** argv) {
   std::optional<cv::Point> glint_pos;
   if (in.has("truth")) truth = read_image(in.get_string("truth", ""));
   if (sim || frames) {
+    const std::optional<SimulationSetup> simulation =
+        sim ? std::optional<SimulationSetup>(simulation_from_config(cfg)) : std::nullopt;
     FrontEndOptions fo;
-    fo.subimage = int(fe_cfg.get_int("subimage", sim ? simulation_from_config(cfg).sim.subimage : 449));
+    fo.subimage = int(fe_cfg.get_int("subimage", simulation ? simulation->sim.subimage : 449));
     fo.fft_plan = fe_cfg.get_string("fft_plan", fo.fft_plan);
     if (in.has("dark")) fo.dark = read_image(in.get_string("dark", ""));
     FrontEnd fe(fo);
     if (sim) {
-      const SimulationSetup s = simulation_from_config(cfg);
+      const SimulationSetup& s = *simulation;
       truth = simulated_truth(cfg, s, &glint_pos);
       write_tiff_f32(rec.path("truth.tiff"), truth);
       write_png_preview(rec.path("truth.png"), truth);

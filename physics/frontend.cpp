@@ -63,12 +63,6 @@ long FrontEnd::subimages() const {
   return n;
 }
 
-void FrontEnd::add_subimage(const double* data) {
-  Worker& w = *impl_->workers[0];
-  std::memcpy(w.tile.data(), data, sizeof(double) * w.tile.size());
-  impl_->accumulate(w);
-}
-
 void FrontEnd::add_frame(const cv::Mat& frame_in, const std::string& what) {
   Impl& m = *impl_;
   CV_Assert(frame_in.type() == CV_64FC1);

@@ -43,8 +43,6 @@ class FrontEnd {
   // another size, or one smaller than one sub-image, throws InputError
   // naming `what`.
   void add_frame(const cv::Mat& frame, const std::string& what = "frame");
-  // Adds one S x S sub-image directly (the simulator's path).
-  void add_subimage(const double* data);
   FrontEndResult finish() const;
   long subimages() const;
 

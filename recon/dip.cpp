@@ -171,6 +171,10 @@ DipSummary solve_dip(const cv::Mat& ac_in, const DipOptions& opt, const cv::Mat&
   const torch::Tensor target = to_tensor(ac_norm);
   const torch::Tensor weight = w.empty() ? torch::Tensor() : to_tensor(w);
   const LossFn& loss_fn = find_loss(opt.loss).fn;
+  // For the per-iteration data error (double precision), computed once.
+  const torch::Tensor target64 = target.to(torch::kFloat64);
+  const torch::Tensor weight64 = weight.defined() ? weight.to(torch::kFloat64) : torch::ones_like(target64);
+  const double mm = (weight64 * target64 * target64).sum().item<double>();
 
   DipSummary sum;
   sum.termination = "completed all iterations";
@@ -257,10 +261,8 @@ DipSummary solve_dip(const cv::Mat& ac_in, const DipOptions& opt, const cv::Mat&
     {
       torch::NoGradGuard ng;
       // data error: min_s ||s p - m|| / ||m|| on the normalised arrays.
-      auto p = pred.to(torch::kFloat64), m = target.to(torch::kFloat64);
-      torch::Tensor wt = weight.defined() ? weight.to(torch::kFloat64) : torch::ones_like(m);
-      const double pm = (wt * p * m).sum().item<double>(), pp = (wt * p * p).sum().item<double>(),
-                   mm = (wt * m * m).sum().item<double>();
+      const auto p = pred.to(torch::kFloat64), wp = weight64 * p;
+      const double pm = (wp * target64).sum().item<double>(), pp = (wp * p).sum().item<double>();
       const double s = pp > 0 ? std::max(0.0, pm / pp) : 0.0;
       rec.data_error = mm > 0 ? std::sqrt(std::max(0.0, (s * s * pp - 2 * s * pm + mm) / mm)) : 0.0;
     }

@@ -1,7 +1,6 @@
 #include "recon/pipeline.h"
 
 #include <cmath>
-#include <fstream>
 #include <sstream>
 
 #include <opencv2/imgproc.hpp>
