@@ -63,13 +63,22 @@ int hio(int argc, char** argv) {
   const cv::Mat ac = autocorrelation(render_glyph("latin-F", N));
   HioOptions o;
   o.iterations = iters, o.er_iterations = 0, o.starts = 1;
-  solve_hio(ac, o);  // warm-up
+  solve_hio(ac, o);  // warm-up (and wisdom)
   const HioSummary s = solve_hio(ac, o);
   std::vector<double> dt;
   for (size_t i = 1; i < s.records.size(); ++i) dt.push_back(s.records[i].seconds - s.records[i - 1].seconds);
   const double m = median(dt), mean = s.seconds / s.iterations;
-  std::printf("hio N=%d (grid %d): median %.3f ms/iteration = %.0f iterations/s; mean %.3f ms with the trace's data error every %d\n",
+  std::printf("hio N=%d (grid %d): one start: median %.3f ms/iteration = %.0f iterations/s; mean %.3f ms with the trace's data error every %d\n",
               N, next_fast_size(2 * N), 1e3 * m, 1.0 / m, 1e3 * mean, o.trace_every);
+  // The default solve: 4 starts, run side by side on all cores.
+  o.starts = 4;
+  std::vector<double> per_it;
+  for (int k = 0; k < 5; ++k) {
+    const HioSummary p = solve_hio(ac, o);
+    per_it.push_back(p.seconds / p.iterations);
+  }
+  std::printf("hio N=%d: 4 starts on %u threads: median %.3f ms per iteration (wall / iterations over 5 solves) = %.0f iterations/s\n",
+              N, std::thread::hardware_concurrency(), 1e3 * median(per_it), 1.0 / median(per_it));
   return 0;
 }
 

@@ -1,47 +1,51 @@
 #!/usr/bin/env bash
-# Reconstructs the noisiest and the cleanest of the shared real/simulated
-# Metzler estimates of each object (the rest of the folder works the same way) with HIO and DIP,
+# Reconstructs every shared real/simulated Metzler estimate with HIO and DIP,
 # with and without conditioning, and scores each against the reconstruction
 # of the cleanest estimate of the same object (DIP, conditioned): the
 # registered error between the two (no ground truth exists for these data).
+# Two runs at a time, one thread each (more throughput than one run on two
+# threads on a 2-core machine); finished runs are skipped, so it resumes.
 # usage: bench/real_data_table.sh OUT_DIR [FILE_PATTERN_FILTER]
+# Writes OUT_DIR/table.tsv and prints it.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-OUT=${1:?usage: real_data_table.sh OUT_DIR}
+OUT=${1:?usage: real_data_table.sh OUT_DIR [FILTER]}
+FILTER=${2:-}
 D=../shared/data/metzler
 IIC=build/bin/iic
+[ -d "$D" ] || { echo "real_data_table: $D is absent" >&2; exit 1; }
 mkdir -p "$OUT"
 declare -A CLEAN=(
   [5]=$D/SubsampledData/5_n50_corr_x100_nzero1.png [7]=$D/SubsampledData/7_n50_corr_x100_nzero1.png
   [F]=$D/SubsampledData/F_n50_corr_x100_nzero1.png [t]=$D/SubsampledData/t_n50_corr_x100_nzero1.png
   [L]=$D/SimData/Sim_corr_est_with_2_distinct_1_sec_images_letterL.png
   [N]=$D/SimData/Sim_corr_est_with_2_distinct_1_sec_images_letterN.png)
-files=()
-for c in 5 7 F t; do
-  files+=("$D/SubsampledData/${c}_n2_corr_x100_nzero1_npatch1.png" "${CLEAN[$c]}")
-done
-for c in L N; do
-  files+=("$D/SimData/Sim_corr_est_with_2_distinct_0.0625_sec_images_letter$c.png")
-  files+=("${CLEAN[$c]}")
-done
+# Every file: the real estimates by object and number of patches, the
+# simulated ones by object and exposure.
+mapfile -t files < <(ls "$D"/SubsampledData/*.png | sort -V; ls "$D"/SimData/*letterL.png | sort -V; ls "$D"/SimData/*letterN.png | sort -V)
 object_of() {
   local b; b=$(basename "$1" .png)
   case "$b" in Sim_*) echo "${b: -1}" ;; *) echo "${b:0:1}" ;; esac
 }
-run_one() {  # file tag extra-args...
-  local f=$1 tag=$2; shift 2
-  local o="$OUT/$(basename "$f" .png)_$tag"
-  [ -f "$o/summary.json" ] || $IIC reconstruct --autocorr "$f" --roi 0,0,127,127 --method both --quiet --out "$o" "$@" > "$o.log" 2>&1
-}
+jobs_file="$OUT/jobs.txt"
+: > "$jobs_file"
 for f in "${files[@]}"; do
-  [ -n "${2:-}" ] && [[ "$f" != *$2* ]] && continue
-  run_one "$f" cond
-  run_one "$f" raw --no-condition
+  [ -n "$FILTER" ] && [[ "$f" != *$FILTER* ]] && continue
+  b=$(basename "$f" .png)
+  for tag in cond raw; do
+    o="$OUT/${b}_$tag"
+    [ -f "$o/summary.json" ] && continue
+    extra=""; [ "$tag" = raw ] && extra="--no-condition"
+    echo "$f $o $extra" >> "$jobs_file"
+  done
 done
+export IIC
+xargs -P 2 -L 1 bash -c '"$IIC" reconstruct --autocorr "$0" --roi 0,0,127,127 --method both --threads 1 --quiet --out "$1" ${2:-} > "$1.log" 2>&1 || echo "failed: $0 ($1.log)"' < "$jobs_file"
 echo -e "file\tmethod\tconditioning\tconsistency_with_cleanest\tdata_error\twall_s" > "$OUT/table.tsv"
 for f in "${files[@]}"; do
   c=$(object_of "$f")
   ref="$OUT/$(basename "${CLEAN[$c]}" .png)_cond/recon_dip.tiff"
+  [ -f "$ref" ] || continue
   for tag in cond raw; do
     o="$OUT/$(basename "$f" .png)_$tag"
     [ -f "$o/summary.json" ] || continue

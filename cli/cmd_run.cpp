@@ -46,7 +46,8 @@ int cmd_run(int argc, char** argv) {
   apply_runtime_options(r);
   Config cfg = load_config(r, "configs/default.yaml");
   cfg.root().check_keys({"scene", "simulate", "input", "frontend", "reconstruct", "glint", "dip", "hio", "condition"});
-  if (r.count("threads")) cfg.set("dip.threads=" + std::to_string(r["threads"].as<int>()));
+  if (r.count("threads"))
+    for (const char* k : {"dip.threads=", "hio.threads="}) cfg.set(k + std::to_string(r["threads"].as<int>()));
   const ConfigSection in = cfg.section("input");
   in.check_keys({"autocorr", "roi", "frames", "dark", "truth"});
   const ConfigSection fe_cfg = cfg.section("frontend");

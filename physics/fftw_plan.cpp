@@ -5,8 +5,10 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <map>
 #include <mutex>
 #include <stdexcept>
+#include <tuple>
 
 namespace iic {
 namespace {
@@ -31,15 +33,33 @@ std::string fftw_wisdom_path() {
 FftPlan2D::FftPlan2D(Kind kind, int rows, int cols, unsigned flags, bool use_wisdom)
     : kind_(kind), rows_(rows), cols_(cols) {
   if (rows <= 0 || cols <= 0) throw std::invalid_argument("FFT size must be positive");
+  std::lock_guard<std::mutex> lock(planner_mutex());
+  // One plan per problem for the life of the process. Planning the same
+  // problem twice need not give the same algorithm (measuring another size
+  // can update the wisdom of shared sub-problems, and even FFTW_ESTIMATE
+  // uses measured wisdom when there is some), and a different algorithm
+  // changes the last bits, which HIO amplifies: with one plan, every solve in
+  // a process with one seed gives the same result to the last bit.
+  static std::map<std::tuple<int, int, int, unsigned>, fftw_plan> cache;
+  const auto key = std::make_tuple(int(kind), rows, cols, flags);
+  if (auto it = cache.find(key); it != cache.end()) {
+    plan_ = it->second;
+    return;
+  }
   const size_t n = static_cast<size_t>(rows) * cols;
   const size_t nh = static_cast<size_t>(rows) * (cols / 2 + 1);
   // Plan on scratch arrays: FFTW_MEASURE would overwrite the caller's data.
   RealBuffer real(n);
   ComplexBuffer cplx(kind == Kind::kR2C || kind == Kind::kC2R ? nh : n);
   ComplexBuffer cplx2(kind == Kind::kR2C || kind == Kind::kC2R ? 1 : n);
-  std::lock_guard<std::mutex> lock(planner_mutex());
   const std::string wisdom = use_wisdom && flags != FFTW_ESTIMATE ? fftw_wisdom_path() : "";
-  if (!wisdom.empty()) fftw_import_wisdom_from_filename(wisdom.c_str());  // absent on first use: fine
+  // Read the file once per process: a later import could bring in plans
+  // another process measured differently.
+  static bool imported = false;
+  if (!wisdom.empty() && !imported) {
+    fftw_import_wisdom_from_filename(wisdom.c_str());  // absent on first use: fine
+    imported = true;
+  }
   switch (kind) {
     case Kind::kR2C: plan_ = fftw_plan_dft_r2c_2d(rows, cols, real.data(), cplx.data(), flags); break;
     case Kind::kC2R: plan_ = fftw_plan_dft_c2r_2d(rows, cols, cplx.data(), real.data(), flags); break;
@@ -47,6 +67,7 @@ FftPlan2D::FftPlan2D(Kind kind, int rows, int cols, unsigned flags, bool use_wis
     case Kind::kBackwardC2C: plan_ = fftw_plan_dft_2d(rows, cols, cplx.data(), cplx2.data(), FFTW_BACKWARD, flags); break;
   }
   if (!plan_) throw std::runtime_error("FFTW could not make a plan");
+  cache.emplace(key, plan_);
   if (!wisdom.empty()) {
     // Write beside and rename, so concurrent runs never read a torn file.
     const std::string tmp = wisdom + ".tmp" + std::to_string(::getpid());
@@ -54,10 +75,8 @@ FftPlan2D::FftPlan2D(Kind kind, int rows, int cols, unsigned flags, bool use_wis
   }
 }
 
-FftPlan2D::~FftPlan2D() {
-  std::lock_guard<std::mutex> lock(planner_mutex());
-  fftw_destroy_plan(plan_);
-}
+// The plan stays in the process-wide cache (see the constructor).
+FftPlan2D::~FftPlan2D() = default;
 
 void FftPlan2D::r2c(double* in, fftw_complex* out) const { fftw_execute_dft_r2c(plan_, in, out); }
 void FftPlan2D::c2r(fftw_complex* in, double* out) const { fftw_execute_dft_c2r(plan_, in, out); }

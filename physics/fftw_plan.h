@@ -1,8 +1,9 @@
 #pragma once
-// A small RAII layer over FFTW (double precision), after FINUFFT's wrapper:
-// plans are non-copyable, destroyed with their owner, and created under one
-// process-wide mutex because FFTW's planner is not thread-safe (executing a
-// plan on new arrays is, so one plan serves many threads).
+// A small layer over FFTW (double precision), after FINUFFT's wrapper:
+// handles are non-copyable and created under one process-wide mutex because
+// FFTW's planner is not thread-safe (executing a plan on new arrays is, so
+// one plan serves many threads). Plans are cached per problem for the life
+// of the process, so the same transform always runs the same algorithm.
 #include <fftw3.h>
 
 #include <cstddef>

@@ -12,13 +12,19 @@ namespace iic {
 
 namespace {
 // One worker's scratch and partial sums; workers never share writable memory.
+// Tiles go through the transform two at a time, packed as z = a + i b into
+// one complex transform: with Z = F(z), |F a|^2 + |F b|^2 =
+// (|Z(k)|^2 + |Z(-k)|^2) / 2, so summing |Z|^2 over pairs and symmetrising
+// once at the end gives the sum of the tiles' power spectra. At S = 449
+// (prime) FFTW's complex transform of a pair costs about what its real
+// transform of one tile does, so this halves the work. A tile without a
+// partner is paired with zeros, which the same identity covers exactly.
 struct Worker {
-  Worker(int S) : tile(size_t(S) * S), spec(size_t(S) * (S / 2 + 1)), sum_i(size_t(S) * S, 0.0),
-                  sum_p(size_t(S) * (S / 2 + 1), 0.0) {}
-  RealBuffer tile;
-  ComplexBuffer spec;
-  std::vector<double> sum_i, sum_p;
-  long count = 0;
+  Worker(int S) : pair(size_t(S) * S), spec(size_t(S) * S), sum_i(size_t(S) * S, 0.0), sum_p(size_t(S) * S, 0.0) {}
+  ComplexBuffer pair, spec;
+  std::vector<double> sum_i;  // sum of the tiles
+  std::vector<double> sum_p;  // sum over pairs of |F(a + i b)|^2, full S x S spectrum
+  long count = 0;             // tiles (not pairs)
 };
 }  // namespace
 
@@ -33,19 +39,19 @@ struct FrontEnd::Impl {
   Impl(FrontEndOptions o)
       : opt(std::move(o)),
         S(opt.subimage),
-        plan(FftPlan2D::Kind::kR2C, opt.subimage, opt.subimage, opt.fft_plan == "patient" ? FFTW_PATIENT : FFTW_ESTIMATE,
-             opt.fft_plan == "patient") {
+        plan(FftPlan2D::Kind::kForwardC2C, opt.subimage, opt.subimage,
+             opt.fft_plan == "patient" ? FFTW_PATIENT : FFTW_ESTIMATE, opt.fft_plan == "patient") {
     int t = opt.threads > 0 ? opt.threads : int(std::max(1u, std::thread::hardware_concurrency()));
     for (int k = 0; k < t; ++k) workers.push_back(std::make_unique<Worker>(S));
   }
 
-  // Transform the tile in w.tile and accumulate it.
-  void accumulate(Worker& w) {
+  // Transform the pair in w.pair (`tiles` = 1 or 2 of them) and accumulate it.
+  void accumulate(Worker& w, int tiles) {
     const size_t n = size_t(S) * S;
-    for (size_t i = 0; i < n; ++i) w.sum_i[i] += w.tile[i];
-    plan.r2c(w.tile.data(), w.spec.data());
-    for (size_t i = 0; i < w.spec.size(); ++i) w.sum_p[i] += w.spec[i][0] * w.spec[i][0] + w.spec[i][1] * w.spec[i][1];
-    ++w.count;
+    for (size_t i = 0; i < n; ++i) w.sum_i[i] += w.pair[i][0] + w.pair[i][1];
+    plan.c2c(w.pair.data(), w.spec.data());
+    for (size_t i = 0; i < n; ++i) w.sum_p[i] += w.spec[i][0] * w.spec[i][0] + w.spec[i][1] * w.spec[i][1];
+    w.count += tiles;
   }
 };
 
@@ -87,10 +93,22 @@ void FrontEnd::add_frame(const cv::Mat& frame_in, const std::string& what) {
   const int nw = std::min<int>(int(m.workers.size()), ntiles);
   auto work = [&](int wi) {
     Worker& w = *m.workers[wi];
-    for (int k = wi; k < ntiles; k += nw) {
+    // This worker's tiles are wi, wi + nw, wi + 2 nw, ...: two per transform.
+    auto load = [&](int k, int part) {
       const int r0 = (k / tx) * S, c0 = (k % tx) * S;
-      for (int r = 0; r < S; ++r) std::memcpy(&w.tile[size_t(r) * S], frame.ptr<double>(r0 + r) + c0, sizeof(double) * S);
-      m.accumulate(w);
+      for (int r = 0; r < S; ++r) {
+        const double* src = frame.ptr<double>(r0 + r) + c0;
+        fftw_complex* dst = &w.pair[size_t(r) * S];
+        for (int q = 0; q < S; ++q) dst[q][part] = src[q];
+      }
+    };
+    for (int k = wi; k < ntiles; k += 2 * nw) {
+      load(k, 0);
+      const bool second = k + nw < ntiles;
+      if (second) load(k + nw, 1);
+      else
+        for (size_t i = 0; i < w.pair.size(); ++i) w.pair[i][1] = 0.0;
+      m.accumulate(w, second ? 2 : 1);
     }
   };
   std::vector<std::thread> pool;
@@ -105,11 +123,16 @@ FrontEndResult FrontEnd::finish() const {
   const int S = m.S, Sh = S / 2 + 1;
   const long K = subimages();
   if (K == 0) throw InputError("front end: no sub-images were accumulated");
-  std::vector<double> mean_i(size_t(S) * S, 0.0), mean_p(size_t(S) * Sh, 0.0);
+  std::vector<double> mean_i(size_t(S) * S, 0.0), pair_p(size_t(S) * S, 0.0), mean_p(size_t(S) * Sh);
   for (const auto& w : m.workers) {
     for (size_t i = 0; i < mean_i.size(); ++i) mean_i[i] += w->sum_i[i];
-    for (size_t i = 0; i < mean_p.size(); ++i) mean_p[i] += w->sum_p[i];
+    for (size_t i = 0; i < pair_p.size(); ++i) pair_p[i] += w->sum_p[i];
   }
+  // Sum of the tiles' power spectra on the half spectrum: (P(k) + P(-k)) / 2.
+  for (int r = 0; r < S; ++r)
+    for (int q = 0; q < Sh; ++q)
+      mean_p[size_t(r) * Sh + q] =
+          0.5 * (pair_p[size_t(r) * S + q] + pair_p[size_t((S - r) % S) * S + size_t((S - q) % S)]);
   RealBuffer buf(size_t(S) * S);
   ComplexBuffer spec(size_t(S) * Sh);
   for (size_t i = 0; i < mean_i.size(); ++i) buf[i] = mean_i[i] / K;

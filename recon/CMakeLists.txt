@@ -9,3 +9,7 @@ target_include_directories(iic_recon PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(iic_recon
   PUBLIC iic_physics iic_losses iic_net iic_io opencv_core
   PRIVATE opencv_imgproc iic_options)
+# `#pragma omp simd` in the HIO loops (vectorisation hints only; no OpenMP
+# runtime); no errno from sqrt and no trapping compares, either of which
+# keeps those loops scalar (nothing here reads errno or FP exceptions).
+target_compile_options(iic_recon PRIVATE $<$<CXX_COMPILER_ID:GNU,Clang>:-fopenmp-simd -fno-math-errno -fno-trapping-math>)

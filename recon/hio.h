@@ -29,6 +29,8 @@ struct HioOptions {
   // Data error (and, with a truth, image error) every so many iterations;
   // the Fourier error is recorded every iteration.
   int trace_every = 10;
+  int threads = 0;           // starts run in parallel on this many threads; 0: all cores
+  std::string fft_plan = "measure";  // "measure" (wisdom-cached, faster) or "estimate"
 
   void validate(int autocorr_size) const;  // throws InputError
   static const std::vector<std::string>& keys();
@@ -38,11 +40,15 @@ HioOptions hio_options_from_config(const ConfigSection& s);
 
 struct HioSummary {
   cv::Mat best;                  // N x N, non-negative
-  std::vector<IterationRecord> records;  // all starts, one after another
+  // All starts, one after another (start 0's iterations first, whatever
+  // the threads); `seconds` is wall time since the solve began, so starts
+  // that ran side by side overlap in time.
+  std::vector<IterationRecord> records;
   int best_start = -1;
   double fourier_error = 1;      // of the best start's final iterate
   double seconds = 0;
   long iterations = 0;           // total over starts
+  int threads = 1;               // threads the starts ran on
   bool interrupted = false;
   std::string termination;
   std::string brief_report() const;

@@ -111,11 +111,13 @@ void write_error_vs_time(const std::string& dir, const std::vector<MethodOutcome
   bool truth = false;
   for (const auto& m : methods) {
     PlotSeries s;
-    s.name = m.method;
+    // HIO's starts run side by side: plot the winning one (the CSV has all).
+    s.name = m.best_start >= 0 ? m.method + " (best start)" : m.method;
     for (const auto& r : m.records) {
       const double e = m.has_truth ? r.image_error : r.data_error;
       if (!std::isfinite(e)) continue;
       csv << m.method << "," << r.seconds << "," << e << "," << (m.has_truth ? "image_error" : "data_error") << "\n";
+      if (m.best_start >= 0 && r.start != m.best_start) continue;
       s.x.push_back(std::max(r.seconds, 1e-4));
       s.y.push_back(e);
     }
@@ -159,6 +161,7 @@ ReconstructOutcome run_reconstruction(const ReconstructSetup& setup, const std::
     if (name == "hio") {
       const HioSummary s = solve_hio(out.input, setup.hio, out.mask, setup.truth);
       m.recon = s.best, m.records = s.records, m.seconds = s.seconds, m.interrupted = s.interrupted;
+      m.best_start = s.best_start;
       m.report = s.brief_report();
     } else {
       DipOptions d = setup.dip;

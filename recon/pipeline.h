@@ -29,6 +29,7 @@ struct MethodOutcome {
   std::string method;            // "hio" or "dip"
   cv::Mat recon;
   std::vector<IterationRecord> records;
+  int best_start = -1;           // HIO: the winning start (error_vs_time plots its records)
   double seconds = 0;
   double data_error = 0;         // against the conditioned input, masked lags excluded
   bool has_truth = false;
