@@ -25,8 +25,13 @@ torch::Tensor autocorr_torch(const torch::Tensor& l) {
   return ac.narrow(-2, 1, 2 * n - 1).narrow(-1, 1, 2 * m - 1);
 }
 
-torch::Tensor normalize_autocorr(const torch::Tensor& a, const std::string& how) {
+torch::Tensor normalize_autocorr(const torch::Tensor& a, const std::string& how, const torch::Tensor& weight) {
   if (how == "sum") return a / a.sum().abs().clamp_min(1e-12);
+  // The peak over the lags that count: with a masked zero lag, the
+  // measured peak is a neighbour of it, so the prediction's must be too (its
+  // own zero lag, sum l^2, is always larger, and matching it to a filled-in
+  // value would push the latent towards flat, saturated regions).
+  if (weight.defined()) return a / (a * weight).amax().clamp_min(1e-12);
   return a / a.amax().clamp_min(1e-12);
 }
 
@@ -50,7 +55,7 @@ const std::vector<std::string>& DipOptions::keys() {
       "size",         "iterations",     "lr",          "lr_final",    "loss",         "seed",
       "input_channels", "input_scale",  "input_noise", "output",      "normalize",    "restarts",
       "restart_iterations", "init",     "warm_iterations", "threads", "patience",     "tolerance",
-      "divergence_factor", "checkpoint_every"};
+      "divergence_factor", "checkpoint_every", "support_rows", "support_cols"};
   return k;
 }
 
@@ -73,6 +78,8 @@ DipOptions dip_options_from_config(const ConfigSection& s) {
   o.init = s.get_string("init", o.init);
   o.warm_iterations = int(s.get_int("warm_iterations", o.warm_iterations));
   o.threads = int(s.get_int("threads", o.threads));
+  o.support_rows = int(s.get_int("support_rows", o.support_rows));
+  o.support_cols = int(s.get_int("support_cols", o.support_cols));
   o.patience = int(s.get_int("patience", o.patience));
   o.tolerance = s.get_double("tolerance", o.tolerance);
   o.divergence_factor = s.get_double("divergence_factor", o.divergence_factor);
@@ -87,6 +94,8 @@ void DipOptions::validate(int M) const {
   if (2 * N - 1 > M)
     bad("size", "latent " + std::to_string(N) + " needs a " + std::to_string(2 * N - 1) + " x " + std::to_string(2 * N - 1) +
                     " autocorrelation; this one is " + std::to_string(M) + " x " + std::to_string(M));
+  if (support_rows < 0 || support_rows > N) bad("support_rows", "must be in [0, " + std::to_string(N) + "] (0 = N)");
+  if (support_cols < 0 || support_cols > N) bad("support_cols", "must be in [0, " + std::to_string(N) + "] (0 = N)");
   if (iterations < 0) bad("iterations", "must be >= 0");
   if (!(lr > 0) || !std::isfinite(lr)) bad("lr", "must be > 0");
   if (lr_final < 0) bad("lr_final", "must be >= 0");
@@ -163,11 +172,27 @@ DipSummary solve_dip(const cv::Mat& ac_in, const DipOptions& opt, const cv::Mat&
   double acmax;
   cv::minMaxLoc(ac, nullptr, &acmax);
   if (!(acmax > 0)) throw InputError("dip: the autocorrelation has no positive value; nothing to retrieve");
+  // The support box, centred in the latent (undefined: the whole latent).
+  const int box_r = opt.support_rows > 0 ? opt.support_rows : N, box_c = opt.support_cols > 0 ? opt.support_cols : N;
+  const int box_r0 = (N - box_r) / 2, box_c0 = (N - box_c) / 2;
+  torch::Tensor box;
+  if (box_r < N || box_c < N) {
+    box = torch::zeros({1, 1, N, N});
+    box.narrow(2, box_r0, box_r).narrow(3, box_c0, box_c).fill_(1.0);
+  }
+  auto latent = [&](Trial& t, const torch::Tensor& zin) {
+    torch::Tensor l = t.net->forward(zin);
+    return box.defined() ? l * box : l;
+  };
   // Normalise in double before going to float32, so any dynamic range survives.
   // The target is at unit peak (or unit sum); with "fit" the prediction is
   // scaled onto it by least squares over the unmasked lags, so a masked or
   // biased zero lag does not set the scale.
-  const cv::Mat ac_norm = opt.normalize == "sum" ? ac / std::abs(cv::sum(ac)[0] > 0 ? cv::sum(ac)[0] : acmax) : ac / acmax;
+  double peak_measured = acmax;  // over the unmasked lags, as the prediction's (normalize_autocorr)
+  if (!w.empty()) cv::minMaxLoc(ac, nullptr, &peak_measured, nullptr, nullptr, w > 0);
+  if (!(peak_measured > 0)) peak_measured = acmax;
+  const cv::Mat ac_norm =
+      opt.normalize == "sum" ? ac / std::abs(cv::sum(ac)[0] > 0 ? cv::sum(ac)[0] : acmax) : ac / peak_measured;
   const torch::Tensor target = to_tensor(ac_norm);
   const torch::Tensor weight = w.empty() ? torch::Tensor() : to_tensor(w);
   const LossFn& loss_fn = find_loss(opt.loss).fn;
@@ -186,9 +211,9 @@ DipSummary solve_dip(const cv::Mat& ac_in, const DipOptions& opt, const cv::Mat&
     t.adam->zero_grad();
     torch::Tensor zin = t.z;
     if (opt.input_noise > 0) zin = t.z + opt.input_noise * torch::randn_like(t.z);
-    const torch::Tensor l = t.net->forward(zin);
+    const torch::Tensor l = latent(t, zin);
     const torch::Tensor pred = opt.normalize == "fit" ? fit_scale(autocorr_torch(l), target, weight)
-                                                      : normalize_autocorr(autocorr_torch(l), opt.normalize);
+                                                      : normalize_autocorr(autocorr_torch(l), opt.normalize, weight);
     torch::Tensor loss = loss_fn(pred, target, weight);
     const double v = loss.item<double>();
     if (std::isfinite(v)) {
@@ -218,13 +243,17 @@ DipSummary solve_dip(const cv::Mat& ac_in, const DipOptions& opt, const cv::Mat&
     HioOptions ho = opt.hio;
     ho.size = N;
     ho.seed = opt.seed;
+    ho.support_rows = box_r, ho.support_cols = box_c;
     const HioSummary hs = solve_hio(ac, ho, w);
     double hmax;
     cv::minMaxLoc(hs.best, nullptr, &hmax);
-    const torch::Tensor goal = to_tensor(hmax > 0 ? hs.best * (0.8 / hmax) : hs.best);
+    // HIO's box sits at the origin, the latent's in the centre: move it there.
+    cv::Mat hio_img = cv::Mat::zeros(N, N, CV_64F);
+    hs.best(cv::Rect(0, 0, box_c, box_r)).copyTo(hio_img(cv::Rect(box_c0, box_r0, box_c, box_r)));
+    const torch::Tensor goal = to_tensor(hmax > 0 ? hio_img * (0.8 / hmax) : hio_img);
     for (int k = 0; k < opt.warm_iterations && !interrupted(); ++k) {
       trial->adam->zero_grad();
-      auto l = trial->net->forward(trial->z);
+      auto l = latent(*trial, trial->z);
       auto loss = (l - goal).square().mean();
       loss.backward();
       trial->adam->step();
@@ -297,11 +326,11 @@ DipSummary solve_dip(const cv::Mat& ac_in, const DipOptions& opt, const cv::Mat&
     // No iteration ran (0 iterations or an immediate stop): report the
     // network's initial output so the caller still has an image.
     torch::NoGradGuard ng;
-    sum.best = to_mat(trial->net->forward(trial->z));
+    sum.best = to_mat(latent(*trial, trial->z));
     sum.best_iter = -1;
     if (opt.iterations == 0) sum.termination = "zero iterations requested: the untrained network's output";
     auto ac0 = autocorr_torch(to_tensor(sum.best));
-    auto pred = opt.normalize == "fit" ? fit_scale(ac0, target, weight) : normalize_autocorr(ac0, opt.normalize);
+    auto pred = opt.normalize == "fit" ? fit_scale(ac0, target, weight) : normalize_autocorr(ac0, opt.normalize, weight);
     best_loss = loss_fn(pred, target, weight).item<double>();
   }
   if (!std::isfinite(best_loss)) best_loss = 1.0;

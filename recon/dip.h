@@ -20,6 +20,10 @@ class ConfigSection;
 
 struct DipOptions {
   int size = 0;                 // latent N; 0: (M+1)/2 for an M x M autocorrelation
+  // > 0: the latent is zero outside a centred support_rows x support_cols
+  // box (0: all N). The pipeline sets them from the conditioned support's
+  // extent, so an elongated object cannot drift into the latent's border.
+  int support_rows = 0, support_cols = 0;
   int iterations = 1500;
   // Measured defaults (README, "What made the self-supervised reconstruction
   // work"): the paper's lr 1e-3 without noise stalls in a filled blob.

@@ -26,7 +26,7 @@ const std::vector<std::string>& HioOptions::keys() {
   static const std::vector<std::string> k = {"size", "iterations", "er_iterations", "beta", "starts", "seed", "support",
                                              "support_threshold", "shrinkwrap", "shrinkwrap_every",
                                              "shrinkwrap_sigma", "shrinkwrap_threshold", "trace_every",
-                                             "threads", "fft_plan"};
+                                             "threads", "fft_plan", "support_rows", "support_cols"};
   return k;
 }
 
@@ -47,6 +47,8 @@ HioOptions hio_options_from_config(const ConfigSection& s) {
   o.shrinkwrap_threshold = s.get_double("shrinkwrap_threshold", o.shrinkwrap_threshold);
   o.trace_every = int(s.get_int("trace_every", o.trace_every));
   o.threads = int(s.get_int("threads", o.threads));
+  o.support_rows = int(s.get_int("support_rows", o.support_rows));
+  o.support_cols = int(s.get_int("support_cols", o.support_cols));
   o.fft_plan = s.get_string("fft_plan", o.fft_plan);
   return o;
 }
@@ -65,6 +67,8 @@ void HioOptions::validate(int M) const {
   if (shrinkwrap_every < 1) bad("shrinkwrap_every", "must be >= 1");
   if (trace_every < 1) bad("trace_every", "must be >= 1");
   if (threads < 0) bad("threads", "must be >= 0 (0 = all cores)");
+  if (support_rows < 0 || support_rows > N) bad("support_rows", "must be in [0, " + std::to_string(N) + "] (0 = N)");
+  if (support_cols < 0 || support_cols > N) bad("support_cols", "must be in [0, " + std::to_string(N) + "] (0 = N)");
   if (fft_plan != "measure" && fft_plan != "estimate") bad("fft_plan", "expected measure or estimate, got '" + fft_plan + "'");
 }
 
@@ -200,8 +204,10 @@ HioSummary solve_hio(const cv::Mat& ac_in, const HioOptions& opt, const cv::Mat&
         if (ac.at<double>(r, q) > opt.support_threshold * acmax) h = std::max({h, std::abs(r - c), std::abs(q - c)});
     sup_n = std::clamp(h + 1 + 2, 1, N);  // faint tails fall under any threshold: a margin
   }
-  for (int r = 0; r < sup_n; ++r)
-    for (int q = 0; q < sup_n; ++q) support0[size_t(r) * P + q] = 1.0;
+  const int sup_r = std::min(sup_n, opt.support_rows > 0 ? opt.support_rows : N);
+  const int sup_c = std::min(sup_n, opt.support_cols > 0 ? opt.support_cols : N);
+  for (int r = 0; r < sup_r; ++r)
+    for (int q = 0; q < sup_c; ++q) support0[size_t(r) * P + q] = 1.0;
 
   const double inv_n = 1.0 / double(n);
   const bool with_truth = !truth.empty();

@@ -22,6 +22,10 @@ struct HioOptions {
   int starts = 4;            // random starts; the lowest final Fourier error wins
   uint64_t seed = 0;
   std::string support = "box";    // "box": N x N; "autocorr": half of the thresholded autocorrelation
+  // support = box: rows x cols of the N x N latent (0: all N). The
+  // pipeline sets them from the conditioned support's extent, so an elongated
+  // object gets an elongated box.
+  int support_rows = 0, support_cols = 0;
   double support_threshold = 0.01;  // of the peak, for support = autocorr (plus a 2-pixel margin)
   bool shrinkwrap = false;   // refine the support from the blurred estimate
   int shrinkwrap_every = 20;

@@ -1,5 +1,6 @@
 #include "recon/pipeline.h"
 
+#include <algorithm>
 #include <cmath>
 #include <sstream>
 
@@ -140,10 +141,33 @@ ReconstructOutcome run_reconstruction(const ReconstructSetup& setup, const std::
   if (!setup.truth.empty()) require_finite(setup.truth, "truth");
   ReconstructOutcome out = prepare_input(setup);
   const int M = out.input.rows;
+  HioOptions hio = setup.hio;
+  DipOptions dip = setup.dip;
+  // A conditioned support also bounds the object along each axis: an
+  // elongated object gets an elongated box in both solvers (measured on the
+  // shared data: lower data error for HIO on every file tried, and DIP's
+  // latent no longer drifts into the border), unless the user set a box or
+  // another latent size.
+  const ConditionReport& cr = out.condition_report;
+  if (out.conditioned && setup.condition_options.support && cr.object_extent_rows > 0) {
+    const int N = (M + 1) / 2;
+    auto side = [&](int extent) {
+      return std::clamp(int(std::ceil(setup.condition_options.support_slack * extent)), 1, N);
+    };
+    const int rows = side(cr.object_extent_rows), cols = side(cr.object_extent_cols);
+    auto runs = [&](const char* m) { return std::find(setup.methods.begin(), setup.methods.end(), m) != setup.methods.end(); };
+    const bool hio_free =
+        runs("hio") && (hio.size == 0 || hio.size == N) && hio.support_rows == 0 && hio.support_cols == 0;
+    const bool dip_free =
+        runs("dip") && (dip.size == 0 || dip.size == N) && dip.support_rows == 0 && dip.support_cols == 0;
+    if (hio_free) hio.support_rows = rows, hio.support_cols = cols;
+    if (dip_free) dip.support_rows = rows, dip.support_cols = cols;
+    if (hio_free || dip_free) out.support_rows = rows, out.support_cols = cols;
+  }
   // Validate every method before any runs, so a bad option fails fast.
   for (const auto& m : setup.methods) {
-    if (m == "hio") setup.hio.validate(M);
-    else setup.dip.validate(M);
+    if (m == "hio") hio.validate(M);
+    else dip.validate(M);
   }
   if (out.conditioned) {
     write_tiff_f32(dir + "/conditioned.tiff", out.input);
@@ -159,12 +183,12 @@ ReconstructOutcome run_reconstruction(const ReconstructSetup& setup, const std::
     MethodOutcome m;
     m.method = name;
     if (name == "hio") {
-      const HioSummary s = solve_hio(out.input, setup.hio, out.mask, setup.truth);
+      const HioSummary s = solve_hio(out.input, hio, out.mask, setup.truth);
       m.recon = s.best, m.records = s.records, m.seconds = s.seconds, m.interrupted = s.interrupted;
       m.best_start = s.best_start;
       m.report = s.brief_report();
     } else {
-      DipOptions d = setup.dip;
+      DipOptions d = dip;
       if (d.checkpoint_every > 0 && !d.checkpoint)
         d.checkpoint = [&](const cv::Mat& best, long) { write_tiff_f32(dir + "/recon_dip.tiff", best); };
       const DipSummary s = solve_dip(out.input, d, out.mask, setup.truth);
@@ -187,6 +211,7 @@ nlohmann::json outcome_json(const ReconstructOutcome& o) {
   j["conditioned"] = o.conditioned;
   if (o.conditioned) j["conditioning"] = condition_report_json(o.condition_report);
   j["input_size"] = {o.input.cols, o.input.rows};
+  if (o.support_rows > 0) j["support_box"] = {{"rows", o.support_rows}, {"cols", o.support_cols}};
   j["interrupted"] = o.interrupted;
   for (const auto& m : o.methods) {
     nlohmann::json mj = {{"wall_seconds", m.seconds}, {"data_error", m.data_error}, {"iterations", m.records.size()},

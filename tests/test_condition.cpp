@@ -12,6 +12,7 @@
 #include "physics/glint.h"
 #include "physics/glyphs.h"
 #include "recon/metrics.h"
+#include "recon/pipeline.h"
 #include "test_util.h"
 
 using namespace iic;
@@ -105,6 +106,35 @@ TEST(Condition, SupportBracketsTheTrueExtent) {
     EXPECT_EQ(out.report.latent_size, std::min(64, int(std::ceil(1.25 * extent))));
     EXPECT_EQ(out.autocorr.rows, 2 * out.report.latent_size - 1);
   }
+}
+
+TEST(Condition, ElongatedSupportGivesTheSolversAnElongatedBox) {
+  // A tall object (10 wide, 30 high) in a 64 x 64 frame: the pipeline
+  // passes a box of ceil(1.25 x extent) per axis to HIO, which stays in it.
+  cv::Mat obj = cv::Mat::zeros(64, 64, CV_64F);
+  cv::resize(render_glyph("latin-N", 30), obj(cv::Rect(0, 0, 10, 30)), cv::Size(10, 30), 0, 0, cv::INTER_AREA);
+  cv::Mat a = autocorrelation(obj);
+  double mx;
+  cv::minMaxLoc(a, nullptr, &mx);
+  ReconstructSetup setup;
+  setup.autocorr = a / mx + symmetric_noise(a.rows, 1e-3, 5);
+  setup.methods = {"hio"};
+  setup.hio.iterations = 50, setup.hio.er_iterations = 10, setup.hio.starts = 1;
+  test::TempDir dir;
+  const ReconstructOutcome out = run_reconstruction(setup, dir.str());
+  const ConditionReport& r = out.condition_report;
+  EXPECT_EQ(out.support_rows, std::min(r.latent_size, int(std::ceil(1.25 * r.object_extent_rows))));
+  EXPECT_EQ(out.support_cols, std::min(r.latent_size, int(std::ceil(1.25 * r.object_extent_cols))));
+  EXPECT_LT(out.support_cols, out.support_rows);
+  EXPECT_GE(out.support_cols, 10);
+  EXPECT_LE(out.support_cols, 17);
+  ASSERT_EQ(out.methods.size(), 1u);
+  cv::Mat outside = out.methods[0].recon.clone();
+  outside(cv::Rect(0, 0, out.support_cols, out.support_rows)).setTo(0.0);
+  EXPECT_EQ(cv::norm(outside), 0.0);
+  // A box the user set wins.
+  setup.hio.support_rows = setup.hio.support_cols = 5;
+  EXPECT_EQ(run_reconstruction(setup, dir.str()).support_rows, 0);
 }
 
 TEST(Condition, OptionsFromConfigAreValidated) {

@@ -3,6 +3,8 @@
 
 #include <algorithm>
 
+#include <opencv2/imgproc.hpp>
+
 #include "io/error.h"
 #include "physics/autocorr.h"
 #include "physics/glyphs.h"
@@ -128,6 +130,29 @@ TEST(Hio, MaskedLagsDoNotConstrain) {
   std::sort(trusted.begin(), trusted.end());
   EXPECT_LT(masked[1], 0.35);
   EXPECT_LT(masked[1], 0.8 * trusted[1]) << "masking must beat trusting the destroyed row";
+}
+
+TEST(Hio, SupportBoxBoundsTheObject) {
+  // An elongated object: the rows x cols box recovers it, and nothing
+  // outside the box is ever non-zero.
+  cv::Mat t = cv::Mat::zeros(24, 24, CV_64F);
+  render_glyph("latin-F", 12).copyTo(t(cv::Rect(0, 0, 12, 12)));
+  cv::Mat tall = cv::Mat::zeros(24, 24, CV_64F);
+  cv::resize(t(cv::Rect(0, 0, 12, 12)), tall(cv::Rect(0, 0, 8, 20)), cv::Size(8, 20));
+  HioOptions o;
+  o.support_rows = 21, o.support_cols = 9, o.seed = 1;
+  const HioSummary s = solve_hio(autocorrelation(tall), o);
+  cv::Mat outside = s.best.clone();
+  outside(cv::Rect(0, 0, 9, 21)).setTo(0.0);
+  EXPECT_EQ(cv::norm(outside), 0.0);
+  const double boxed = register_to_truth(s.best, tall).error;
+  o.support_rows = o.support_cols = 0;  // the whole 24 x 24 latent
+  const double square = register_to_truth(solve_hio(autocorrelation(tall), o).best, tall).error;
+  std::printf("registered error: box %.3f, square %.3f\n", boxed, square);
+  EXPECT_LT(boxed, 0.1);
+  EXPECT_LT(boxed, square);
+  o.support_rows = 25;
+  EXPECT_THROW(solve_hio(autocorrelation(tall), o), InputError);
 }
 
 TEST(Hio, InvalidOptionsAreErrors) {

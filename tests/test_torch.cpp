@@ -214,6 +214,35 @@ TEST(Dip, SameSeedSameResultAndLossDecreases) {
   EXPECT_TRUE(std::isfinite(a.records.back().image_error));
 }
 
+TEST(Dip, SupportBoxKeepsTheLatentInsideIt) {
+  const cv::Mat t = render_glyph("latin-F", 16);
+  DipOptions o;
+  o.iterations = 20, o.threads = 1, o.support_rows = 10, o.support_cols = 6;
+  const DipSummary s = solve_dip(autocorrelation(t), o);
+  ASSERT_EQ(s.best.rows, 16);
+  const cv::Rect box((16 - 6) / 2, (16 - 10) / 2, 6, 10);  // centred
+  cv::Mat outside = s.best.clone();
+  outside(box).setTo(0.0);
+  EXPECT_EQ(cv::norm(outside), 0.0);
+  EXPECT_GT(cv::norm(s.best(box)), 0.0);
+  o.support_cols = 17;
+  EXPECT_THROW(solve_dip(autocorrelation(t), o), InputError);
+}
+
+TEST(Model, MaskedPeakNormalisationIgnoresTheMaskedZeroLag) {
+  // With the zero lag masked, "peak" is the largest unmasked lag: a latent
+  // whose autocorrelation matches the target there scores the same
+  // whatever its zero lag (its own sum l^2 is always larger).
+  torch::Tensor a = torch::rand({1, 1, 9, 9}) * 0.5;
+  a.index_put_({0, 0, 4, 4}, 7.0);
+  torch::Tensor w = torch::ones({1, 1, 9, 9});
+  w.index_put_({0, 0, 4, 4}, 0.0);
+  const torch::Tensor n = normalize_autocorr(a, "peak", w);
+  EXPECT_NEAR(((n * w).amax()).item<double>(), 1.0, 1e-6);
+  EXPECT_NEAR(n.index({0, 0, 4, 4}).item<double>(), 7.0 / (a * w).amax().item<double>(), 1e-5);
+  EXPECT_NEAR(normalize_autocorr(a, "peak").amax().item<double>(), 1.0, 1e-6);  // unmasked: the zero lag
+}
+
 TEST(Dip, HugeLearningRateStopsWithAFiniteBest) {
   const cv::Mat ac = autocorrelation(render_glyph("latin-F", 16));
   DipOptions o;
