@@ -27,11 +27,11 @@ torch::Tensor autocorr_torch(const torch::Tensor& l) {
 
 torch::Tensor normalize_autocorr(const torch::Tensor& a, const std::string& how, const torch::Tensor& weight) {
   if (how == "sum") return a / a.sum().abs().clamp_min(1e-12);
-  // The peak over the lags that count: with a masked zero lag, the
-  // measured peak is a neighbour of it, so the prediction's must be too (its
-  // own zero lag, sum l^2, is always larger, and matching it to a filled-in
-  // value would push the latent towards flat, saturated regions).
-  if (weight.defined()) return a / (a * weight).amax().clamp_min(1e-12);
+  // "peak_unmasked": the peak over the lags that count. With a masked zero
+  // lag the measured peak is a neighbour of it, so the prediction's is taken
+  // there too (its own zero lag, sum l^2, is always larger than a filled-in
+  // neighbour value).
+  if (how == "peak_unmasked" && weight.defined()) return a / (a * weight).amax().clamp_min(1e-12);
   return a / a.amax().clamp_min(1e-12);
 }
 
@@ -103,8 +103,8 @@ void DipOptions::validate(int M) const {
   if (input_channels < 1) bad("input_channels", "must be >= 1");
   if (!(input_scale > 0)) bad("input_scale", "must be > 0");
   if (input_noise < 0) bad("input_noise", "must be >= 0");
-  if (normalize != "peak" && normalize != "sum" && normalize != "fit")
-    bad("normalize", "expected fit, peak or sum, got '" + normalize + "'");
+  if (normalize != "peak" && normalize != "peak_unmasked" && normalize != "sum" && normalize != "fit")
+    bad("normalize", "expected fit, peak, peak_unmasked or sum, got '" + normalize + "'");
   if (restarts < 1) bad("restarts", "must be >= 1");
   if (restart_iterations < 1) bad("restart_iterations", "must be >= 1");
   if (init != "random" && init != "hio") bad("init", "expected random or hio, got '" + init + "'");
@@ -188,8 +188,8 @@ DipSummary solve_dip(const cv::Mat& ac_in, const DipOptions& opt, const cv::Mat&
   // The target is at unit peak (or unit sum); with "fit" the prediction is
   // scaled onto it by least squares over the unmasked lags, so a masked or
   // biased zero lag does not set the scale.
-  double peak_measured = acmax;  // over the unmasked lags, as the prediction's (normalize_autocorr)
-  if (!w.empty()) cv::minMaxLoc(ac, nullptr, &peak_measured, nullptr, nullptr, w > 0);
+  double peak_measured = acmax;  // peak_unmasked: over the unmasked lags, as the prediction's
+  if (opt.normalize == "peak_unmasked" && !w.empty()) cv::minMaxLoc(ac, nullptr, &peak_measured, nullptr, nullptr, w > 0);
   if (!(peak_measured > 0)) peak_measured = acmax;
   const cv::Mat ac_norm =
       opt.normalize == "sum" ? ac / std::abs(cv::sum(ac)[0] > 0 ? cv::sum(ac)[0] : acmax) : ac / peak_measured;

@@ -21,8 +21,8 @@ class ConfigSection;
 struct DipOptions {
   int size = 0;                 // latent N; 0: (M+1)/2 for an M x M autocorrelation
   // > 0: the latent is zero outside a centred support_rows x support_cols
-  // box (0: all N). The pipeline sets them from the conditioned support's
-  // extent, so an elongated object cannot drift into the latent's border.
+  // box (0: all N). Off by default: measured worse on noisy simulated
+  // glyphs (README), where the object's freedom to move seems to help.
   int support_rows = 0, support_cols = 0;
   int iterations = 1500;
   // Measured defaults (README, "What made the self-supervised reconstruction
@@ -38,8 +38,9 @@ struct DipOptions {
   double input_noise = 0.03;    // sigma of fresh Gaussian noise added to z each iteration (DIP regularisation)
   std::string output = "sigmoid";   // U-Net output non-linearity: sigmoid, softplus, relu, square
   // How the predicted autocorrelation is scaled onto the measured one (at
-  // unit peak): "peak", "sum", or "fit" (least squares over the unmasked
-  // lags; measured worse with SSIM: README).
+  // unit peak): "peak", "peak_unmasked" (both peaks over the unmasked lags
+  // only), "sum", or "fit" (least squares over the unmasked lags); the
+  // others measured no better (README).
   std::string normalize = "peak";
   int restarts = 1;             // > 1: that many short trials with different seeds, the best continues
   int restart_iterations = 200; // length of each trial

@@ -9,8 +9,8 @@ namespace iic {
 torch::Tensor autocorr_torch(const torch::Tensor& l);
 
 // Scale normalisation of an autocorrelation before comparison: "peak" (unit
-// maximum; over the lags where `weight` > 0 when it is given) or "sum" (unit
-// sum). Guarded so an all-zero input stays finite.
+// maximum), "peak_unmasked" (unit maximum over the lags where `weight` > 0)
+// or "sum" (unit sum). Guarded so an all-zero input stays finite.
 torch::Tensor normalize_autocorr(const torch::Tensor& a, const std::string& how, const torch::Tensor& weight = {});
 
 // pred scaled by s = max(0, sum w p m / sum w p^2): the least-squares scale

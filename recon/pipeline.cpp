@@ -143,26 +143,22 @@ ReconstructOutcome run_reconstruction(const ReconstructSetup& setup, const std::
   const int M = out.input.rows;
   HioOptions hio = setup.hio;
   DipOptions dip = setup.dip;
-  // A conditioned support also bounds the object along each axis: an
-  // elongated object gets an elongated box in both solvers (measured on the
-  // shared data: lower data error for HIO on every file tried, and DIP's
-  // latent no longer drifts into the border), unless the user set a box or
-  // another latent size.
+  // A conditioned support also bounds the object along each axis: HIO gets
+  // an elongated box for an elongated object (measured on the shared data:
+  // lower data error on every file tried), unless the user set a box or
+  // another latent size. DIP keeps its whole latent (a box measured worse
+  // there: README).
   const ConditionReport& cr = out.condition_report;
-  if (out.conditioned && setup.condition_options.support && cr.object_extent_rows > 0) {
+  const bool runs_hio = std::find(setup.methods.begin(), setup.methods.end(), "hio") != setup.methods.end();
+  if (runs_hio && out.conditioned && setup.condition_options.support && cr.object_extent_rows > 0) {
     const int N = (M + 1) / 2;
     auto side = [&](int extent) {
       return std::clamp(int(std::ceil(setup.condition_options.support_slack * extent)), 1, N);
     };
-    const int rows = side(cr.object_extent_rows), cols = side(cr.object_extent_cols);
-    auto runs = [&](const char* m) { return std::find(setup.methods.begin(), setup.methods.end(), m) != setup.methods.end(); };
-    const bool hio_free =
-        runs("hio") && (hio.size == 0 || hio.size == N) && hio.support_rows == 0 && hio.support_cols == 0;
-    const bool dip_free =
-        runs("dip") && (dip.size == 0 || dip.size == N) && dip.support_rows == 0 && dip.support_cols == 0;
-    if (hio_free) hio.support_rows = rows, hio.support_cols = cols;
-    if (dip_free) dip.support_rows = rows, dip.support_cols = cols;
-    if (hio_free || dip_free) out.support_rows = rows, out.support_cols = cols;
+    if ((hio.size == 0 || hio.size == N) && hio.support_rows == 0 && hio.support_cols == 0) {
+      hio.support_rows = side(cr.object_extent_rows), hio.support_cols = side(cr.object_extent_cols);
+      out.support_rows = hio.support_rows, out.support_cols = hio.support_cols;
+    }
   }
   // Validate every method before any runs, so a bad option fails fast.
   for (const auto& m : setup.methods) {

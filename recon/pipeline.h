@@ -44,8 +44,8 @@ struct ReconstructOutcome {
   cv::Mat mask;                  // 1 = used
   bool conditioned = false;
   ConditionReport condition_report;
-  // Support box (rows, cols) the solvers got from the conditioned support's
-  // extent (ceil(support_slack x extent), at most N); 0 x 0 when none was set.
+  // Support box (rows, cols) HIO got from the conditioned support's extent
+  // (ceil(support_slack x extent), at most N); 0 x 0 when none was set.
   int support_rows = 0, support_cols = 0;
   std::vector<MethodOutcome> methods;
   bool interrupted = false;

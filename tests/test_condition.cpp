@@ -108,7 +108,7 @@ TEST(Condition, SupportBracketsTheTrueExtent) {
   }
 }
 
-TEST(Condition, ElongatedSupportGivesTheSolversAnElongatedBox) {
+TEST(Condition, ElongatedSupportGivesHioAnElongatedBox) {
   // A tall object (10 wide, 30 high) in a 64 x 64 frame: the pipeline
   // passes a box of ceil(1.25 x extent) per axis to HIO, which stays in it.
   cv::Mat obj = cv::Mat::zeros(64, 64, CV_64F);

@@ -230,17 +230,17 @@ TEST(Dip, SupportBoxKeepsTheLatentInsideIt) {
 }
 
 TEST(Model, MaskedPeakNormalisationIgnoresTheMaskedZeroLag) {
-  // With the zero lag masked, "peak" is the largest unmasked lag: a latent
+  // With the zero lag masked, "peak_unmasked" is the largest unmasked lag: a latent
   // whose autocorrelation matches the target there scores the same
   // whatever its zero lag (its own sum l^2 is always larger).
   torch::Tensor a = torch::rand({1, 1, 9, 9}) * 0.5;
   a.index_put_({0, 0, 4, 4}, 7.0);
   torch::Tensor w = torch::ones({1, 1, 9, 9});
   w.index_put_({0, 0, 4, 4}, 0.0);
-  const torch::Tensor n = normalize_autocorr(a, "peak", w);
+  const torch::Tensor n = normalize_autocorr(a, "peak_unmasked", w);
   EXPECT_NEAR(((n * w).amax()).item<double>(), 1.0, 1e-6);
   EXPECT_NEAR(n.index({0, 0, 4, 4}).item<double>(), 7.0 / (a * w).amax().item<double>(), 1e-5);
-  EXPECT_NEAR(normalize_autocorr(a, "peak").amax().item<double>(), 1.0, 1e-6);  // unmasked: the zero lag
+  EXPECT_NEAR(normalize_autocorr(a, "peak", w).amax().item<double>(), 1.0, 1e-6);  // "peak": the zero lag
 }
 
 TEST(Dip, HugeLearningRateStopsWithAFiniteBest) {
