@@ -35,12 +35,14 @@ for f in "${files[@]}"; do
   for tag in cond raw; do
     o="$OUT/${b}_$tag"
     [ -f "$o/summary.json" ] && continue
-    extra=""; [ "$tag" = raw ] && extra="--no-condition"
-    echo "$f $o $extra" >> "$jobs_file"
+    echo "$f $o $tag" >> "$jobs_file"
   done
 done
 export IIC
-xargs -P 2 -L 1 bash -c '"$IIC" reconstruct --autocorr "$0" --roi 0,0,127,127 --method both --threads 1 --quiet --out "$1" ${2:-} > "$1.log" 2>&1 || echo "failed: $0 ($1.log)"' < "$jobs_file"
+# One job per line: FILE OUT_DIR cond|raw.
+xargs -P 2 -L 1 bash -c 'extra=(); [ "$2" = raw ] && extra=(--no-condition)
+  "$IIC" reconstruct --autocorr "$0" --roi 0,0,127,127 --method both --threads 1 --quiet --out "$1" "${extra[@]}" \
+    > "$1.log" 2>&1 || echo "failed: $0 ($1.log)"' < "$jobs_file"
 echo -e "file\tmethod\tconditioning\tconsistency_with_cleanest\tdata_error\twall_s" > "$OUT/table.tsv"
 for f in "${files[@]}"; do
   c=$(object_of "$f")

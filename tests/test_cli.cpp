@@ -359,6 +359,9 @@ TEST(StiffSolvers, ZeroIterationsBadRatesUnknownLossTooLargeLatent) {
   const Result big = iic_cmd("reconstruct --autocorr " + ac + " --no-condition --size 40 --out " + (d / "o"));
   EXPECT_EQ(big.code, 2);
   EXPECT_NE(big.out.find("needs a 79 x 79"), std::string::npos) << big.out;
+  const Result box = iic_cmd("reconstruct --autocorr " + ac + " --method hio --set hio.support_rows=99 --out " + (d / "o"));
+  EXPECT_EQ(box.code, 2);
+  EXPECT_NE(box.out.find("hio.support_rows: must be in [0,"), std::string::npos) << box.out;
   // Empty support: an autocorrelation with no positive value after conditioning.
   write_tiff_f32(d / "neg.tiff", cv::Mat(21, 21, CV_64F, cv::Scalar(-1.0)));
   const Result e = iic_cmd("reconstruct --autocorr " + (d / "neg.tiff") + " --method hio --no-condition --out " + (d / "o"));

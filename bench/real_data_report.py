@@ -1,0 +1,96 @@
+"""Markdown table, summary and montage from bench/real_data_table.sh's output.
+
+usage: python3 real_data_report.py OUT_DIR [--montage docs/real_data_montage.png]
+Prints the README's table (consistency / data error per file, method and
+conditioning) and how often conditioning lowered each figure. Bench-only:
+needs Debian's python3-numpy and python3-pil.
+"""
+import argparse
+import csv
+import os
+import statistics
+
+import numpy as np
+from PIL import Image
+
+p = argparse.ArgumentParser()
+p.add_argument("out")
+p.add_argument("--montage")
+a = p.parse_args()
+
+rows = {}
+order = []
+with open(os.path.join(a.out, "table.tsv")) as f:
+    for r in csv.DictReader(f, delimiter="\t"):
+        key = r["file"]
+        if key not in rows:
+            rows[key] = {}
+            order.append(key)
+        rows[key][(r["method"], r["conditioning"])] = (float(r["consistency_with_cleanest"]), float(r["data_error"]))
+
+
+def label(name):
+    if name.startswith("Sim_"):
+        exposure = name.split("_with_2_distinct_")[1].split("_sec")[0]
+        return f"sim {name[-1]}, {exposure} s"
+    obj = name[0]
+    if "_n50_" in name:
+        return f"real {obj}, n50"
+    return f"real {obj}, n2, {name.split('_')[-1]}"
+
+
+refs = {"5_n50_corr_x100_nzero1", "7_n50_corr_x100_nzero1", "F_n50_corr_x100_nzero1", "t_n50_corr_x100_nzero1",
+        "Sim_corr_est_with_2_distinct_1_sec_images_letterL", "Sim_corr_est_with_2_distinct_1_sec_images_letterN"}
+print("| estimate | HIO raw | HIO conditioned | DIP raw | DIP conditioned |")
+print("|---|---|---|---|---|")
+better = {("hio", 0): [], ("hio", 1): [], ("dip", 0): [], ("dip", 1): []}
+for name in order:
+    cells = []
+    for m in ("hio", "dip"):
+        for tag in ("raw", "cond"):
+            v = rows[name].get((m, tag))
+            if v is None:
+                cells.append("")
+            elif m == "dip" and tag == "cond" and name in refs:
+                cells.append(f"(reference) / {v[1]:.2f}")
+            else:
+                cells.append(f"{v[0]:.2f} / {v[1]:.2f}")
+        raw, cond = rows[name].get((m, "raw")), rows[name].get((m, "cond"))
+        if raw and cond:
+            if not (m == "dip" and name in refs):
+                better[(m, 0)].append(raw[0] - cond[0])
+            better[(m, 1)].append(raw[1] - cond[1])
+    print(f"| {label(name)} | " + " | ".join(cells) + " |")
+print()
+for m in ("hio", "dip"):
+    for i, what in ((0, "consistency"), (1, "data error")):
+        d = better[(m, i)]
+        if d:
+            print(f"- {m.upper()} {what}: lower with conditioning on {sum(x > 0 for x in d)} of {len(d)} files, "
+                  f"median change {-statistics.median(d):+.3f}")
+
+if a.montage:
+    # Rows: the cleanest estimate of each object and one noisier one; columns:
+    # the measured autocorrelation (sqrt), DIP conditioned, HIO conditioned,
+    # DIP raw, HIO raw.
+    pick = ["5_n50_corr_x100_nzero1", "7_n50_corr_x100_nzero1", "F_n50_corr_x100_nzero1", "t_n50_corr_x100_nzero1",
+            "t_n2_corr_x100_nzero1_npatch25", "F_n2_corr_x100_nzero1_npatch25",
+            "Sim_corr_est_with_2_distinct_1_sec_images_letterL", "Sim_corr_est_with_2_distinct_1_sec_images_letterN",
+            "Sim_corr_est_with_2_distinct_0.0625_sec_images_letterL",
+            "Sim_corr_est_with_2_distinct_0.0625_sec_images_letterN"]
+    tile = 96
+    grid = []
+    for name in pick:
+        d_cond, d_raw = os.path.join(a.out, name + "_cond"), os.path.join(a.out, name + "_raw")
+        if not os.path.isdir(d_cond):
+            continue
+        # condition_preview.png: labelled cells of (tile + 6) x (tile + 24),
+        # the image at (3, 24); the first is the measured autocorrelation.
+        prev = Image.open(os.path.join(d_cond, "condition_preview.png")).convert("L")
+        t = prev.height - 24
+        ims = [prev.crop((3, 24, 3 + t, 24 + t))]
+        for d, m in ((d_cond, "dip"), (d_cond, "hio"), (d_raw, "dip"), (d_raw, "hio")):
+            ims.append(Image.open(os.path.join(d, f"recon_{m}.png")).convert("L"))
+        grid.append(np.hstack([np.pad(np.array(im.resize((tile, tile), Image.NEAREST)), 2, constant_values=255)
+                               for im in ims]))
+    Image.fromarray(np.vstack(grid)).save(a.montage)
