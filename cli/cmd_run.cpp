@@ -105,11 +105,7 @@ int cmd_run(int argc, char** argv) {
       std::optional<cv::Rect> roi;
       if (in.has("roi")) roi = parse_roi(in.get_string("roi", ""));
       FrameSource src(in.get_strings("frames", {}), roi);
-      for (size_t i = 0; i < src.size(); ++i) {
-        const cv::Mat f = src.read(i);
-        require_finite(f, src.name(i));
-        fe.add_frame(f, src.name(i));
-      }
+      fe.add_frames(src.size(), [&](size_t i) { return read_finite_frame(src, i); }, [&](size_t i) { return src.name(i); });
     }
     FrontEndResult res = fe.finish();
     // No crop by default: conditioning finds the support, and it needs lags

@@ -73,11 +73,7 @@ int cmd_autocorr(int argc, char** argv) {
   RunRecord rec("autocorr", argc, argv);
   rec.open(r["out"].as<std::string>());
   FrontEnd fe(fo);
-  for (size_t i = 0; i < src.size(); ++i) {
-    const cv::Mat f = src.read(i);
-    require_finite(f, src.name(i));
-    fe.add_frame(f, src.name(i));
-  }
+  fe.add_frames(src.size(), [&](size_t i) { return read_finite_frame(src, i); }, [&](size_t i) { return src.name(i); });
   FrontEndResult res = fe.finish();
   if (crop > 0) {
     res.autocorr = crop_center(res.autocorr, crop, crop);

@@ -123,6 +123,12 @@ cv::Mat FrameSource::read(size_t i) const {
   return crop_to_roi(to_double_grey(pages[0], name(i)), roi_, name(i));
 }
 
+cv::Mat read_finite_frame(const FrameSource& src, size_t i) {
+  cv::Mat f = src.read(i);
+  require_finite(f, src.name(i));
+  return f;
+}
+
 void write_tiff_f32(const std::string& path, const cv::Mat& m) {
   cv::Mat f;
   m.convertTo(f, CV_32F);

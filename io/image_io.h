@@ -40,6 +40,9 @@ class FrameSource {
   std::optional<cv::Rect> roi_;
 };
 
+// Frame i of `src`, checked with require_finite (InputError naming it).
+cv::Mat read_finite_frame(const FrameSource& src, size_t i);
+
 // Float32 TIFF (one page), readable by ImageJ/Fiji, MATLAB, tifffile and PIL.
 void write_tiff_f32(const std::string& path, const cv::Mat& m);
 // Multi-page TIFF; 16-bit unsigned if `as_u16` (values are rounded and

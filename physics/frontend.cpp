@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cstring>
+#include <future>
 #include <thread>
 #include <vector>
 
@@ -116,6 +117,18 @@ void FrontEnd::add_frame(const cv::Mat& frame_in, const std::string& what) {
   work(0);
   for (auto& t : pool) t.join();
   ++m.frames;
+}
+
+void FrontEnd::add_frames(size_t count, const std::function<cv::Mat(size_t)>& read,
+                          const std::function<std::string(size_t)>& name) {
+  if (count == 0) return;
+  // One frame ahead: memory stays at two frames whatever the count.
+  std::future<cv::Mat> next = std::async(std::launch::async, read, size_t(0));
+  for (size_t i = 0; i < count; ++i) {
+    const cv::Mat frame = next.get();
+    if (i + 1 < count) next = std::async(std::launch::async, read, i + 1);
+    add_frame(frame, name(i));
+  }
 }
 
 FrontEndResult FrontEnd::finish() const {

@@ -2,6 +2,7 @@
 // The speckle front end (paper Sec. 3, Fig. 5): camera frames -> S x S
 // sub-images -> ensemble statistics -> estimates of the hidden object's
 // autocorrelation and power spectrum.
+#include <functional>
 #include <memory>
 #include <optional>
 
@@ -43,6 +44,12 @@ class FrontEnd {
   // another size, or one smaller than one sub-image, throws InputError
   // naming `what`.
   void add_frame(const cv::Mat& frame, const std::string& what = "frame");
+  // Frames 0..count-1 from `read`, in order, each named by `name`; frame
+  // i + 1 is read (decoded, converted) on another thread while frame i is
+  // transformed, so reading overlaps the transforms. Same result as calling
+  // add_frame on each in turn; an exception from `read` propagates.
+  void add_frames(size_t count, const std::function<cv::Mat(size_t)>& read,
+                  const std::function<std::string(size_t)>& name);
   FrontEndResult finish() const;
   long subimages() const;
 

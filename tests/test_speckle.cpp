@@ -178,6 +178,31 @@ TEST(FrontEnd, MatchesAReferenceComputationAndIsThreadCountIndependent) {
   }
 }
 
+TEST(FrontEnd, ReadingAheadGivesTheSameResultAndPassesErrorsOn) {
+  std::vector<cv::Mat> frames;
+  for (int k = 0; k < 5; ++k) frames.push_back(iic::test::random_image(30, 45, 20 + k));
+  FrontEndOptions fo;
+  fo.fft_plan = "estimate";
+  fo.subimage = 15;
+  FrontEnd one_by_one(fo), ahead(fo);
+  for (const auto& f : frames) one_by_one.add_frame(f);
+  ahead.add_frames(frames.size(), [&](size_t i) { return frames[i]; }, [](size_t i) { return std::to_string(i); });
+  const FrontEndResult a = one_by_one.finish(), b = ahead.finish();
+  EXPECT_EQ(b.frames, 5);
+  EXPECT_EQ(b.subimages, 30);
+  EXPECT_EQ(cv::norm(a.autocorr - b.autocorr, cv::NORM_INF), 0.0);
+  EXPECT_EQ(cv::norm(a.power_spectrum - b.power_spectrum, cv::NORM_INF), 0.0);
+  FrontEnd failing(fo);
+  EXPECT_THROW(failing.add_frames(
+                   3,
+                   [&](size_t i) -> cv::Mat {
+                     if (i == 2) throw InputError("frame 2: corrupt");
+                     return frames[i];
+                   },
+                   [](size_t i) { return std::to_string(i); }),
+               InputError);
+}
+
 TEST(FrontEnd, PatientPlansAreCachedAndReproducible) {
   iic::test::TempDir d;
   setenv("IIC_FFTW_WISDOM", (d / "wisdom").c_str(), 1);
