@@ -39,13 +39,24 @@ def label(name):
     return f"real {obj}, n2, {name.split('_')[-1]}"
 
 
+def sort_key(name):
+    # Real: by object, then n2 by number of patches, then n50; simulated: by
+    # object, then exposure.
+    if name.startswith("Sim_"):
+        return (1, name[-1], float(name.split("_with_2_distinct_")[1].split("_sec")[0]))
+    n = 1000 if "_n50_" in name else int(name.split("npatch")[1])
+    return (0, name[0], n)
+
+
+order.sort(key=sort_key)
 refs = {"5_n50_corr_x100_nzero1", "7_n50_corr_x100_nzero1", "F_n50_corr_x100_nzero1", "t_n50_corr_x100_nzero1",
         "Sim_corr_est_with_2_distinct_1_sec_images_letterL", "Sim_corr_est_with_2_distinct_1_sec_images_letterN"}
 print("| estimate | HIO raw | HIO conditioned | DIP raw | DIP conditioned |")
 print("|---|---|---|---|---|")
-better = {("hio", 0): [], ("hio", 1): [], ("dip", 0): [], ("dip", 1): []}
+better = {}  # (method, figure, group) -> raw - conditioned, per file
 for name in order:
     cells = []
+    group = "simulated" if name.startswith("Sim_") else "real"
     for m in ("hio", "dip"):
         for tag in ("raw", "cond"):
             v = rows[name].get((m, tag))
@@ -58,16 +69,13 @@ for name in order:
         raw, cond = rows[name].get((m, "raw")), rows[name].get((m, "cond"))
         if raw and cond:
             if not (m == "dip" and name in refs):
-                better[(m, 0)].append(raw[0] - cond[0])
-            better[(m, 1)].append(raw[1] - cond[1])
+                better.setdefault((m, "consistency", group), []).append(raw[0] - cond[0])
+            better.setdefault((m, "data error", group), []).append(raw[1] - cond[1])
     print(f"| {label(name)} | " + " | ".join(cells) + " |")
 print()
-for m in ("hio", "dip"):
-    for i, what in ((0, "consistency"), (1, "data error")):
-        d = better[(m, i)]
-        if d:
-            print(f"- {m.upper()} {what}: lower with conditioning on {sum(x > 0 for x in d)} of {len(d)} files, "
-                  f"median change {-statistics.median(d):+.3f}")
+for (m, what, group), d in sorted(better.items()):
+    print(f"- {m.upper()} {what}, {group} estimates: lower with conditioning on {sum(x > 0 for x in d)} of {len(d)}, "
+          f"median change {-statistics.median(d):+.3f}")
 
 if a.montage:
     # Rows: the cleanest estimate of each object and one noisier one; columns:
