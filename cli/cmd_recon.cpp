@@ -54,8 +54,7 @@ void flags_to_config(const cxxopts::ParseResult& r, Config& c) {
   if (r.count("no-condition")) c.set("reconstruct.condition=false");
   if (r.count("condition"))
     for (const auto& kv : r["condition"].as<std::vector<std::string>>()) c.set("condition." + kv);
-  if (r.count("threads"))
-    for (const char* k : {"dip.threads=", "hio.threads="}) c.set(k + std::to_string(r["threads"].as<int>()));
+  threads_to_config(r, c);
 }
 
 cv::Mat read_autocorr(const cxxopts::ParseResult& r) {

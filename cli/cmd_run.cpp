@@ -46,8 +46,7 @@ int cmd_run(int argc, char** argv) {
   apply_runtime_options(r);
   Config cfg = load_config(r, "configs/default.yaml");
   cfg.root().check_keys({"scene", "simulate", "input", "frontend", "reconstruct", "glint", "dip", "hio", "condition"});
-  if (r.count("threads"))
-    for (const char* k : {"dip.threads=", "hio.threads="}) cfg.set(k + std::to_string(r["threads"].as<int>()));
+  threads_to_config(r, cfg);
   const ConfigSection in = cfg.section("input");
   in.check_keys({"autocorr", "roi", "frames", "dark", "truth"});
   const ConfigSection fe_cfg = cfg.section("frontend");

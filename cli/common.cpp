@@ -49,6 +49,13 @@ Config load_config(const cxxopts::ParseResult& r, const std::string& fallback) {
   return c;
 }
 
+void threads_to_config(const cxxopts::ParseResult& r, Config& c) {
+  if (!r.count("threads")) return;
+  const std::string t = std::to_string(r["threads"].as<int>());
+  c.set("dip.threads=" + t);
+  c.set("hio.threads=" + t);
+}
+
 std::optional<cv::Rect> roi_option(const cxxopts::ParseResult& r) {
   if (!r.count("roi")) return std::nullopt;
   return parse_roi(r["roi"].as<std::string>());

@@ -22,6 +22,8 @@ cxxopts::ParseResult parse(cxxopts::Options& o, int argc, char** argv);
 void apply_runtime_options(const cxxopts::ParseResult& r);
 // --config FILE (or `fallback_config` if given and no --config) plus every --set.
 Config load_config(const cxxopts::ParseResult& r, const std::string& fallback_config = "");
+// --threads, if given, for both solvers: dip.threads and hio.threads.
+void threads_to_config(const cxxopts::ParseResult& r, Config& c);
 std::optional<cv::Rect> roi_option(const cxxopts::ParseResult& r);
 
 // Versions of iic, LibTorch, OpenCV, FFTW, and the thread count.

@@ -159,7 +159,8 @@ HioSummary solve_hio(const cv::Mat& ac_in, const HioOptions& opt, const cv::Mat&
   // Measured plans (1.4x faster than FFTW_ESTIMATE at 128 x 128) are
   // cached as wisdom: only the first run on a machine pays for measuring,
   // and later runs get the same plan, hence the same result. "estimate"
-  // gives plans that are the same on every machine.
+  // does not measure (the same plan on every machine, unless the process
+  // has read measured wisdom, which FFTW's estimate planner also uses).
   const bool measure = opt.fft_plan == "measure";
   const FftPlan2D fwd(FftPlan2D::Kind::kR2C, P, P, measure ? FFTW_MEASURE : FFTW_ESTIMATE, measure);
   const FftPlan2D inv(FftPlan2D::Kind::kC2R, P, P, measure ? FFTW_MEASURE : FFTW_ESTIMATE, measure);
