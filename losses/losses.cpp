@@ -48,16 +48,44 @@ torch::Tensor ssim_map(const torch::Tensor& x, const torch::Tensor& y, const Ssi
   const SsimOptions o = fitted(opt_in, x.size(2), x.size(3));
   const double C1 = std::pow(o.k1 * o.data_range, 2), C2 = std::pow(o.k2 * o.data_range, 2);
   torch::Tensor mx, my, exx, eyy, exy;
+  // One depthwise convolution per group of moment maps. When only x needs a
+  // gradient (the measured target y does not), the maps of y and of the
+  // weight go through a convolution of their own without autograd, so the
+  // backward pass convolves 3 maps instead of 5 (6); each channel of a
+  // depthwise convolution is computed on its own, so the values are the same.
+  auto blur = [&](std::vector<torch::Tensor> maps) {
+    const int64_t c = int64_t(maps.size());
+    return F::conv2d(torch::cat(maps, 1), gaussian_window(o, c, x.scalar_type()), F::Conv2dFuncOptions().groups(c))
+        .unbind(1);
+  };
+  const bool split = !y.requires_grad() && !(weight.defined() && weight.requires_grad());
   if (!weight.defined()) {
-    auto stack = torch::cat({x, y, x * x, y * y, x * y}, 1);
-    auto m = F::conv2d(stack, gaussian_window(o, 5, x.scalar_type()), F::Conv2dFuncOptions().groups(5));
-    auto parts = m.unbind(1);
-    mx = parts[0], my = parts[1], exx = parts[2], eyy = parts[3], exy = parts[4];
+    if (split) {
+      auto gx = blur({x, x * x, x * y});
+      std::vector<torch::Tensor> gy;
+      {
+        torch::NoGradGuard ng;
+        gy = blur({y, y * y});
+      }
+      mx = gx[0], exx = gx[1], exy = gx[2], my = gy[0], eyy = gy[1];
+    } else {
+      auto parts = blur({x, y, x * x, y * y, x * y});
+      mx = parts[0], my = parts[1], exx = parts[2], eyy = parts[3], exy = parts[4];
+    }
   } else {
     const auto& w = weight;
-    auto stack = torch::cat({w, w * x, w * y, w * x * x, w * y * y, w * x * y}, 1);
-    auto m = F::conv2d(stack, gaussian_window(o, 6, x.scalar_type()), F::Conv2dFuncOptions().groups(6));
-    auto parts = m.unbind(1);
+    std::vector<torch::Tensor> parts;
+    if (split) {
+      auto gx = blur({w * x, w * x * x, w * x * y});
+      std::vector<torch::Tensor> gy;
+      {
+        torch::NoGradGuard ng;
+        gy = blur({w, w * y, w * y * y});
+      }
+      parts = {gy[0], gx[0], gy[1], gx[1], gy[2], gx[2]};
+    } else {
+      parts = blur({w, w * x, w * y, w * x * x, w * y * y, w * x * y});
+    }
     // Normalised convolution: local moments over the unmasked pixels only.
     auto m0 = parts[0].clamp_min(1e-6);
     mx = parts[1] / m0, my = parts[2] / m0, exx = parts[3] / m0, eyy = parts[4] / m0, exy = parts[5] / m0;

@@ -1,5 +1,6 @@
 add_library(iic_recon
   dip.cpp
+  fused_adam.cpp
   hio.cpp
   metrics.cpp
   pipeline.cpp

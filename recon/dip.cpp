@@ -1,8 +1,13 @@
 #include "recon/dip.h"
 
 #include <chrono>
+#include <mutex>
 #include <cmath>
 #include <sstream>
+
+#ifdef __GLIBC__
+#include <malloc.h>
+#endif
 
 #include "io/config.h"
 #include "io/error.h"
@@ -12,6 +17,7 @@
 #include "net/unet.h"
 #include "physics/autocorr.h"
 #include "recon/dip_model.h"
+#include "recon/fused_adam.h"
 #include "recon/metrics.h"
 
 namespace iic {
@@ -127,6 +133,22 @@ std::string DipSummary::brief_report() const {
 
 namespace {
 
+// LibTorch frees and re-allocates the same megabyte-sized activations every
+// step. With glibc's defaults the freed top of the heap goes back to the
+// kernel (trimming) and large blocks are mmap'd afresh, so each step
+// page-faults its memory in again: 1.1 ms of an 18 ms step at N = 64
+// (bench/run_all.sh). Keeping freed memory for reuse costs only the peak
+// footprint the process has already reached.
+void keep_freed_memory_for_reuse() {
+#ifdef __GLIBC__
+  static std::once_flag once;
+  std::call_once(once, [] {
+    mallopt(M_MMAP_THRESHOLD, 32 << 20);  // glibc's maximum; larger blocks are still mmap'd
+    mallopt(M_TRIM_THRESHOLD, 1 << 30);
+  });
+#endif
+}
+
 torch::Tensor to_tensor(const cv::Mat& m) {
   cv::Mat f;
   m.convertTo(f, CV_32F);
@@ -143,7 +165,7 @@ cv::Mat to_mat(const torch::Tensor& t) {
 struct Trial {
   UNet net;
   torch::Tensor z;
-  std::unique_ptr<torch::optim::Adam> adam;
+  std::unique_ptr<FusedAdam> adam;
 };
 
 Trial make_trial(const DipOptions& o, int N, uint64_t seed) {
@@ -151,13 +173,10 @@ Trial make_trial(const DipOptions& o, int N, uint64_t seed) {
   UNetOptions uo;
   uo.in_channels(o.input_channels).output(o.output);
   Trial t{UNet(uo), torch::rand({1, o.input_channels, N, N}) * o.input_scale, nullptr};
-  t.adam = std::make_unique<torch::optim::Adam>(t.net->parameters(), torch::optim::AdamOptions(o.lr));
+  t.adam = std::make_unique<FusedAdam>(t.net->parameters(), o.lr);
   return t;
 }
 
-void set_lr(torch::optim::Adam& adam, double lr) {
-  for (auto& g : adam.param_groups()) static_cast<torch::optim::AdamOptions&>(g.options()).lr(lr);
-}
 
 }  // namespace
 
@@ -166,6 +185,7 @@ DipSummary solve_dip(const cv::Mat& ac_in, const DipOptions& opt, const cv::Mat&
     throw InputError("dip: expected a square, odd-sized, centred autocorrelation");
   opt.validate(ac_in.rows);
   set_torch_threads(opt.threads);
+  keep_freed_memory_for_reuse();
   const int N = opt.size > 0 ? opt.size : (ac_in.rows + 1) / 2;
   const cv::Mat ac = crop_center(ac_in, 2 * N - 1, 2 * N - 1);
   const cv::Mat w = mask.empty() ? cv::Mat() : crop_center(mask, 2 * N - 1, 2 * N - 1);
@@ -207,7 +227,7 @@ DipSummary solve_dip(const cv::Mat& ac_in, const DipOptions& opt, const cv::Mat&
   auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
 
   auto step = [&](Trial& t, double lr, torch::Tensor* latent_out) {
-    set_lr(*t.adam, lr);
+    t.adam->set_lr(lr);
     t.adam->zero_grad();
     torch::Tensor zin = t.z;
     if (opt.input_noise > 0) zin = t.z + opt.input_noise * torch::randn_like(t.z);

@@ -11,6 +11,7 @@
 #include "physics/glyphs.h"
 #include "recon/dip.h"
 #include "recon/dip_model.h"
+#include "recon/fused_adam.h"
 #include "recon/metrics.h"
 #include "test_util.h"
 
@@ -200,6 +201,47 @@ TEST(UNet, ShapesParameterCountAndNonNegativeOutput) {
     EXPECT_GE(other->forward(torch::rand({1, 32, 16, 16})).min().item<double>(), 0.0) << o;
   }
   EXPECT_THROW(UNet(UNetOptions().output("tanh")), InputError);
+}
+
+TEST(FusedAdam, MatchesLibTorchsAdam) {
+  // Same parameters and gradient sequence through both optimisers: the
+  // trajectories agree to float rounding, over tensors below and above the
+  // parallel grain (so both the serial and the split loop are checked).
+  torch::manual_seed(5);
+  std::vector<torch::Tensor> a, b;
+  for (int64_t n : {7, 3000, 70001}) {
+    a.push_back(torch::randn({n}));
+    b.push_back(a.back().clone());
+  }
+  torch::optim::Adam ref(a, torch::optim::AdamOptions(3e-2));
+  FusedAdam fused(b, 3e-2);
+  for (int t = 0; t < 30; ++t) {
+    if (t == 20) {  // a change of rate mid-run, as the cosine schedule does
+      for (auto& g : ref.param_groups()) static_cast<torch::optim::AdamOptions&>(g.options()).lr(1e-3);
+      fused.set_lr(1e-3);
+    }
+    ref.zero_grad();
+    fused.zero_grad();
+    for (size_t k = 0; k < a.size(); ++k) {
+      const torch::Tensor g = torch::randn_like(a[k]) * double(1 + k);
+      a[k].mutable_grad() = g.clone();
+      b[k].mutable_grad() = g.clone();
+    }
+    ref.step();
+    fused.step();
+  }
+  for (size_t k = 0; k < a.size(); ++k) {
+    const double moved = (a[k] - b[k]).abs().max().item<double>();
+    EXPECT_LT(moved, 1e-5) << "parameter " << k;
+    EXPECT_GT((a[k] - torch::zeros_like(a[k])).abs().max().item<double>(), 0.1);
+  }
+  EXPECT_EQ(fused.steps(), 30);
+  // A parameter without a gradient is left alone.
+  torch::Tensor c = torch::ones({4});
+  FusedAdam idle({c}, 1.0);
+  idle.step();
+  EXPECT_EQ(c.sum().item<double>(), 4.0);
+  EXPECT_THROW(FusedAdam({torch::ones({4}, torch::kFloat64)}, 1.0), InputError);
 }
 
 TEST(Dip, SameSeedSameResultAndLossDecreases) {

@@ -1,0 +1,53 @@
+#include "recon/fused_adam.h"
+
+#include <cmath>
+
+#include "io/error.h"
+
+namespace iic {
+
+FusedAdam::FusedAdam(std::vector<torch::Tensor> params, double lr, double beta1, double beta2, double eps)
+    : params_(std::move(params)), lr_(lr), beta1_(beta1), beta2_(beta2), eps_(eps) {
+  for (const auto& p : params_) {
+    if (p.scalar_type() != torch::kFloat32 || !p.is_contiguous())
+      throw InputError("FusedAdam: parameters must be contiguous float32 tensors");
+    m_.push_back(torch::zeros_like(p));
+    v_.push_back(torch::zeros_like(p));
+  }
+}
+
+void FusedAdam::zero_grad() {
+  for (auto& p : params_) p.mutable_grad() = torch::Tensor();
+}
+
+void FusedAdam::step() {
+  ++t_;
+  const double bc1 = 1 - std::pow(beta1_, double(t_)), bc2 = 1 - std::pow(beta2_, double(t_));
+  const float b1 = float(beta1_), b2 = float(beta2_), a1 = float(1 - beta1_), a2 = float(1 - beta2_);
+  const float inv_sqrt_bc2 = float(1 / std::sqrt(bc2)), eps = float(eps_), step_size = float(lr_ / bc1);
+  for (size_t k = 0; k < params_.size(); ++k) {
+    torch::Tensor& p = params_[k];
+    const torch::Tensor& grad = p.grad();
+    if (!grad.defined()) continue;
+    const torch::Tensor g = grad.contiguous();
+    float* pp = p.data_ptr<float>();
+    const float* gp = g.data_ptr<float>();
+    float* mp = m_[k].data_ptr<float>();
+    float* vp = v_[k].data_ptr<float>();
+    // Parameters of a few thousand elements run on the calling thread;
+    // the big ones are split over the intra-op threads.
+    at::parallel_for(0, p.numel(), 32768, [&](int64_t begin, int64_t end) {
+#pragma omp simd
+      for (int64_t i = begin; i < end; ++i) {
+        const float gi = gp[i];
+        const float m = b1 * mp[i] + a1 * gi;
+        const float v = b2 * vp[i] + a2 * gi * gi;
+        mp[i] = m;
+        vp[i] = v;
+        pp[i] -= step_size * m / (std::sqrt(v) * inv_sqrt_bc2 + eps);
+      }
+    });
+  }
+}
+
+}  // namespace iic
