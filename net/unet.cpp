@@ -9,11 +9,38 @@ namespace iic {
 namespace nn = torch::nn;
 namespace F = torch::nn::functional;
 
+namespace {
+
+// A 3x3 convolution with zero padding 1. LibTorch 1.13 sends a batch-1
+// float32 convolution to oneDNN only when its input has more than 20480
+// elements, and smaller ones to im2col + GEMM, which measured 2.2x slower
+// here for 64 -> 64 channels at 16 x 16 (0.77 vs 0.35 ms forward and
+// backward) and 1.25x for 256 -> 128 at 8 x 8. Padding the input explicitly
+// and convolving without padding is the same convolution, and the padded
+// input counts, so it is done where that alone crosses the threshold.
+class Conv3x3Impl : public nn::Module {
+ public:
+  Conv3x3Impl(int64_t cin, int64_t cout)
+      : conv_(register_module("conv", nn::Conv2d(nn::Conv2dOptions(cin, cout, 3).padding(1)))) {}
+  torch::Tensor forward(const torch::Tensor& x) {
+    constexpr int64_t kOneDnnMinInput = 20480;
+    const int64_t padded = x.size(0) * x.size(1) * (x.size(2) + 2) * (x.size(3) + 2);
+    if (x.numel() <= kOneDnnMinInput && padded > kOneDnnMinInput)
+      return F::conv2d(F::pad(x, F::PadFuncOptions({1, 1, 1, 1})), conv_->weight, F::Conv2dFuncOptions().bias(conv_->bias));
+    return conv_->forward(x);
+  }
+
+ private:
+  nn::Conv2d conv_;
+};
+TORCH_MODULE(Conv3x3);
+
+}  // namespace
+
 nn::Sequential UNetImpl::block(int64_t cin, int64_t cout) {
   const double s = options_.leaky_slope();
-  return nn::Sequential(nn::Conv2d(nn::Conv2dOptions(cin, cout, 3).padding(1)), nn::InstanceNorm2d(cout),
-                        nn::LeakyReLU(nn::LeakyReLUOptions().negative_slope(s)),
-                        nn::Conv2d(nn::Conv2dOptions(cout, cout, 3).padding(1)), nn::InstanceNorm2d(cout),
+  return nn::Sequential(Conv3x3(cin, cout), nn::InstanceNorm2d(cout), nn::LeakyReLU(nn::LeakyReLUOptions().negative_slope(s)),
+                        Conv3x3(cout, cout), nn::InstanceNorm2d(cout),
                         nn::LeakyReLU(nn::LeakyReLUOptions().negative_slope(s)));
 }
 
