@@ -1,6 +1,5 @@
 // iic: indirect imaging correlography. A thin dispatcher (after COLMAP's
 // table of subcommands); the work lives in the libraries.
-#include <malloc.h>
 
 #include <cstring>
 #include <iostream>
@@ -14,6 +13,7 @@
 #include "cli/commands.h"
 #include "cli/common.h"
 #include "io/error.h"
+#include "io/heap_reuse.h"
 #include "io/interrupt.h"
 #include "recon/dip.h"
 
@@ -68,13 +68,8 @@ void print_version() {
 }  // namespace
 
 int main(int argc, char** argv) {
-  // Keep freed buffers in the heap instead of returning them to the OS on
-  // every allocation: page faults are expensive on these VMs, and a training
-  // step allocates and frees the same large tensors each iteration (this
-  // halves a U-Net step here). See README, "Runtime set-up".
-  mallopt(M_MMAP_THRESHOLD, 512 * 1024 * 1024);
-  mallopt(M_TRIM_THRESHOLD, 1024 * 1024 * 1024);
-  mallopt(M_TOP_PAD, 64 * 1024 * 1024);
+  // Freed buffers stay in the heap: a U-Net step reuses them (README, "Runtime set-up").
+  iic::keep_freed_memory_for_reuse();
   // Debian's LibTorch starts with one thread: use the cores (--threads overrides).
   iic::set_torch_threads(int(std::max(1u, std::thread::hardware_concurrency())));
   iic::install_interrupt_handler();

@@ -1,16 +1,12 @@
 #include "recon/dip.h"
 
 #include <chrono>
-#include <mutex>
 #include <cmath>
 #include <sstream>
 
-#ifdef __GLIBC__
-#include <malloc.h>
-#endif
-
 #include "io/config.h"
 #include "io/error.h"
+#include "io/heap_reuse.h"
 #include "io/interrupt.h"
 #include "io/progress.h"
 #include "losses/losses.h"
@@ -61,7 +57,8 @@ const std::vector<std::string>& DipOptions::keys() {
       "size",         "iterations",     "lr",          "lr_final",    "loss",         "seed",
       "input_channels", "input_scale",  "input_noise", "output",      "normalize",    "restarts",
       "restart_iterations", "init",     "warm_iterations", "threads", "patience",     "tolerance",
-      "divergence_factor", "checkpoint_every", "support_rows", "support_cols"};
+      "divergence_factor", "checkpoint_every", "support_rows", "support_cols", "polish_iterations",
+      "polish_tolerance"};
   return k;
 }
 
@@ -90,6 +87,8 @@ DipOptions dip_options_from_config(const ConfigSection& s) {
   o.tolerance = s.get_double("tolerance", o.tolerance);
   o.divergence_factor = s.get_double("divergence_factor", o.divergence_factor);
   o.checkpoint_every = int(s.get_int("checkpoint_every", o.checkpoint_every));
+  o.polish_iterations = int(s.get_int("polish_iterations", o.polish_iterations));
+  o.polish_tolerance = s.get_double("polish_tolerance", o.polish_tolerance);
   return o;
 }
 
@@ -118,6 +117,8 @@ void DipOptions::validate(int M) const {
   if (patience < 0) bad("patience", "must be >= 0");
   if (!(divergence_factor > 1)) bad("divergence_factor", "must be > 1");
   if (threads < 0) bad("threads", "must be >= 0");
+  if (polish_iterations < 0) bad("polish_iterations", "must be >= 0 (0: no polish)");
+  if (!(polish_tolerance >= 0) || !std::isfinite(polish_tolerance)) bad("polish_tolerance", "must be a finite value >= 0");
   if (output != "sigmoid" && output != "softplus" && output != "relu" && output != "square")
     bad("output", "expected sigmoid, softplus, relu or square, got '" + output + "'");
 }
@@ -127,27 +128,14 @@ std::string DipSummary::brief_report() const {
   s << "DIP: " << records.size() << " iterations, best loss " << best_loss << " at iteration " << best_iter << ", "
     << seconds << " s";
   if (warm_seconds > 0) s << " (" << warm_seconds << " s warm start)";
+  if (polish_ran)
+    s << "; HIO polish: Fourier error " << polish_fourier_before << " -> " << polish_fourier_after
+      << (polished ? ", kept" : ", not kept (data not consistent enough)");
   s << "; " << termination;
   return s.str();
 }
 
 namespace {
-
-// LibTorch frees and re-allocates the same megabyte-sized activations every
-// step. With glibc's defaults the freed top of the heap goes back to the
-// kernel (trimming) and large blocks are mmap'd afresh, so each step
-// page-faults its memory in again: 1.1 ms of an 18 ms step at N = 64
-// (bench/run_all.sh). Keeping freed memory for reuse costs only the peak
-// footprint the process has already reached.
-void keep_freed_memory_for_reuse() {
-#ifdef __GLIBC__
-  static std::once_flag once;
-  std::call_once(once, [] {
-    mallopt(M_MMAP_THRESHOLD, 32 << 20);  // glibc's maximum; larger blocks are still mmap'd
-    mallopt(M_TRIM_THRESHOLD, 1 << 30);
-  });
-#endif
-}
 
 torch::Tensor to_tensor(const cv::Mat& m) {
   cv::Mat f;
@@ -177,6 +165,29 @@ Trial make_trial(const DipOptions& o, int N, uint64_t seed) {
   return t;
 }
 
+
+// The polish (see DipOptions::polish_iterations); keeps sum.best's peak.
+void polish(const cv::Mat& ac, const cv::Mat& w, const DipOptions& opt, int N, DipSummary& sum) {
+  double peak = 0;
+  cv::minMaxLoc(sum.best, nullptr, &peak);
+  if (!(peak > 0)) return;
+  const auto t0 = std::chrono::steady_clock::now();
+  HioOptions ho = opt.hio;
+  ho.size = N, ho.iterations = opt.polish_iterations, ho.starts = 1, ho.threads = 1, ho.seed = opt.seed;
+  ho.support = "box", ho.support_rows = 0, ho.support_cols = 0, ho.shrinkwrap = false;
+  ho.trace_every = std::max(1, ho.iterations + ho.er_iterations);  // only the Fourier error is needed
+  const HioSummary hs = solve_hio(ac, ho, w, cv::Mat(), sum.best);
+  sum.polish_ran = true;
+  sum.polish_fourier_before = hs.records.empty() ? 1.0 : hs.records.front().loss;
+  sum.polish_fourier_after = hs.fourier_error;
+  double hmax = 0;
+  cv::minMaxLoc(hs.best, nullptr, &hmax);
+  if (!hs.interrupted && hmax > 0 && hs.fourier_error < opt.polish_tolerance) {
+    sum.best = hs.best * (peak / hmax);
+    sum.polished = true;
+  }
+  sum.polish_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
 
 }  // namespace
 
@@ -353,6 +364,7 @@ DipSummary solve_dip(const cv::Mat& ac_in, const DipOptions& opt, const cv::Mat&
     auto pred = opt.normalize == "fit" ? fit_scale(ac0, target, weight) : normalize_autocorr(ac0, opt.normalize, weight);
     best_loss = loss_fn(pred, target, weight).item<double>();
   }
+  if (opt.polish_iterations > 0 && !sum.interrupted && sum.best_iter >= 0 && !interrupted()) polish(ac, w, opt, N, sum);
   if (!std::isfinite(best_loss)) best_loss = 1.0;
   sum.best_loss = best_loss;
   sum.seconds = elapsed();

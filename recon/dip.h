@@ -54,7 +54,16 @@ struct DipOptions {
   double divergence_factor = 50;  // loss > factor * best loss (or non-finite): diverged, stop with the best
   int checkpoint_every = 0;     // > 0: call `checkpoint` with the best so far every so many iterations
   std::function<void(const cv::Mat& best, long iter)> checkpoint;
-  HioOptions hio;               // for init = "hio"
+  // Polish: HIO then error reduction from the best latent, on the support
+  // of its bright pixels; the polished image replaces it only if it explains
+  // the measured Fourier magnitudes to `polish_tolerance` (relative error),
+  // which only nearly noise-free data allow: there DIP finds the basin and
+  // HIO the exact solution (clean glyphs 0.06-0.25 -> < 0.001), while on
+  // noisy data any magnitude projection fits the noise (0.20-0.27 -> 0.64-0.73,
+  // README), and the polish is not kept. 0 iterations: no polish.
+  int polish_iterations = 2000;
+  double polish_tolerance = 0.01;
+  HioOptions hio;               // for init = "hio" and the polish (its er_iterations, beta)
 
   void validate(int autocorr_size) const;  // throws InputError naming the field
   static const std::vector<std::string>& keys();
@@ -69,6 +78,10 @@ struct DipSummary {
   std::vector<IterationRecord> records;
   double seconds = 0;
   double warm_seconds = 0;       // HIO + fit, included in `seconds`
+  // The polish: whether it ran and was kept, the Fourier errors of the
+  // latent before and after it, its time (included in `seconds`).
+  bool polish_ran = false, polished = false;
+  double polish_fourier_before = 0, polish_fourier_after = 0, polish_seconds = 0;
   bool interrupted = false, diverged = false;
   std::string termination;
   std::string brief_report() const;

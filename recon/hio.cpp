@@ -141,7 +141,8 @@ void object_step(double* g, const double* gp, const double* support, double beta
 
 }  // namespace
 
-HioSummary solve_hio(const cv::Mat& ac_in, const HioOptions& opt, const cv::Mat& mask, const cv::Mat& truth) {
+HioSummary solve_hio(const cv::Mat& ac_in, const HioOptions& opt, const cv::Mat& mask, const cv::Mat& truth,
+                     const cv::Mat& start) {
   if (ac_in.empty() || ac_in.type() != CV_64FC1 || ac_in.rows != ac_in.cols || ac_in.rows % 2 == 0)
     throw InputError("hio: expected a square, odd-sized, centred autocorrelation");
   opt.validate(ac_in.rows);
@@ -209,6 +210,22 @@ HioSummary solve_hio(const cv::Mat& ac_in, const HioOptions& opt, const cv::Mat&
   const int sup_c = std::min(sup_n, opt.support_cols > 0 ? opt.support_cols : N);
   for (int r = 0; r < sup_r; ++r)
     for (int q = 0; q < sup_c; ++q) support0[size_t(r) * P + q] = 1.0;
+  // From a starting image: its pixels above 5% of its peak, grown by two
+  // pixels (the strokes' soft edges), within the box; one start.
+  const bool from_image = !start.empty();
+  if (from_image) {
+    if (start.type() != CV_64FC1 || start.rows != N || start.cols != N)
+      throw InputError("hio: the starting image must be " + std::to_string(N) + " x " + std::to_string(N) + " (double)");
+    double smax = 0;
+    cv::minMaxLoc(start, nullptr, &smax);
+    if (!(smax > 0) || !cv::checkRange(start)) throw InputError("hio: the starting image has no finite positive value");
+    cv::Mat on = start > 0.05 * smax;
+    cv::dilate(on, on, cv::getStructuringElement(cv::MORPH_RECT, cv::Size(5, 5)));
+    for (int r = 0; r < N; ++r)
+      for (int q = 0; q < N; ++q)
+        if (!on.at<uchar>(r, q)) support0[size_t(r) * P + q] = 0.0;
+  }
+  const int starts = from_image ? 1 : opt.starts;
 
   const double inv_n = 1.0 / double(n);
   const bool with_truth = !truth.empty();
@@ -217,7 +234,7 @@ HioSummary solve_hio(const cv::Mat& ac_in, const HioOptions& opt, const cv::Mat&
   const auto t0 = std::chrono::steady_clock::now();
   auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
   const long per_start = long(opt.iterations) + opt.er_iterations;
-  Progress progress("hio", per_start * opt.starts);
+  Progress progress("hio", per_start * starts);
   std::atomic<long> done_iterations{0};
   std::mutex progress_mutex;
 
@@ -232,7 +249,7 @@ HioSummary solve_hio(const cv::Mat& ac_in, const HioOptions& opt, const cv::Mat&
     bool interrupted = false;
     long stopped_at = 0;
   };
-  std::vector<StartResult> results(static_cast<size_t>(opt.starts));
+  std::vector<StartResult> results(static_cast<size_t>(starts));
   auto run_start = [&](int s) {
     StartResult& res = results[size_t(s)];
     RealBuffer g(n), gp(n), buf(n);
@@ -252,10 +269,12 @@ HioSummary solve_hio(const cv::Mat& ac_in, const HioOptions& opt, const cv::Mat&
     std::seed_seq seq{uint32_t(opt.seed), uint32_t(opt.seed >> 32), uint32_t(s)};
     std::mt19937_64 rng(seq);
     std::uniform_real_distribution<double> uni(0.0, 1.0);
-    // Start: random values on the support, scaled so |F| has the right energy.
+    // Start: random values on the support (or the starting image), scaled
+    // so |F| has the right energy.
     double e = 0;
     for (size_t i = 0; i < n; ++i) {
-      g[i] = support[i] > 0 ? uni(rng) : 0.0;
+      const int r = int(i / P), q = int(i % P);
+      g[i] = support[i] > 0 ? (from_image ? std::max(0.0, start.at<double>(r, q)) : uni(rng)) : 0.0;
       e += g[i] * g[i];
     }
     const double target_e = acmax;  // A(0) = sum g^2
@@ -338,15 +357,15 @@ HioSummary solve_hio(const cv::Mat& ac_in, const HioOptions& opt, const cv::Mat&
     res.estimate = extract(g, support).clone();
   };
 
-  const int workers = std::clamp(opt.threads > 0 ? opt.threads : int(std::thread::hardware_concurrency()), 1, opt.starts);
+  const int workers = std::clamp(opt.threads > 0 ? opt.threads : int(std::thread::hardware_concurrency()), 1, starts);
   std::atomic<int> next_start{0};
   std::vector<std::exception_ptr> errors(static_cast<size_t>(workers));
   auto worker = [&](int id) {
     try {
-      for (int s; (s = next_start++) < opt.starts;) run_start(s);
+      for (int s; (s = next_start++) < starts;) run_start(s);
     } catch (...) {
       errors[size_t(id)] = std::current_exception();
-      next_start = opt.starts;  // the others finish their current start and stop
+      next_start = starts;  // the others finish their current start and stop
     }
   };
   std::vector<std::thread> pool;
@@ -357,7 +376,7 @@ HioSummary solve_hio(const cv::Mat& ac_in, const HioOptions& opt, const cv::Mat&
     if (e) std::rethrow_exception(e);
 
   // The lowest final Fourier error wins; ties go to the lower start index.
-  for (int s = 0; s < opt.starts; ++s) {
+  for (int s = 0; s < starts; ++s) {
     StartResult& r = results[size_t(s)];
     if (r.records.empty() && r.interrupted) continue;  // interrupted before its first iteration
     if (sum.best.empty() || r.fourier_error < sum.fourier_error) {

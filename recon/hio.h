@@ -62,7 +62,10 @@ struct HioSummary {
 // (optional, 1 = measured, 0 = not): masked lags do not constrain the
 // solution; they start from their unmasked neighbours and are re-estimated
 // from the current iterate every 50 iterations after the first 100. `truth` (optional) gives image_error in the trace.
+// `start` (optional, N x N): one start from this image instead of random
+// ones, with the support its pixels above 5% of its peak, grown by 2 pixels
+// (within the box): the refinement of another method's result.
 HioSummary solve_hio(const cv::Mat& autocorr, const HioOptions& opt, const cv::Mat& mask = cv::Mat(),
-                     const cv::Mat& truth = cv::Mat());
+                     const cv::Mat& truth = cv::Mat(), const cv::Mat& start = cv::Mat());
 
 }  // namespace iic

@@ -190,6 +190,12 @@ ReconstructOutcome run_reconstruction(const ReconstructSetup& setup, const std::
       const DipSummary s = solve_dip(out.input, d, out.mask, setup.truth);
       m.recon = s.best, m.records = s.records, m.seconds = s.seconds, m.interrupted = s.interrupted;
       m.report = s.brief_report();
+      if (s.polish_ran)
+        m.details["polish"] = {{"kept", s.polished},
+                               {"fourier_error_before", s.polish_fourier_before},
+                               {"fourier_error_after", s.polish_fourier_after},
+                               {"tolerance", d.polish_tolerance},
+                               {"seconds", s.polish_seconds}};
     }
     score(m, out.input, out.mask, setup.truth);
     write_method(dir, m);
@@ -212,6 +218,7 @@ nlohmann::json outcome_json(const ReconstructOutcome& o) {
   for (const auto& m : o.methods) {
     nlohmann::json mj = {{"wall_seconds", m.seconds}, {"data_error", m.data_error}, {"iterations", m.records.size()},
                          {"interrupted", m.interrupted}, {"report", m.report}};
+    if (m.details.is_object()) mj.update(m.details);
     if (m.has_truth) {
       mj["registered_error"] = m.registration.error;
       mj["registered_ssim"] = m.registered_ssim;

@@ -37,6 +37,7 @@ struct MethodOutcome {
   double registered_ssim = 0;
   bool interrupted = false;
   std::string report;            // the solver's brief report
+  nlohmann::json details;        // method-specific figures for summary.json (DIP: the polish)
 };
 
 struct ReconstructOutcome {

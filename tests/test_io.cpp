@@ -1,6 +1,11 @@
 // File I/O and configs: round trips, ROI, errors that name what is wrong.
 #include <gtest/gtest.h>
 
+#ifdef __GLIBC__
+#include <malloc.h>
+#endif
+
+#include <cstdlib>
 #include <filesystem>
 
 #include <opencv2/imgcodecs.hpp>
@@ -8,12 +13,26 @@
 #include "io/atomic_file.h"
 #include "io/config.h"
 #include "io/error.h"
+#include "io/heap_reuse.h"
 #include "io/image_io.h"
 #include "io/roi.h"
 #include "test_util.h"
 
 using namespace iic;
 using iic::test::TempDir;
+
+#ifdef __GLIBC__
+TEST(HeapReuse, BlocksOfMegabytesComeFromTheHeapNotMmap) {
+  ASSERT_TRUE(keep_freed_memory_for_reuse());  // every setting accepted (an over-large one is refused)
+  EXPECT_TRUE(keep_freed_memory_for_reuse());   // idempotent
+  const size_t before = mallinfo2().hblks;      // regions mmap'd for single blocks
+  void* p = std::malloc(8 << 20);
+  ASSERT_NE(p, nullptr);
+  static_cast<volatile char*>(p)[0] = 1;
+  EXPECT_EQ(mallinfo2().hblks, before);  // 8 MiB: below the raised threshold, from the heap
+  std::free(p);
+}
+#endif
 
 TEST(ImageIo, Float32TiffRoundTripIsBitExact) {
   TempDir d;

@@ -69,6 +69,31 @@ TEST(Hio, RecoversACleanObject) {
   }
 }
 
+TEST(Hio, StartsFromAGivenImageOnItsSupport) {
+  // A blurred, noisy copy of the truth as the start: one start, on the
+  // start's bright pixels grown by 2, recovers the truth; nothing outside.
+  const cv::Mat t = render_glyph("latin-F", 32);
+  cv::Mat start;
+  cv::GaussianBlur(t, start, cv::Size(0, 0), 1.0);
+  cv::Mat noise(t.size(), CV_64F);
+  cv::randu(noise, 0.0, 0.1);
+  cv::Mat on;
+  cv::Mat(start > 0.05).convertTo(on, CV_64F, 1.0 / 255);
+  start += noise.mul(on);
+  HioOptions o;
+  o.iterations = 300, o.er_iterations = 50, o.starts = 4;
+  const HioSummary s = solve_hio(autocorrelation(t), o, cv::Mat(), cv::Mat(), start);
+  EXPECT_EQ(s.iterations, 350);  // one start, whatever `starts` says
+  EXPECT_LT(register_to_truth(s.best, t).error, 0.01);
+  double smax;
+  cv::minMaxLoc(start, nullptr, &smax);
+  cv::Mat grown = start > 0.05 * smax;
+  cv::dilate(grown, grown, cv::getStructuringElement(cv::MORPH_RECT, cv::Size(5, 5)));
+  EXPECT_EQ(cv::norm(s.best, cv::NORM_L1, ~grown), 0.0);
+  EXPECT_THROW(solve_hio(autocorrelation(t), o, cv::Mat(), cv::Mat(), cv::Mat::ones(31, 32, CV_64F)), InputError);
+  EXPECT_THROW(solve_hio(autocorrelation(t), o, cv::Mat(), cv::Mat(), cv::Mat::zeros(32, 32, CV_64F)), InputError);
+}
+
 TEST(Hio, SameSeedSameResult) {
   const cv::Mat t = render_glyph("latin-5", 24);
   HioOptions o;

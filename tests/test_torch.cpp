@@ -256,6 +256,41 @@ TEST(Dip, SameSeedSameResultAndLossDecreases) {
   EXPECT_TRUE(std::isfinite(a.records.back().image_error));
 }
 
+TEST(Dip, PolishRecoversACleanGlyphAndIsKeptOnlyWhenItExplainsTheData) {
+  const cv::Mat t = render_glyph("latin-F", 32);
+  const cv::Mat ac = autocorrelation(t);
+  DipOptions o;
+  o.iterations = 200, o.threads = 1;
+  const DipSummary s = solve_dip(ac, o, cv::Mat(), t);
+  ASSERT_TRUE(s.polish_ran);
+  EXPECT_TRUE(s.polished);
+  EXPECT_LT(s.polish_fourier_after, o.polish_tolerance);
+  EXPECT_GT(s.polish_fourier_before, s.polish_fourier_after);
+  EXPECT_LT(register_to_truth(s.best, t).error, 0.01);
+  const double dip_alone = s.records.back().image_error;  // the trace is DIP's own
+  EXPECT_GT(dip_alone, 0.05);
+  // Tolerance 0: polished but not kept, so the result is DIP's best.
+  DipOptions strict = o, none = o;
+  strict.polish_tolerance = 0, none.polish_iterations = 0;
+  const DipSummary a = solve_dip(ac, strict), b = solve_dip(ac, none);
+  EXPECT_TRUE(a.polish_ran);
+  EXPECT_FALSE(a.polished);
+  EXPECT_FALSE(b.polish_ran);
+  EXPECT_EQ(cv::norm(a.best - b.best), 0.0);
+  // Noisy data cannot be explained to 1%: the default keeps DIP's result.
+  cv::Mat noisy = ac.clone(), noise(ac.size(), CV_64F);
+  double peak;
+  cv::minMaxLoc(ac, nullptr, &peak);
+  cv::randn(noise, 0.0, 0.05 * peak);
+  noisy += noise;
+  noisy = (noisy + rotate180(noisy)) / 2;
+  const DipSummary n = solve_dip(noisy, o);
+  EXPECT_TRUE(n.polish_ran);
+  EXPECT_FALSE(n.polished);
+  o.polish_tolerance = -1;
+  EXPECT_THROW(solve_dip(ac, o), InputError);
+}
+
 TEST(Dip, SupportBoxKeepsTheLatentInsideIt) {
   const cv::Mat t = render_glyph("latin-F", 16);
   DipOptions o;
