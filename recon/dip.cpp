@@ -167,7 +167,9 @@ Trial make_trial(const DipOptions& o, int N, uint64_t seed) {
 
 
 // The polish (see DipOptions::polish_iterations); keeps sum.best's peak.
-void polish(const cv::Mat& ac, const cv::Mat& w, const DipOptions& opt, int N, DipSummary& sum) {
+// `box`: the latent's support box (CV_8U, empty: all of it); the polish's
+// support is the latent's grown bright pixels within it.
+void polish(const cv::Mat& ac, const cv::Mat& w, const DipOptions& opt, int N, const cv::Mat& box, DipSummary& sum) {
   double peak = 0;
   cv::minMaxLoc(sum.best, nullptr, &peak);
   if (!(peak > 0)) return;
@@ -176,7 +178,9 @@ void polish(const cv::Mat& ac, const cv::Mat& w, const DipOptions& opt, int N, D
   ho.size = N, ho.iterations = opt.polish_iterations, ho.starts = 1, ho.threads = 1, ho.seed = opt.seed;
   ho.support = "box", ho.support_rows = 0, ho.support_cols = 0, ho.shrinkwrap = false;
   ho.trace_every = std::max(1, ho.iterations + ho.er_iterations);  // only the Fourier error is needed
-  const HioSummary hs = solve_hio(ac, ho, w, cv::Mat(), sum.best);
+  cv::Mat support = support_from_image(sum.best);
+  if (!box.empty()) support &= box;
+  const HioSummary hs = solve_hio(ac, ho, w, cv::Mat(), sum.best, support);
   sum.polish_ran = true;
   sum.polish_fourier_before = hs.records.empty() ? 1.0 : hs.records.front().loss;
   sum.polish_fourier_after = hs.fourier_error;
@@ -364,7 +368,14 @@ DipSummary solve_dip(const cv::Mat& ac_in, const DipOptions& opt, const cv::Mat&
     auto pred = opt.normalize == "fit" ? fit_scale(ac0, target, weight) : normalize_autocorr(ac0, opt.normalize, weight);
     best_loss = loss_fn(pred, target, weight).item<double>();
   }
-  if (opt.polish_iterations > 0 && !sum.interrupted && sum.best_iter >= 0 && !interrupted()) polish(ac, w, opt, N, sum);
+  if (opt.polish_iterations > 0 && !sum.interrupted && sum.best_iter >= 0 && !interrupted()) {
+    cv::Mat box8;
+    if (box.defined()) {
+      box8 = cv::Mat::zeros(N, N, CV_8U);
+      box8(cv::Rect(box_c0, box_r0, box_c, box_r)).setTo(255);
+    }
+    polish(ac, w, opt, N, box8, sum);
+  }
   if (!std::isfinite(best_loss)) best_loss = 1.0;
   sum.best_loss = best_loss;
   sum.seconds = elapsed();

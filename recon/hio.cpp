@@ -141,8 +141,16 @@ void object_step(double* g, const double* gp, const double* support, double beta
 
 }  // namespace
 
+cv::Mat support_from_image(const cv::Mat& image, double fraction, int grow) {
+  double peak = 0;
+  cv::minMaxLoc(image, nullptr, &peak);
+  cv::Mat on = image > fraction * peak;
+  if (grow > 0) cv::dilate(on, on, cv::getStructuringElement(cv::MORPH_RECT, cv::Size(2 * grow + 1, 2 * grow + 1)));
+  return on;
+}
+
 HioSummary solve_hio(const cv::Mat& ac_in, const HioOptions& opt, const cv::Mat& mask, const cv::Mat& truth,
-                     const cv::Mat& start) {
+                     const cv::Mat& start, const cv::Mat& start_support) {
   if (ac_in.empty() || ac_in.type() != CV_64FC1 || ac_in.rows != ac_in.cols || ac_in.rows % 2 == 0)
     throw InputError("hio: expected a square, odd-sized, centred autocorrelation");
   opt.validate(ac_in.rows);
@@ -210,8 +218,8 @@ HioSummary solve_hio(const cv::Mat& ac_in, const HioOptions& opt, const cv::Mat&
   const int sup_c = std::min(sup_n, opt.support_cols > 0 ? opt.support_cols : N);
   for (int r = 0; r < sup_r; ++r)
     for (int q = 0; q < sup_c; ++q) support0[size_t(r) * P + q] = 1.0;
-  // From a starting image: its pixels above 5% of its peak, grown by two
-  // pixels (the strokes' soft edges), within the box; one start.
+  // From a starting image: on its support (given, or what the image
+  // suggests), within the box; one start.
   const bool from_image = !start.empty();
   if (from_image) {
     if (start.type() != CV_64FC1 || start.rows != N || start.cols != N)
@@ -219,8 +227,9 @@ HioSummary solve_hio(const cv::Mat& ac_in, const HioOptions& opt, const cv::Mat&
     double smax = 0;
     cv::minMaxLoc(start, nullptr, &smax);
     if (!(smax > 0) || !cv::checkRange(start)) throw InputError("hio: the starting image has no finite positive value");
-    cv::Mat on = start > 0.05 * smax;
-    cv::dilate(on, on, cv::getStructuringElement(cv::MORPH_RECT, cv::Size(5, 5)));
+    if (!start_support.empty() && (start_support.type() != CV_8UC1 || start_support.size() != start.size()))
+      throw InputError("hio: the starting support must be an 8-bit mask of the starting image's size");
+    const cv::Mat on = start_support.empty() ? support_from_image(start) : start_support;
     for (int r = 0; r < N; ++r)
       for (int q = 0; q < N; ++q)
         if (!on.at<uchar>(r, q)) support0[size_t(r) * P + q] = 0.0;

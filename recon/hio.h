@@ -63,9 +63,15 @@ struct HioSummary {
 // solution; they start from their unmasked neighbours and are re-estimated
 // from the current iterate every 50 iterations after the first 100. `truth` (optional) gives image_error in the trace.
 // `start` (optional, N x N): one start from this image instead of random
-// ones, with the support its pixels above 5% of its peak, grown by 2 pixels
-// (within the box): the refinement of another method's result.
+// ones, on `start_support` (N x N, CV_8U, nonzero = support; empty:
+// support_from_image(start)), within the box: the refinement of another
+// method's result.
 HioSummary solve_hio(const cv::Mat& autocorr, const HioOptions& opt, const cv::Mat& mask = cv::Mat(),
-                     const cv::Mat& truth = cv::Mat(), const cv::Mat& start = cv::Mat());
+                     const cv::Mat& truth = cv::Mat(), const cv::Mat& start = cv::Mat(),
+                     const cv::Mat& start_support = cv::Mat());
+
+// The support an image suggests: its pixels above `fraction` of its peak,
+// grown by `grow` pixels (strokes have soft edges). CV_8U, 255 = support.
+cv::Mat support_from_image(const cv::Mat& image, double fraction = 0.05, int grow = 2);
 
 }  // namespace iic

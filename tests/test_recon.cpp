@@ -164,18 +164,28 @@ TEST(Hio, SupportBoxBoundsTheObject) {
   render_glyph("latin-F", 12).copyTo(t(cv::Rect(0, 0, 12, 12)));
   cv::Mat tall = cv::Mat::zeros(24, 24, CV_64F);
   cv::resize(t(cv::Rect(0, 0, 12, 12)), tall(cv::Rect(0, 0, 8, 20)), cv::Size(8, 20));
+  // HIO is chaotic (one seed's result depends on the FFT plan's last bits,
+  // which depend on what the process planned before): five seeds.
+  std::vector<double> boxed, square;
+  for (uint64_t seed = 1; seed <= 5; ++seed) {
+    HioOptions o;
+    o.support_rows = 21, o.support_cols = 9, o.seed = seed;
+    const HioSummary s = solve_hio(autocorrelation(tall), o);
+    cv::Mat outside = s.best.clone();
+    outside(cv::Rect(0, 0, 9, 21)).setTo(0.0);
+    EXPECT_EQ(cv::norm(outside), 0.0);
+    boxed.push_back(register_to_truth(s.best, tall).error);
+    o.support_rows = o.support_cols = 0;  // the whole 24 x 24 latent
+    square.push_back(register_to_truth(solve_hio(autocorrelation(tall), o).best, tall).error);
+  }
+  // What the box buys is robustness: every seed lands close, while the
+  // square leaves some seeds in a poor solution.
+  const double worst_box = *std::max_element(boxed.begin(), boxed.end());
+  const double worst_square = *std::max_element(square.begin(), square.end());
+  for (size_t k = 0; k < boxed.size(); ++k) std::printf("seed %zu: box %.3f, square %.3f\n", k + 1, boxed[k], square[k]);
+  EXPECT_LT(worst_box, 0.1);
+  EXPECT_LT(worst_box, worst_square);
   HioOptions o;
-  o.support_rows = 21, o.support_cols = 9, o.seed = 1;
-  const HioSummary s = solve_hio(autocorrelation(tall), o);
-  cv::Mat outside = s.best.clone();
-  outside(cv::Rect(0, 0, 9, 21)).setTo(0.0);
-  EXPECT_EQ(cv::norm(outside), 0.0);
-  const double boxed = register_to_truth(s.best, tall).error;
-  o.support_rows = o.support_cols = 0;  // the whole 24 x 24 latent
-  const double square = register_to_truth(solve_hio(autocorrelation(tall), o).best, tall).error;
-  std::printf("registered error: box %.3f, square %.3f\n", boxed, square);
-  EXPECT_LT(boxed, 0.1);
-  EXPECT_LT(boxed, square);
   o.support_rows = 25;
   EXPECT_THROW(solve_hio(autocorrelation(tall), o), InputError);
 }
