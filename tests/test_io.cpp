@@ -23,6 +23,9 @@ using iic::test::TempDir;
 
 #ifdef __GLIBC__
 TEST(HeapReuse, BlocksOfMegabytesComeFromTheHeapNotMmap) {
+#if defined(__SANITIZE_ADDRESS__)
+  GTEST_SKIP() << "ASan's allocator replaces glibc's malloc: there is nothing to tune";
+#endif
   ASSERT_TRUE(keep_freed_memory_for_reuse());  // every setting accepted (an over-large one is refused)
   EXPECT_TRUE(keep_freed_memory_for_reuse());   // idempotent
   const size_t before = mallinfo2().hblks;      // regions mmap'd for single blocks
