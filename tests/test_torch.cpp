@@ -269,7 +269,9 @@ TEST(Dip, PolishRecoversACleanGlyphAndIsKeptOnlyWhenItExplainsTheData) {
   EXPECT_LT(register_to_truth(s.best, t).error, 0.01);
   const double dip_alone = s.records.back().image_error;  // the trace is DIP's own
   EXPECT_GT(dip_alone, 0.05);
-  // Tolerance 0: polished but not kept, so the result is DIP's best.
+  // Tolerance 0: polished but not kept, so the result is DIP's best
+  // (short runs: only the keeping rule is checked from here on).
+  o.iterations = 30;
   DipOptions strict = o, none = o;
   strict.polish_tolerance = 0, none.polish_iterations = 0;
   const DipSummary a = solve_dip(ac, strict), b = solve_dip(ac, none);
