@@ -192,6 +192,9 @@ int cmd_run(int argc, char** argv) {
     for (const auto& m : out.methods)
       md << "| " << m.method << " | " << num(m.seconds) << " | " << num(m.data_error) << " | "
          << (m.has_truth ? num(m.registration.error) : "-") << " | " << (m.has_truth ? num(m.registered_ssim) : "-") << " |\n";
+    md << "\n";
+    // The solvers' own one-line reports: iterations, best start, whether DIP's polish was kept.
+    for (const auto& m : out.methods) md << "- " << m.report << "\n";
     md << "\n![montage](montage.png)\n\n![error against time](error_vs_time.png)\n";
     if (out.conditioned) {
       md << "\n## Conditioning\n\n";

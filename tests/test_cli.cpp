@@ -397,6 +397,8 @@ TEST(Run, DefaultConfigProducesItsReport) {
   EXPECT_TRUE(j["reconstruction"]["methods"]["dip"].contains("registered_error"));
   const std::string report = iic::test::read_file(d / "run/report.md");
   EXPECT_NE(report.find("| front end | yes |"), std::string::npos) << report;
+  EXPECT_NE(report.find("HIO polish: Fourier error"), std::string::npos) << report;  // the solvers' reports
+  EXPECT_TRUE(j["reconstruction"]["methods"]["dip"]["polish"].contains("kept"));
 }
 
 TEST(Run, AutocorrelationInputSkipsTheFrontEndAndGlintSceneIsReadOut) {
