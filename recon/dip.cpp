@@ -165,7 +165,6 @@ Trial make_trial(const DipOptions& o, int N, uint64_t seed) {
   return t;
 }
 
-
 // The polish (see DipOptions::polish_iterations); keeps sum.best's peak.
 // `box`: the latent's support box (CV_8U, empty: all of it); the polish's
 // support is the latent's grown bright pixels within it.
@@ -210,10 +209,12 @@ DipSummary solve_dip(const cv::Mat& ac_in, const DipOptions& opt, const cv::Mat&
   // The support box, centred in the latent (undefined: the whole latent).
   const int box_r = opt.support_rows > 0 ? opt.support_rows : N, box_c = opt.support_cols > 0 ? opt.support_cols : N;
   const int box_r0 = (N - box_r) / 2, box_c0 = (N - box_c) / 2;
+  cv::Mat box_mask;  // CV_8U, 255 inside (for the polish); empty: the whole latent
   torch::Tensor box;
   if (box_r < N || box_c < N) {
-    box = torch::zeros({1, 1, N, N});
-    box.narrow(2, box_r0, box_r).narrow(3, box_c0, box_c).fill_(1.0);
+    box_mask = cv::Mat::zeros(N, N, CV_8U);
+    box_mask(cv::Rect(box_c0, box_r0, box_c, box_r)).setTo(255);
+    box = to_tensor(box_mask) / 255;
   }
   auto latent = [&](Trial& t, const torch::Tensor& zin) {
     torch::Tensor l = t.net->forward(zin);
@@ -368,14 +369,8 @@ DipSummary solve_dip(const cv::Mat& ac_in, const DipOptions& opt, const cv::Mat&
     auto pred = opt.normalize == "fit" ? fit_scale(ac0, target, weight) : normalize_autocorr(ac0, opt.normalize, weight);
     best_loss = loss_fn(pred, target, weight).item<double>();
   }
-  if (opt.polish_iterations > 0 && !sum.interrupted && sum.best_iter >= 0 && !interrupted()) {
-    cv::Mat box8;
-    if (box.defined()) {
-      box8 = cv::Mat::zeros(N, N, CV_8U);
-      box8(cv::Rect(box_c0, box_r0, box_c, box_r)).setTo(255);
-    }
-    polish(ac, w, opt, N, box8, sum);
-  }
+  if (opt.polish_iterations > 0 && !sum.interrupted && sum.best_iter >= 0 && !interrupted())
+    polish(ac, w, opt, N, box_mask, sum);
   if (!std::isfinite(best_loss)) best_loss = 1.0;
   sum.best_loss = best_loss;
   sum.seconds = elapsed();
