@@ -176,6 +176,9 @@ void polish(const cv::Mat& ac, const cv::Mat& w, const DipOptions& opt, int N, c
   HioOptions ho = opt.hio;
   ho.size = N, ho.iterations = opt.polish_iterations, ho.starts = 1, ho.threads = 1, ho.seed = opt.seed;
   ho.support = "box", ho.support_rows = 0, ho.support_cols = 0, ho.shrinkwrap = false;
+  // The keeping rule asks whether the result explains the measured
+  // magnitudes themselves, so no noise floor (it is ~0 where it is kept).
+  ho.noise_floor = 0;
   ho.trace_every = std::max(1, ho.iterations + ho.er_iterations);  // only the Fourier error is needed
   cv::Mat support = support_from_image(sum.best);
   if (!box.empty()) support &= box;

@@ -26,7 +26,7 @@ const std::vector<std::string>& HioOptions::keys() {
   static const std::vector<std::string> k = {"size", "iterations", "er_iterations", "beta", "starts", "seed", "support",
                                              "support_threshold", "shrinkwrap", "shrinkwrap_every",
                                              "shrinkwrap_sigma", "shrinkwrap_threshold", "trace_every",
-                                             "threads", "fft_plan", "support_rows", "support_cols"};
+                                             "threads", "fft_plan", "support_rows", "support_cols", "noise_floor"};
   return k;
 }
 
@@ -50,6 +50,7 @@ HioOptions hio_options_from_config(const ConfigSection& s) {
   o.support_rows = int(s.get_int("support_rows", o.support_rows));
   o.support_cols = int(s.get_int("support_cols", o.support_cols));
   o.fft_plan = s.get_string("fft_plan", o.fft_plan);
+  o.noise_floor = s.get_double("noise_floor", o.noise_floor);
   return o;
 }
 
@@ -60,6 +61,7 @@ void HioOptions::validate(int M) const {
   if (2 * N - 1 > M) bad("size", "latent " + std::to_string(N) + " needs a " + std::to_string(2 * N - 1) + " x " +
                                      std::to_string(2 * N - 1) + " autocorrelation; this one is " + std::to_string(M));
   if (iterations < 0 || er_iterations < 0) bad("iterations", "must be >= 0");
+  if (!(noise_floor >= 0) || noise_floor > 100) bad("noise_floor", "must be in [0, 100] (noise standard deviations)");
   if (!(beta > 0) || beta > 2) bad("beta", "must be in (0, 2]");
   if (starts < 1) bad("starts", "must be >= 1");
   if (support != "box" && support != "autocorr") bad("support", "expected box or autocorr, got '" + support + "'");
@@ -74,16 +76,19 @@ void HioOptions::validate(int M) const {
 
 std::string HioSummary::brief_report() const {
   std::ostringstream s;
-  s << "HIO: " << iterations << " iterations in all on " << threads << " thread(s); best start " << best_start << ", Fourier error " << fourier_error << ", " << seconds << " s; " << termination;
+  s << "HIO: " << iterations << " iterations in all on " << threads << " thread(s); best start " << best_start << ", Fourier error " << fourier_error;
+  if (floor > 0) s << " (power spectrum floored at " << floor << ")";
+  s << ", " << seconds << " s; " << termination;
   return s.str();
 }
 
 namespace {
 
 // The Fourier magnitude |F| on a P x P grid from a centred autocorrelation:
-// zero lag moved to [0, 0], transformed, negatives clipped, square root.
+// zero lag moved to [0, 0], transformed, `floor` subtracted, negatives
+// clipped, square root. `mhat` keeps the transform itself (the data).
 void magnitude_from_autocorr(const cv::Mat& ac, int P, const FftPlan2D& fwd, RealBuffer& buf, ComplexBuffer& spec,
-                             std::vector<double>& mag, std::vector<double>& mhat) {
+                             double floor, std::vector<double>& mag, std::vector<double>& mhat) {
   const int M = ac.rows, c = M / 2, Ph = P / 2 + 1;
   for (size_t i = 0; i < buf.size(); ++i) buf[i] = 0.0;
   for (int r = 0; r < M; ++r)
@@ -96,8 +101,25 @@ void magnitude_from_autocorr(const cv::Mat& ac, int P, const FftPlan2D& fwd, Rea
   mhat.resize(mag.size());
   for (size_t i = 0; i < mag.size(); ++i) {
     mhat[i] = spec[i][0];  // real: the autocorrelation is centrosymmetric
-    mag[i] = std::sqrt(std::max(0.0, spec[i][0]));
+    mag[i] = std::sqrt(std::max(0.0, spec[i][0] - floor));
   }
+}
+
+// The noise level of a measured power spectrum from its negative values:
+// the true |F|^2 is >= 0, so a bin below zero is noise, and for noise
+// symmetric about zero the mean square of the negative bins is its variance
+// (where signal lifts a bin, it is negative less often, so this does not
+// count signal as noise). 0 for an exact autocorrelation: rounding-level
+// negatives (below 1e-9 of the largest bin) are not noise.
+double spectrum_noise_sigma(const std::vector<double>& mhat) {
+  double ss = 0, peak = 0;
+  size_t cnt = 0;
+  for (double v : mhat) {
+    peak = std::max(peak, std::abs(v));
+    if (v < 0) ss += v * v, ++cnt;
+  }
+  const double sigma = cnt ? std::sqrt(ss / double(cnt)) : 0.0;
+  return sigma > 1e-9 * peak ? sigma : 0.0;
 }
 
 // Fourier-magnitude projection on the half spectrum: |G| <- mag with the
@@ -197,8 +219,12 @@ HioSummary solve_hio(const cv::Mat& ac_in, const HioOptions& opt, const cv::Mat&
   {
     RealBuffer buf(n);
     ComplexBuffer spec(nh);
-    magnitude_from_autocorr(ac_start, P, fwd, buf, spec, mag0, mhat0);
+    magnitude_from_autocorr(ac_start, P, fwd, buf, spec, 0.0, mag0, mhat0);
   }
+  const double spectrum_sigma = spectrum_noise_sigma(mhat0);
+  const double floor = opt.noise_floor * spectrum_sigma;
+  if (floor > 0)
+    for (size_t i = 0; i < nh; ++i) mag0[i] = std::sqrt(std::max(0.0, mhat0[i] - floor));
   double mag_norm = 0;
   for (size_t i = 0; i < nh; ++i) mag_norm += mag0[i] * mag0[i];
   mag_norm = std::sqrt(mag_norm);
@@ -240,6 +266,7 @@ HioSummary solve_hio(const cv::Mat& ac_in, const HioOptions& opt, const cv::Mat&
   const bool with_truth = !truth.empty();
   HioSummary sum;
   sum.termination = "completed all iterations";
+  sum.spectrum_sigma = spectrum_sigma, sum.floor = floor;
   const auto t0 = std::chrono::steady_clock::now();
   auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
   const long per_start = long(opt.iterations) + opt.er_iterations;
@@ -322,7 +349,7 @@ HioSummary solve_hio(const cv::Mat& ac_in, const HioOptions& opt, const cv::Mat&
         for (int r = 0; r < ac.rows; ++r)
           for (int q = 0; q < ac.cols; ++q)
             if (w.at<double>(r, q) == 0) ac_work.at<double>(r, q) = s_fit * ac_now.at<double>(r, q);
-        magnitude_from_autocorr(ac_work, P, fwd, buf, spec, mag, mhat);
+        magnitude_from_autocorr(ac_work, P, fwd, buf, spec, floor, mag, mhat);
       }
       IterationRecord rec;
       rec.iter = long(s) * per_start + it;

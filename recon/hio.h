@@ -19,6 +19,11 @@ struct HioOptions {
   int iterations = 400;      // HIO iterations per start
   int er_iterations = 100;   // error-reduction iterations that finish each start
   double beta = 0.9;         // HIO feedback
+  // The Fourier magnitudes HIO enforces are sqrt(max(0, S - noise_floor *
+  // sigma)), S the measured power spectrum and sigma its noise level (from
+  // its negative bins; 0 for exact data): noise-only bins go to zero
+  // instead of imposing noise magnitudes (README, Real data).
+  double noise_floor = 2.0;
   int starts = 4;            // random starts; the lowest final Fourier error wins
   uint64_t seed = 0;
   std::string support = "box";    // "box": N x N; "autocorr": half of the thresholded autocorrelation
@@ -49,7 +54,9 @@ struct HioSummary {
   // that ran side by side overlap in time.
   std::vector<IterationRecord> records;
   int best_start = -1;
-  double fourier_error = 1;      // of the best start's final iterate
+  double fourier_error = 1;      // of the best start's final iterate, against the floored magnitudes
+  double spectrum_sigma = 0;     // the measured power spectrum's noise level (see noise_floor)
+  double floor = 0;              // noise_floor * spectrum_sigma: subtracted from the power spectrum
   double seconds = 0;
   long iterations = 0;           // total over starts
   int threads = 1;               // threads the starts ran on

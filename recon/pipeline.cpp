@@ -183,6 +183,9 @@ ReconstructOutcome run_reconstruction(const ReconstructSetup& setup, const std::
       m.recon = s.best, m.records = s.records, m.seconds = s.seconds, m.interrupted = s.interrupted;
       m.best_start = s.best_start;
       m.report = s.brief_report();
+      m.details["fourier_floor"] = {{"noise_floor", hio.noise_floor},
+                                    {"spectrum_sigma", s.spectrum_sigma},
+                                    {"floor", s.floor}};
     } else {
       DipOptions d = dip;
       if (d.checkpoint_every > 0 && !d.checkpoint)

@@ -25,14 +25,6 @@ cv::Mat clean_autocorr(const std::string& glyph, int n) {
   return a / mx;
 }
 
-cv::Mat symmetric_noise(int n, double sigma, uint64_t seed) {
-  std::mt19937_64 rng(seed);
-  std::normal_distribution<double> g(0, sigma);
-  cv::Mat m(n, n, CV_64F);
-  for (int r = 0; r < n; ++r)
-    for (int c = 0; c < n; ++c) m.at<double>(r, c) = g(rng);
-  return m;
-}
 }  // namespace
 
 TEST(Condition, RecoversCleanAutocorrelationFromOffsetNoiseHoleAndLine) {
@@ -40,7 +32,7 @@ TEST(Condition, RecoversCleanAutocorrelationFromOffsetNoiseHoleAndLine) {
   const cv::Mat clean = clean_autocorr("latin-F", N);
   const int n = clean.rows, c = n / 2;
   const double sigma = 0.002;
-  cv::Mat measured = clean + 0.2 + symmetric_noise(n, sigma, 1);
+  cv::Mat measured = clean + 0.2 + test::gaussian_noise(n, sigma, 1);
   measured.at<double>(c, c) = 0.0;                        // zeroed centre
   measured.row(c) += 0.3;                                 // bright centre row (fixed pattern)
   ConditionOptions opt;
@@ -77,7 +69,7 @@ TEST(Condition, CentrosymmetrizationIsExactOnSymmetricInputAndHalvesNoiseVarianc
   ConditionOptions only;
   only.background = only.zero_lag = only.lines = only.support = false;
   EXPECT_LT(iic::test::max_abs_diff(condition_autocorr(clean, only).autocorr, clean), 1e-15);
-  const cv::Mat noise = symmetric_noise(201, 1.0, 7);
+  const cv::Mat noise = test::gaussian_noise(201, 1.0, 7);
   const cv::Mat sym = condition_autocorr(noise, only).autocorr;
   cv::Scalar m0, s0, m1, s1;
   cv::meanStdDev(noise, m0, s0);
@@ -92,7 +84,7 @@ TEST(Condition, SupportBracketsTheTrueExtent) {
     cv::Mat a = autocorrelation(big);  // 127 x 127, support 2N-1 of it
     double mx;
     cv::minMaxLoc(a, nullptr, &mx);
-    a = a / mx + symmetric_noise(a.rows, 1e-3, N);
+    a = a / mx + test::gaussian_noise(a.rows, 1e-3, N);
     const Conditioned out = condition_autocorr(a);
     // The estimate brackets the glyph's true extent (its bounding box),
     // from a little under (faint tails) to the 2-pixel margin over.
@@ -117,7 +109,7 @@ TEST(Condition, ElongatedSupportGivesHioAnElongatedBox) {
   double mx;
   cv::minMaxLoc(a, nullptr, &mx);
   ReconstructSetup setup;
-  setup.autocorr = a / mx + symmetric_noise(a.rows, 1e-3, 5);
+  setup.autocorr = a / mx + test::gaussian_noise(a.rows, 1e-3, 5);
   setup.methods = {"hio"};
   setup.hio.iterations = 50, setup.hio.er_iterations = 10, setup.hio.starts = 1;
   test::TempDir dir;

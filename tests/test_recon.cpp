@@ -213,3 +213,57 @@ TEST(Hio, ZeroIterationsGiveTheStartingGuess) {
   EXPECT_EQ(s.best.rows, 16);
   EXPECT_TRUE(cv::checkRange(s.best));
 }
+
+namespace {
+// Centrosymmetric noise of per-pixel standard deviation `sigma` (as a
+// symmetrized measurement carries), so its transform is real.
+cv::Mat centrosymmetric_noise(int n, double sigma, uint64_t seed) {
+  const cv::Mat g = test::gaussian_noise(n, sigma, seed);
+  cv::Mat flipped;
+  cv::flip(g, flipped, -1);
+  return (g + flipped) / std::sqrt(2.0);
+}
+}  // namespace
+
+TEST(Hio, SpectrumNoiseLevelIsZeroOnExactDataAndMatchesAddedNoise) {
+  const cv::Mat t = render_glyph("latin-F", 32);
+  const cv::Mat ac = autocorrelation(t);
+  HioOptions o;
+  o.iterations = 10, o.er_iterations = 0, o.starts = 1;
+  const HioSummary exact = solve_hio(ac, o);
+  EXPECT_EQ(exact.spectrum_sigma, 0.0);
+  EXPECT_EQ(exact.floor, 0.0);
+  // Symmetric white noise of std s on M x M lags: each bin of the (real)
+  // transform has standard deviation s * M.
+  double peak;
+  cv::minMaxLoc(ac, nullptr, &peak);
+  const double s = 0.01 * peak;
+  const HioSummary noisy = solve_hio(ac + centrosymmetric_noise(ac.rows, s, 3), o);
+  const double expected = s * ac.rows;
+  std::printf("spectrum sigma %.4g, expected %.4g\n", noisy.spectrum_sigma, expected);
+  EXPECT_NEAR(noisy.spectrum_sigma, expected, 0.2 * expected);
+  EXPECT_DOUBLE_EQ(noisy.floor, o.noise_floor * noisy.spectrum_sigma);
+}
+
+TEST(Hio, NoiseFloorHelpsOnNoisyData) {
+  // Without the floor HIO imposes the noise's magnitudes on every
+  // noise-only bin (measured on the simulated front-end 'F': 0.80 -> 0.32).
+  const cv::Mat t = render_glyph("latin-F", 32);
+  const cv::Mat ac = autocorrelation(t);
+  double peak;
+  cv::minMaxLoc(ac, nullptr, &peak);
+  const cv::Mat noisy = ac + centrosymmetric_noise(ac.rows, 0.01 * peak, 5);
+  std::vector<double> floored, plain;
+  for (uint64_t seed : {1, 2, 3}) {
+    HioOptions o;
+    o.seed = seed;
+    floored.push_back(register_to_truth(solve_hio(noisy, o).best, t).error);
+    o.noise_floor = 0;
+    plain.push_back(register_to_truth(solve_hio(noisy, o).best, t).error);
+    std::printf("seed %d: floor %.3f, none %.3f\n", int(seed), floored.back(), plain.back());
+  }
+  EXPECT_LT(*std::max_element(floored.begin(), floored.end()), *std::min_element(plain.begin(), plain.end()));
+  HioOptions bad;
+  bad.noise_floor = -1;
+  EXPECT_THROW(solve_hio(ac, bad), InputError);
+}

@@ -42,6 +42,16 @@ inline std::string read_file(const std::string& path) {
   return s.str();
 }
 
+// n x n independent Gaussian values of standard deviation sigma.
+inline cv::Mat gaussian_noise(int n, double sigma, uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> g(0, sigma);
+  cv::Mat m(n, n, CV_64F);
+  for (int r = 0; r < n; ++r)
+    for (int c = 0; c < n; ++c) m.at<double>(r, c) = g(rng);
+  return m;
+}
+
 inline cv::Mat random_image(int rows, int cols, uint64_t seed, double lo = 0.0, double hi = 1.0) {
   cv::Mat m(rows, cols, CV_64F);
   std::mt19937_64 rng(seed);
