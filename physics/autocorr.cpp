@@ -1,5 +1,7 @@
 #include "physics/autocorr.h"
 
+#include <algorithm>
+#include <cmath>
 #include <stdexcept>
 
 #include "physics/fftw_plan.h"
@@ -56,6 +58,51 @@ cv::Mat autocorrelation_direct(const cv::Mat& a) {
         for (int c = std::max(0, -dc); c < std::min(C, C - dc); ++c) s += a.at<double>(r + dr, c + dc) * a.at<double>(r, c);
       out.at<double>(dr + R - 1, dc + C - 1) = s;
     }
+  return out;
+}
+
+double power_spectrum_noise_sigma(const double* S, size_t n) {
+  double ss = 0, peak = 0;
+  size_t cnt = 0;
+  for (size_t i = 0; i < n; ++i) {
+    peak = std::max(peak, std::abs(S[i]));
+    if (S[i] < 0) ss += S[i] * S[i], ++cnt;
+  }
+  const double sigma = cnt ? std::sqrt(ss / double(cnt)) : 0.0;
+  return sigma > 1e-9 * peak ? sigma : 0.0;
+}
+
+FlooredSpectrum floor_power_spectrum(const cv::Mat& a, double k) {
+  CV_Assert(a.type() == CV_64FC1 && a.rows == a.cols && a.rows % 2 == 1 && k >= 0);
+  const int M = a.rows, c = M / 2, P = next_fast_size(2 * M), Ph = P / 2 + 1;
+  FftPlan2D fwd(FftPlan2D::Kind::kR2C, P, P), inv(FftPlan2D::Kind::kC2R, P, P);
+  RealBuffer buf(size_t(P) * P);
+  ComplexBuffer spec(size_t(P) * Ph);
+  // Zero lag to [0, 0]: the transform of a centrosymmetric array is real.
+  for (size_t i = 0; i < buf.size(); ++i) buf[i] = 0.0;
+  for (int r = 0; r < M; ++r)
+    for (int q = 0; q < M; ++q) buf[size_t((r - c + P) % P) * P + size_t((q - c + P) % P)] = a.at<double>(r, q);
+  fwd.r2c(buf.data(), spec.data());
+  std::vector<double> S(spec.size());
+  for (size_t i = 0; i < S.size(); ++i) S[i] = spec[i][0];
+  FlooredSpectrum out;
+  out.sigma = power_spectrum_noise_sigma(S.data(), S.size());
+  out.floor = k * out.sigma;
+  size_t zeroed = 0;
+  for (size_t i = 0; i < S.size(); ++i) {
+    const double v = std::max(0.0, S[i] - out.floor);
+    zeroed += v == 0.0;
+    // The imaginary part is round-off for symmetric input and noise
+    // otherwise: dropped, which also makes the result centrosymmetric.
+    spec[i][0] = v, spec[i][1] = 0.0;
+  }
+  out.zeroed_fraction = double(zeroed) / double(S.size());
+  inv.c2r(spec.data(), buf.data());
+  const double norm = 1.0 / (double(P) * P);
+  out.autocorr.create(M, M, CV_64F);
+  for (int r = 0; r < M; ++r)
+    for (int q = 0; q < M; ++q)
+      out.autocorr.at<double>(r, q) = buf[size_t((r - c + P) % P) * P + size_t((q - c + P) % P)] * norm;
   return out;
 }
 

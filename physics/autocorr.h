@@ -16,6 +16,26 @@ cv::Mat autocorrelation_direct(const cv::Mat& a);
 // alike): a (Ra+Rb-1) x (Ca+Cb-1) array whose zero lag is at (Rb-1, Cb-1).
 cv::Mat cross_correlation(const cv::Mat& a, const cv::Mat& b);
 
+// The noise level of a measured power spectrum `S` (n values) from its
+// negative values: a true power spectrum is >= 0, so a bin below zero is
+// noise, and for noise symmetric about zero the mean square of the negative
+// bins is its variance (a bin that signal lifts is negative less often, so
+// signal is not counted as noise). 0 for an exact autocorrelation:
+// rounding-level negatives (below 1e-9 of the largest |S|) are not noise.
+double power_spectrum_noise_sigma(const double* S, size_t n);
+
+// A centred, odd-sized autocorrelation with its power spectrum floored:
+// F^-1 max(0, F A - k sigma) on a zero-padded grid (>= 2M, so no wrap),
+// cropped back to M x M. Noise-only bins go to zero instead of carrying
+// noise into the reconstruction; sigma as power_spectrum_noise_sigma.
+struct FlooredSpectrum {
+  cv::Mat autocorr;
+  double sigma = 0;            // the power spectrum's noise level
+  double floor = 0;            // k * sigma, subtracted from every bin
+  double zeroed_fraction = 0;  // of the bins, clipped to 0
+};
+FlooredSpectrum floor_power_spectrum(const cv::Mat& autocorr, double k);
+
 // Rotation by 180 degrees (the autocorrelation's "twin").
 cv::Mat rotate180(const cv::Mat& a);
 

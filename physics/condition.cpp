@@ -87,7 +87,8 @@ double centre_line_z(const cv::Mat& a, bool rows) {
 const std::vector<std::string>& ConditionOptions::keys() {
   static const std::vector<std::string> k = {"symmetrize", "background", "background_radius", "zero_lag",
                                              "spike_factor", "lines",    "line_sigma",        "support",
-                                             "support_sigma", "support_margin", "support_slack", "min_latent"};
+                                             "support_sigma", "support_margin", "support_slack", "min_latent",
+                                             "spectrum_floor"};
   return k;
 }
 
@@ -106,6 +107,8 @@ ConditionOptions condition_options_from_config(const ConfigSection& s) {
   o.support_margin = int(s.get_int("support_margin", o.support_margin));
   o.min_latent = int(s.get_int("min_latent", o.min_latent));
   o.support_slack = s.get_double("support_slack", o.support_slack);
+  o.spectrum_floor = s.get_double("spectrum_floor", o.spectrum_floor);
+  if (!(o.spectrum_floor >= 0 && o.spectrum_floor <= 100)) s.fail("spectrum_floor", "noise sigmas in [0, 100] (0: off)");
   if (o.support_slack < 1) s.fail("support_slack", "a factor >= 1");
   if (o.background_radius <= 0 || o.background_radius >= 1.414) s.fail("background_radius", "a number in (0, 1.414)");
   if (o.spike_factor <= 1) s.fail("spike_factor", "a number > 1");
@@ -226,6 +229,18 @@ Conditioned condition_autocorr(const cv::Mat& input, const ConditionOptions& opt
     }
   } else {
     rep.latent_size = c + 1;
+  }
+  if (opt.spectrum_floor > 0) {
+    FlooredSpectrum f = floor_power_spectrum(a, opt.spectrum_floor);
+    rep.spectrum_sigma = f.sigma, rep.spectrum_floor = f.floor, rep.spectrum_zeroed = f.zeroed_fraction;
+    if (f.floor > 0) {
+      a = f.autocorr;
+      rep.steps.push_back("power spectrum floored at " + fmt(f.floor) + " (" + fmt(opt.spectrum_floor) +
+                          " x its noise sigma " + fmt(f.sigma) + "): " + fmt(100 * f.zeroed_fraction) +
+                          "% of the frequencies set to 0");
+    } else {
+      rep.steps.push_back("power spectrum has no negative frequencies: no floor");
+    }
   }
   rep.peak = a.at<double>(a.rows / 2, a.cols / 2);
   rep.snr = rep.noise_sigma > 0 ? rep.peak / rep.noise_sigma : 0.0;

@@ -28,6 +28,11 @@ struct ConditionOptions {
   // as large as the object hurts the self-supervised reconstruction (README).
   double support_slack = 1.25;
   int min_latent = 8;            // never crop below a (2*min_latent-1) autocorrelation
+  // Last: the power spectrum less this many of its noise sigmas, clipped at
+  // 0 (floor_power_spectrum): noise-only frequencies go to zero. 0: off, the
+  // default: measured, it costs DIP 0.07-0.12 registered error on noisy
+  // simulated glyphs (README); HIO floors its own magnitudes (hio.noise_floor).
+  double spectrum_floor = 0.0;
 
   static const std::vector<std::string>& keys();
 };
@@ -47,6 +52,9 @@ struct ConditionReport {
   int support_half_rows = 0, support_half_cols = 0;  // autocorrelation support half-extent (lags)
   int object_extent_rows = 0, object_extent_cols = 0; // = half-extent + 1
   int latent_size = 0;             // N: the output is (2N-1) x (2N-1)
+  double spectrum_sigma = 0;       // the power spectrum's noise level (before the floor)
+  double spectrum_floor = 0;       // subtracted from it (spectrum_floor x sigma)
+  double spectrum_zeroed = 0;      // fraction of its bins clipped to 0
   int input_rows = 0, input_cols = 0;
 };
 

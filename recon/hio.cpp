@@ -105,23 +105,6 @@ void magnitude_from_autocorr(const cv::Mat& ac, int P, const FftPlan2D& fwd, Rea
   }
 }
 
-// The noise level of a measured power spectrum from its negative values:
-// the true |F|^2 is >= 0, so a bin below zero is noise, and for noise
-// symmetric about zero the mean square of the negative bins is its variance
-// (where signal lifts a bin, it is negative less often, so this does not
-// count signal as noise). 0 for an exact autocorrelation: rounding-level
-// negatives (below 1e-9 of the largest bin) are not noise.
-double spectrum_noise_sigma(const std::vector<double>& mhat) {
-  double ss = 0, peak = 0;
-  size_t cnt = 0;
-  for (double v : mhat) {
-    peak = std::max(peak, std::abs(v));
-    if (v < 0) ss += v * v, ++cnt;
-  }
-  const double sigma = cnt ? std::sqrt(ss / double(cnt)) : 0.0;
-  return sigma > 1e-9 * peak ? sigma : 0.0;
-}
-
 // Fourier-magnitude projection on the half spectrum: |G| <- mag with the
 // phase kept; `inv_n` folds the inverse transform's 1/n into the same pass.
 // Returns sum (|G| - mag)^2. Branch-free so the compiler vectorises it.
@@ -221,7 +204,7 @@ HioSummary solve_hio(const cv::Mat& ac_in, const HioOptions& opt, const cv::Mat&
     ComplexBuffer spec(nh);
     magnitude_from_autocorr(ac_start, P, fwd, buf, spec, 0.0, mag0, mhat0);
   }
-  const double spectrum_sigma = spectrum_noise_sigma(mhat0);
+  const double spectrum_sigma = power_spectrum_noise_sigma(mhat0.data(), mhat0.size());
   const double floor = opt.noise_floor * spectrum_sigma;
   if (floor > 0)
     for (size_t i = 0; i < nh; ++i) mag0[i] = std::sqrt(std::max(0.0, mhat0[i] - floor));

@@ -30,6 +30,9 @@ nlohmann::json condition_report_json(const ConditionReport& r) {
           {"support_half_extent_lags", {r.support_half_cols, r.support_half_rows}},
           {"object_extent_px", {r.object_extent_cols, r.object_extent_rows}},
           {"latent_size", r.latent_size},
+          {"spectrum_sigma", r.spectrum_sigma},
+          {"spectrum_floor", r.spectrum_floor},
+          {"spectrum_zeroed_fraction", r.spectrum_zeroed},
           {"input_size", {r.input_cols, r.input_rows}}};
 }
 

@@ -55,6 +55,27 @@ TEST(Condition, RecoversCleanAutocorrelationFromOffsetNoiseHoleAndLine) {
   EXPECT_EQ(out.mask.at<double>(3, c), 1.0);
 }
 
+TEST(Condition, SpectrumFloorIsReportedAndOffOnExactData) {
+  const cv::Mat clean = clean_autocorr("latin-F", 32);
+  ConditionOptions opt;
+  EXPECT_EQ(opt.spectrum_floor, 0.0);  // off unless asked for
+  opt.support = false;
+  opt.spectrum_floor = 2;
+  const Conditioned exact = condition_autocorr(clean, opt);
+  EXPECT_EQ(exact.report.spectrum_sigma, 0.0);
+  EXPECT_EQ(exact.report.steps.back(), "power spectrum has no negative frequencies: no floor");
+  EXPECT_LT(iic::test::max_abs_diff(exact.autocorr, clean), 1e-12);
+  const double s = 0.01;
+  const cv::Mat noisy = clean + test::centrosymmetric_noise(clean.rows, s, 4);
+  const Conditioned out = condition_autocorr(noisy, opt);
+  EXPECT_GT(out.report.spectrum_sigma, 0.0);
+  EXPECT_DOUBLE_EQ(out.report.spectrum_floor, opt.spectrum_floor * out.report.spectrum_sigma);
+  EXPECT_NE(out.report.steps.back().find("power spectrum floored at"), std::string::npos) << out.report.steps.back();
+  opt.spectrum_floor = 0;
+  const Conditioned unfloored = condition_autocorr(noisy, opt);
+  EXPECT_LT(cv::norm(out.autocorr - clean), cv::norm(unfloored.autocorr - clean));
+}
+
 TEST(Condition, DetectsASpikeAtZeroLag) {
   cv::Mat a = clean_autocorr("cjk-wang", 24);
   const int c = a.rows / 2;
@@ -137,6 +158,8 @@ TEST(Condition, OptionsFromConfigAreValidated) {
   const Config bad = Config::from_string("condition:\n  line: false\n");
   EXPECT_THROW(condition_options_from_config(bad.section("condition")), InputError);
   EXPECT_THROW(condition_autocorr(cv::Mat::zeros(2, 2, CV_64F)), InputError);
+  const Config neg = Config::from_string("condition:\n  spectrum_floor: -1\n");
+  EXPECT_THROW(condition_options_from_config(neg.section("condition")), InputError);
 }
 
 TEST(Condition, HandlesEvenAndNonSquareInput) {

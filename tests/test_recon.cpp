@@ -214,17 +214,6 @@ TEST(Hio, ZeroIterationsGiveTheStartingGuess) {
   EXPECT_TRUE(cv::checkRange(s.best));
 }
 
-namespace {
-// Centrosymmetric noise of per-pixel standard deviation `sigma` (as a
-// symmetrized measurement carries), so its transform is real.
-cv::Mat centrosymmetric_noise(int n, double sigma, uint64_t seed) {
-  const cv::Mat g = test::gaussian_noise(n, sigma, seed);
-  cv::Mat flipped;
-  cv::flip(g, flipped, -1);
-  return (g + flipped) / std::sqrt(2.0);
-}
-}  // namespace
-
 TEST(Hio, SpectrumNoiseLevelIsZeroOnExactDataAndMatchesAddedNoise) {
   const cv::Mat t = render_glyph("latin-F", 32);
   const cv::Mat ac = autocorrelation(t);
@@ -238,7 +227,7 @@ TEST(Hio, SpectrumNoiseLevelIsZeroOnExactDataAndMatchesAddedNoise) {
   double peak;
   cv::minMaxLoc(ac, nullptr, &peak);
   const double s = 0.01 * peak;
-  const HioSummary noisy = solve_hio(ac + centrosymmetric_noise(ac.rows, s, 3), o);
+  const HioSummary noisy = solve_hio(ac + test::centrosymmetric_noise(ac.rows, s, 3), o);
   const double expected = s * ac.rows;
   std::printf("spectrum sigma %.4g, expected %.4g\n", noisy.spectrum_sigma, expected);
   EXPECT_NEAR(noisy.spectrum_sigma, expected, 0.2 * expected);
@@ -252,7 +241,7 @@ TEST(Hio, NoiseFloorHelpsOnNoisyData) {
   const cv::Mat ac = autocorrelation(t);
   double peak;
   cv::minMaxLoc(ac, nullptr, &peak);
-  const cv::Mat noisy = ac + centrosymmetric_noise(ac.rows, 0.01 * peak, 5);
+  const cv::Mat noisy = ac + test::centrosymmetric_noise(ac.rows, 0.01 * peak, 5);
   std::vector<double> floored, plain;
   for (uint64_t seed : {1, 2, 3}) {
     HioOptions o;

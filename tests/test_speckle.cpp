@@ -66,6 +66,25 @@ TEST(Autocorr, FftEqualsDirectSummation) {
   }
 }
 
+TEST(Autocorr, SpectrumFloorLeavesExactDataAloneAndRemovesNoise) {
+  const cv::Mat clean = autocorrelation(render_glyph("latin-F", 32));
+  const FlooredSpectrum exact = floor_power_spectrum(clean, 2.0);
+  EXPECT_EQ(exact.sigma, 0.0);
+  EXPECT_LT(iic::test::max_abs_diff(exact.autocorr, clean), 1e-12 * cv::norm(clean, cv::NORM_INF));
+  // Symmetric white noise of std s on M x M lags: each bin of the real
+  // transform has standard deviation s * M.
+  const double s = 0.01 * cv::norm(clean, cv::NORM_INF);
+  const cv::Mat noisy = clean + iic::test::centrosymmetric_noise(clean.rows, s, 11);
+  const FlooredSpectrum f = floor_power_spectrum(noisy, 2.0);
+  EXPECT_NEAR(f.sigma, s * clean.rows, 0.2 * s * clean.rows);
+  EXPECT_DOUBLE_EQ(f.floor, 2.0 * f.sigma);
+  EXPECT_GT(f.zeroed_fraction, 0.3);
+  const double before = cv::norm(noisy - clean), after = cv::norm(f.autocorr - clean);
+  std::printf("error to the clean autocorrelation: %.4g before, %.4g after the floor\n", before, after);
+  EXPECT_LT(after, 0.75 * before);  // measured 0.64 (0.4 for a 64 px glyph)
+  EXPECT_LT(iic::test::max_abs_diff(f.autocorr, rotate180(f.autocorr)), 1e-12 * cv::norm(clean, cv::NORM_INF));
+}
+
 TEST(Autocorr, CrossCorrelationLagConvention) {
   cv::Mat a = cv::Mat::zeros(5, 5, CV_64F), b = cv::Mat::zeros(3, 3, CV_64F);
   a.at<double>(3, 4) = 1;  // a(x + d) b(x) peaks at d = (3,4) - (1,1)

@@ -1,5 +1,6 @@
 #pragma once
 // Helpers shared by the tests: temporary folders, running the iic binary.
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -50,6 +51,15 @@ inline cv::Mat gaussian_noise(int n, double sigma, uint64_t seed) {
   for (int r = 0; r < n; ++r)
     for (int c = 0; c < n; ++c) m.at<double>(r, c) = g(rng);
   return m;
+}
+
+// Centrosymmetric noise of per-pixel standard deviation `sigma` (as a
+// symmetrized measurement carries), so its Fourier transform is real.
+inline cv::Mat centrosymmetric_noise(int n, double sigma, uint64_t seed) {
+  const cv::Mat g = gaussian_noise(n, sigma, seed);
+  cv::Mat flipped;
+  cv::flip(g, flipped, -1);
+  return (g + flipped) / std::sqrt(2.0);
 }
 
 inline cv::Mat random_image(int rows, int cols, uint64_t seed, double lo = 0.0, double hi = 1.0) {
