@@ -2,7 +2,9 @@
 
 usage: python3 real_data_report.py OUT_DIR [--montage docs/real_data_montage.png]
 Prints the README's table (consistency / data error per file, method and
-conditioning) and how often conditioning lowered each figure. Bench-only:
+conditioning) and how often conditioning lowered each figure, including the
+consistency with the same method's own (same conditioning) reconstruction of
+the cleanest estimate when the table has it. Bench-only:
 needs Debian's python3-numpy and python3-pil.
 """
 import argparse
@@ -26,7 +28,9 @@ with open(os.path.join(a.out, "table.tsv")) as f:
         if key not in rows:
             rows[key] = {}
             order.append(key)
-        rows[key][(r["method"], r["conditioning"])] = (float(r["consistency_with_cleanest"]), float(r["data_error"]))
+        own = r.get("consistency_with_own_cleanest")
+        rows[key][(r["method"], r["conditioning"])] = (float(r["consistency_with_cleanest"]), float(r["data_error"]),
+                                                       float(own) if own else None)
 
 
 def label(name):
@@ -71,6 +75,8 @@ for name in order:
             if not (m == "dip" and name in refs):
                 better.setdefault((m, "consistency", group), []).append(raw[0] - cond[0])
             better.setdefault((m, "data error", group), []).append(raw[1] - cond[1])
+            if name not in refs and raw[2] is not None and cond[2] is not None:
+                better.setdefault((m, "consistency with its own reference", group), []).append(raw[2] - cond[2])
     print(f"| {label(name)} | " + " | ".join(cells) + " |")
 print()
 for (m, what, group), d in sorted(better.items()):

@@ -2,7 +2,8 @@
 # Reconstructs every shared real/simulated Metzler estimate with HIO and DIP,
 # with and without conditioning, and scores each against the reconstruction
 # of the cleanest estimate of the same object (DIP, conditioned): the
-# registered error between the two (no ground truth exists for these data).
+# registered error between the two (no ground truth exists for these data);
+# and against the same method's own reconstruction of it (same conditioning).
 # Two runs at a time, one thread each (more throughput than one run on two
 # threads on a 2-core machine); finished runs are skipped, so it resumes.
 # usage: bench/real_data_table.sh OUT_DIR [FILE_PATTERN_FILTER]
@@ -43,7 +44,7 @@ export IIC
 xargs -P 2 -L 1 bash -c 'extra=(); [ "$2" = raw ] && extra=(--no-condition)
   "$IIC" reconstruct --autocorr "$0" --roi 0,0,127,127 --method both --threads 1 --quiet --out "$1" "${extra[@]}" \
     > "$1.log" 2>&1 || echo "failed: $0 ($1.log)"' < "$jobs_file"
-echo -e "file\tmethod\tconditioning\tconsistency_with_cleanest\tdata_error\twall_s" > "$OUT/table.tsv"
+echo -e "file\tmethod\tconditioning\tconsistency_with_cleanest\tdata_error\twall_s\tconsistency_with_own_cleanest" > "$OUT/table.tsv"
 for f in "${files[@]}"; do
   c=$(object_of "$f")
   ref="$OUT/$(basename "${CLEAN[$c]}" .png)_cond/recon_dip.tiff"
@@ -53,9 +54,13 @@ for f in "${files[@]}"; do
     [ -f "$o/summary.json" ] || continue
     for m in hio dip; do
       e=$($IIC metrics --recon "$o/recon_$m.tiff" --truth "$ref" --json | sed 's/.*"registered_error":\([^,}]*\).*/\1/')
+      # The same method's own reconstruction of the cleanest estimate, with
+      # the same conditioning: a reference that does not favour DIP.
+      own="$OUT/$(basename "${CLEAN[$c]}" .png)_$tag/recon_$m.tiff"
+      eo=$($IIC metrics --recon "$o/recon_$m.tiff" --truth "$own" --json | sed 's/.*"registered_error":\([^,}]*\).*/\1/')
       de=$(grep -A3 "\"$m\": {" "$o/summary.json" | grep -o '"data_error": [0-9.e+-]*' | head -1 | awk '{print $2}')
       ws=$(grep -A12 "\"$m\": {" "$o/summary.json" | grep -o '"wall_seconds": [0-9.e+-]*' | head -1 | awk '{print $2}')
-      echo -e "$(basename "$f" .png)\t$m\t$tag\t$e\t$de\t$ws" >> "$OUT/table.tsv"
+      echo -e "$(basename "$f" .png)\t$m\t$tag\t$e\t$de\t$ws\t$eo" >> "$OUT/table.tsv"
     done
   done
 done
