@@ -40,8 +40,8 @@ for f in "${files[@]}"; do
   done
 done
 export IIC
-# One job per line: FILE OUT_DIR cond|raw.
-xargs -P 2 -L 1 bash -c 'extra=(); [ "$2" = raw ] && extra=(--no-condition)
+# One job per line: FILE OUT_DIR cond|raw (-r: none when all are done).
+xargs -r -P 2 -L 1 bash -c 'extra=(); [ "$2" = raw ] && extra=(--no-condition)
   "$IIC" reconstruct --autocorr "$0" --roi 0,0,127,127 --method both --threads 1 --quiet --out "$1" "${extra[@]}" \
     > "$1.log" 2>&1 || echo "failed: $0 ($1.log)"' < "$jobs_file"
 echo -e "file\tmethod\tconditioning\tconsistency_with_cleanest\tdata_error\twall_s\tconsistency_with_own_cleanest" > "$OUT/table.tsv"
