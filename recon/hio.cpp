@@ -211,6 +211,10 @@ HioSummary solve_hio(const cv::Mat& ac_in, const HioOptions& opt, const cv::Mat&
   double mag_norm = 0;
   for (size_t i = 0; i < nh; ++i) mag_norm += mag0[i] * mag0[i];
   mag_norm = std::sqrt(mag_norm);
+  if (floor > 0 && !(mag_norm > 0))
+    throw InputError("hio: every frequency of the power spectrum is below the noise floor (" +
+                     std::to_string(opt.noise_floor) + " x its noise sigma " + std::to_string(spectrum_sigma) +
+                     "): nothing above the noise to retrieve (hio.noise_floor: 0 imposes the noisy magnitudes)");
 
   // Support: N x N box at the origin, or half the thresholded autocorrelation's extent.
   std::vector<double> support0(n, 0.0);  // 1 on the support, 0 off it

@@ -255,4 +255,12 @@ TEST(Hio, NoiseFloorHelpsOnNoisyData) {
   HioOptions bad;
   bad.noise_floor = -1;
   EXPECT_THROW(solve_hio(ac, bad), InputError);
+  // Nothing above the floor (a deep negative zero lag lowers every bin):
+  // a clear error, not a blank image reported with Fourier error 0.
+  cv::Mat hopeless = test::centrosymmetric_noise(31, 1.0, 2);
+  hopeless.at<double>(15, 15) = -1000;
+  HioOptions o;
+  EXPECT_THROW(solve_hio(hopeless, o), InputError);
+  o.noise_floor = 0;
+  EXPECT_NO_THROW(solve_hio(hopeless, o));
 }
