@@ -72,19 +72,26 @@ double power_spectrum_noise_sigma(const double* S, size_t n) {
   return sigma > 1e-9 * peak ? sigma : 0.0;
 }
 
+void autocorr_power_spectrum(const cv::Mat& ac, const FftPlan2D& fwd, RealBuffer& buf, ComplexBuffer& spec,
+                             std::vector<double>& S) {
+  const int M = ac.rows, c = M / 2, P = fwd.rows();
+  CV_Assert(ac.type() == CV_64FC1 && ac.cols == M && M % 2 == 1 && fwd.cols() == P && M <= P);
+  for (size_t i = 0; i < buf.size(); ++i) buf[i] = 0.0;
+  for (int r = 0; r < M; ++r)
+    for (int q = 0; q < M; ++q) buf[size_t((r - c + P) % P) * P + size_t((q - c + P) % P)] = ac.at<double>(r, q);
+  fwd.r2c(buf.data(), spec.data());
+  S.resize(size_t(P) * (P / 2 + 1));
+  for (size_t i = 0; i < S.size(); ++i) S[i] = spec[i][0];
+}
+
 FlooredSpectrum floor_power_spectrum(const cv::Mat& a, double k) {
   CV_Assert(a.type() == CV_64FC1 && a.rows == a.cols && a.rows % 2 == 1 && k >= 0);
   const int M = a.rows, c = M / 2, P = next_fast_size(2 * M), Ph = P / 2 + 1;
   FftPlan2D fwd(FftPlan2D::Kind::kR2C, P, P), inv(FftPlan2D::Kind::kC2R, P, P);
   RealBuffer buf(size_t(P) * P);
   ComplexBuffer spec(size_t(P) * Ph);
-  // Zero lag to [0, 0]: the transform of a centrosymmetric array is real.
-  for (size_t i = 0; i < buf.size(); ++i) buf[i] = 0.0;
-  for (int r = 0; r < M; ++r)
-    for (int q = 0; q < M; ++q) buf[size_t((r - c + P) % P) * P + size_t((q - c + P) % P)] = a.at<double>(r, q);
-  fwd.r2c(buf.data(), spec.data());
-  std::vector<double> S(spec.size());
-  for (size_t i = 0; i < S.size(); ++i) S[i] = spec[i][0];
+  std::vector<double> S;
+  autocorr_power_spectrum(a, fwd, buf, spec, S);
   FlooredSpectrum out;
   out.sigma = power_spectrum_noise_sigma(S.data(), S.size());
   out.floor = k * out.sigma;

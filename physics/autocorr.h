@@ -1,7 +1,11 @@
 #pragma once
 // Linear (zero-padded, never circular) auto- and cross-correlation of
 // CV_64FC1 images, with zero lag in the middle of the output.
+#include <vector>
+
 #include <opencv2/core.hpp>
+
+#include "physics/fftw_plan.h"
 
 namespace iic {
 
@@ -23,6 +27,14 @@ cv::Mat cross_correlation(const cv::Mat& a, const cv::Mat& b);
 // signal is not counted as noise). 0 for an exact autocorrelation:
 // rounding-level negatives (below 1e-9 of the largest |S|) are not noise.
 double power_spectrum_noise_sigma(const double* S, size_t n);
+
+// The power spectrum S of a centred, odd-sized M x M autocorrelation on the
+// P x P grid of `fwd` (an r2c plan, P >= M, so nothing wraps): zero lag moved
+// to [0, 0], transformed through the work buffers `buf` (P x P) and `spec`
+// (P x (P/2+1)); the transform of a centrosymmetric array is real, so S is
+// its real part, P x (P/2+1) values.
+void autocorr_power_spectrum(const cv::Mat& ac, const FftPlan2D& fwd, RealBuffer& buf, ComplexBuffer& spec,
+                             std::vector<double>& S);
 
 // A centred, odd-sized autocorrelation with its power spectrum floored:
 // F^-1 max(0, F A - k sigma) on a zero-padded grid (>= 2M, so no wrap),

@@ -84,25 +84,11 @@ std::string HioSummary::brief_report() const {
 
 namespace {
 
-// The Fourier magnitude |F| on a P x P grid from a centred autocorrelation:
-// zero lag moved to [0, 0], transformed, `floor` subtracted, negatives
-// clipped, square root. `mhat` keeps the transform itself (the data).
-void magnitude_from_autocorr(const cv::Mat& ac, int P, const FftPlan2D& fwd, RealBuffer& buf, ComplexBuffer& spec,
-                             double floor, std::vector<double>& mag, std::vector<double>& mhat) {
-  const int M = ac.rows, c = M / 2, Ph = P / 2 + 1;
-  for (size_t i = 0; i < buf.size(); ++i) buf[i] = 0.0;
-  for (int r = 0; r < M; ++r)
-    for (int q = 0; q < M; ++q) {
-      const int rr = ((r - c) % P + P) % P, qq = ((q - c) % P + P) % P;
-      buf[size_t(rr) * P + qq] += ac.at<double>(r, q);
-    }
-  fwd.r2c(buf.data(), spec.data());
-  mag.resize(size_t(P) * Ph);
-  mhat.resize(mag.size());
-  for (size_t i = 0; i < mag.size(); ++i) {
-    mhat[i] = spec[i][0];  // real: the autocorrelation is centrosymmetric
-    mag[i] = std::sqrt(std::max(0.0, spec[i][0] - floor));
-  }
+// The Fourier magnitudes HIO enforces from a measured power spectrum S:
+// sqrt(max(0, S - floor)).
+void magnitudes_from_spectrum(const std::vector<double>& S, double floor, std::vector<double>& mag) {
+  mag.resize(S.size());
+  for (size_t i = 0; i < S.size(); ++i) mag[i] = std::sqrt(std::max(0.0, S[i] - floor));
 }
 
 // Fourier-magnitude projection on the half spectrum: |G| <- mag with the
@@ -202,12 +188,11 @@ HioSummary solve_hio(const cv::Mat& ac_in, const HioOptions& opt, const cv::Mat&
   {
     RealBuffer buf(n);
     ComplexBuffer spec(nh);
-    magnitude_from_autocorr(ac_start, P, fwd, buf, spec, 0.0, mag0, mhat0);
+    autocorr_power_spectrum(ac_start, fwd, buf, spec, mhat0);
   }
   const double spectrum_sigma = power_spectrum_noise_sigma(mhat0.data(), mhat0.size());
   const double floor = opt.noise_floor * spectrum_sigma;
-  if (floor > 0)
-    for (size_t i = 0; i < nh; ++i) mag0[i] = std::sqrt(std::max(0.0, mhat0[i] - floor));
+  magnitudes_from_spectrum(mhat0, floor, mag0);
   double mag_norm = 0;
   for (size_t i = 0; i < nh; ++i) mag_norm += mag0[i] * mag0[i];
   mag_norm = std::sqrt(mag_norm);
@@ -336,7 +321,8 @@ HioSummary solve_hio(const cv::Mat& ac_in, const HioOptions& opt, const cv::Mat&
         for (int r = 0; r < ac.rows; ++r)
           for (int q = 0; q < ac.cols; ++q)
             if (w.at<double>(r, q) == 0) ac_work.at<double>(r, q) = s_fit * ac_now.at<double>(r, q);
-        magnitude_from_autocorr(ac_work, P, fwd, buf, spec, floor, mag, mhat);
+        autocorr_power_spectrum(ac_work, fwd, buf, spec, mhat);
+        magnitudes_from_spectrum(mhat, floor, mag);
       }
       IterationRecord rec;
       rec.iter = long(s) * per_start + it;
