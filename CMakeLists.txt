@@ -14,6 +14,8 @@ option(IIC_BUILD_BENCH "Build the benchmarks" ON)
 option(IIC_SANITIZE "Build with ASan and UBSan" OFF)
 
 find_package(Torch REQUIRED)
+# oneDNN, which LibTorch itself links, called directly for the U-Net's convolutions.
+find_package(dnnl REQUIRED)
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(cxxopts REQUIRED)

@@ -16,6 +16,9 @@ PACKAGES=(
   cmake g++ ninja-build pkg-config
   libtorch-dev libopencv-dev libfftw3-dev libeigen3-dev libcxxopts-dev
   libgtest-dev libyaml-cpp-dev nlohmann-json3-dev
+  # oneDNN's headers: LibTorch already runs on this library (libdnnl2);
+  # the U-Net calls it directly for its convolutions (net/onednn_conv.h).
+  libdnnl-dev
   # Debian's LibTorch calls the system BLAS; without OpenBLAS that is the
   # slow reference one. Installing it switches libblas.so.3 over.
   libopenblas0-openmp

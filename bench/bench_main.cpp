@@ -2,7 +2,8 @@
 // are noisy; compare only figures from one run). Usage:
 //   iic_bench frontend [--frames 20] [--rows 3000 --cols 4000 --subimage 449]
 //   iic_bench hio [--size 64] [--iters 300]
-//   iic_bench dip [--size 64] [--iters 200]
+//   iic_bench dip [--size 64] [--iters 200] [--kernels both|iic|torch] [--pairs 2]
+//     (both: the two U-Net kernel sets alternately, side by side)
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -27,6 +28,12 @@ namespace {
 int arg(int argc, char** argv, const char* name, int fallback) {
   for (int i = 2; i + 1 < argc; ++i)
     if (!std::strcmp(argv[i], name)) return std::atoi(argv[i + 1]);
+  return fallback;
+}
+
+std::string arg_string(int argc, char** argv, const char* name, const char* fallback) {
+  for (int i = 2; i + 1 < argc; ++i)
+    if (!std::strcmp(argv[i], name)) return argv[i + 1];
   return fallback;
 }
 
@@ -85,15 +92,25 @@ int hio(int argc, char** argv) {
 int dip(int argc, char** argv) {
   const int N = arg(argc, argv, "--size", 64), iters = arg(argc, argv, "--iters", 200);
   const int threads = arg(argc, argv, "--threads", int(std::thread::hardware_concurrency()));
+  const int pairs = arg(argc, argv, "--pairs", 2);
+  const std::string which = arg_string(argc, argv, "--kernels", "both");
+  std::vector<std::string> kernel_sets = {which};
+  if (which == "both") kernel_sets = {"iic", "torch"};
   const cv::Mat ac = autocorrelation(render_glyph("latin-F", N));
-  DipOptions o;
-  o.iterations = iters;
-  o.threads = threads;
-  const DipSummary s = solve_dip(ac, o);
-  std::vector<double> dt;
-  for (size_t i = 1; i < s.records.size(); ++i) dt.push_back(s.records[i].seconds - s.records[i - 1].seconds);
-  std::printf("dip N=%d threads=%d: median %.2f ms/iteration over %d iterations (1500 iterations: %.1f s)\n", N,
-              torch_threads(), 1e3 * median(dt), iters, 1500 * median(dt));
+  for (int p = 0; p < (which == "both" ? pairs : 1); ++p)
+    for (const std::string& kernels : kernel_sets) {
+      DipOptions o;
+      o.iterations = iters;
+      o.threads = threads;
+      o.kernels = kernels;
+      o.validate(ac.rows);
+      const DipSummary s = solve_dip(ac, o);
+      std::vector<double> dt;
+      for (size_t i = 1; i < s.records.size(); ++i) dt.push_back(s.records[i].seconds - s.records[i - 1].seconds);
+      std::printf("dip N=%d threads=%d kernels=%s: median %.2f ms/iteration over %d iterations (1500 iterations: %.1f s)\n",
+                  N, torch_threads(), kernels.c_str(), 1e3 * median(dt), iters, 1500 * median(dt));
+      std::fflush(stdout);
+    }
   return 0;
 }
 

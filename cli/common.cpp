@@ -10,6 +10,7 @@
 #include "io/error.h"
 #include "io/progress.h"
 #include "io/roi.h"
+#include "net/unet_summary.h"
 #include "recon/dip.h"
 
 namespace iic::cli {
@@ -66,6 +67,7 @@ nlohmann::json version_info() {
           {"libtorch", torch_version()},
           {"opencv", CV_VERSION},
           {"fftw", std::string(fftw_version)},
+          {"onednn", onednn_version()},
           {"threads", torch_threads()},
           {"hardware_threads", std::thread::hardware_concurrency()}};
 }

@@ -1,3 +1,5 @@
-add_library(iic_losses losses.cpp)
+add_library(iic_losses losses.cpp gaussian_blur.cpp)
 target_include_directories(iic_losses PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(iic_losses PUBLIC iic_io opencv_core ${TORCH_LIBRARIES} PRIVATE iic_options)
+# `#pragma omp simd` in the blur's loops (vectorisation hints only; no OpenMP runtime).
+target_compile_options(iic_losses PRIVATE $<$<CXX_COMPILER_ID:GNU,Clang>:-fopenmp-simd -fno-math-errno -fno-trapping-math>)

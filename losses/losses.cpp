@@ -4,6 +4,7 @@
 
 #include "io/config.h"
 #include "io/error.h"
+#include "losses/gaussian_blur.h"
 
 namespace iic {
 
@@ -31,12 +32,16 @@ SsimOptions fitted(const SsimOptions& opt, int64_t h, int64_t w) {
   return o;
 }
 
-torch::Tensor gaussian_window(const SsimOptions& o, int64_t channels, torch::Dtype dtype) {
-  auto g = torch::arange(o.window, torch::TensorOptions().dtype(dtype)) - (o.window / 2);
-  g = torch::exp(-(g * g) / (2 * o.sigma * o.sigma));
-  g = g / g.sum();
-  auto w2 = torch::outer(g, g);
-  return w2.expand({channels, 1, o.window, o.window}).contiguous();
+// The normalised 1-D Gaussian whose outer product is the SSIM window.
+std::vector<double> gaussian_taps(const SsimOptions& o) {
+  std::vector<double> g(size_t(o.window));
+  double sum = 0;
+  for (int i = 0; i < o.window; ++i) {
+    const double d = i - o.window / 2;
+    sum += g[size_t(i)] = std::exp(-(d * d) / (2 * o.sigma * o.sigma));
+  }
+  for (double& v : g) v /= sum;
+  return g;
 }
 
 }  // namespace
@@ -48,16 +53,13 @@ torch::Tensor ssim_map(const torch::Tensor& x, const torch::Tensor& y, const Ssi
   const SsimOptions o = fitted(opt_in, x.size(2), x.size(3));
   const double C1 = std::pow(o.k1 * o.data_range, 2), C2 = std::pow(o.k2 * o.data_range, 2);
   torch::Tensor mx, my, exx, eyy, exy;
-  // One depthwise convolution per group of moment maps. When only x needs a
-  // gradient (the measured target y does not), the maps of y and of the
-  // weight go through a convolution of their own without autograd, so the
-  // backward pass convolves 3 maps instead of 5 (6); each channel of a
-  // depthwise convolution is computed on its own, so the values are the same.
-  auto blur = [&](std::vector<torch::Tensor> maps) {
-    const int64_t c = int64_t(maps.size());
-    return F::conv2d(torch::cat(maps, 1), gaussian_window(o, c, x.scalar_type()), F::Conv2dFuncOptions().groups(c))
-        .unbind(1);
-  };
+  // One separable Gaussian blur per group of moment maps. When only x needs
+  // a gradient (the measured target y does not), the maps of y and of the
+  // weight are blurred on their own without autograd, so the backward pass
+  // blurs 3 maps instead of 5 (6); each map is blurred on its own, so the
+  // values are the same.
+  const std::vector<double> taps = gaussian_taps(o);
+  auto blur = [&](std::vector<torch::Tensor> maps) { return separable_blur(torch::cat(maps, 1), taps).unbind(1); };
   const bool split = !y.requires_grad() && !(weight.defined() && weight.requires_grad());
   if (!weight.defined()) {
     if (split) {

@@ -15,7 +15,8 @@ namespace iic {
 // `weight` (same shape, 1 = use, 0 = masked; may be undefined): masked
 // pixels enter neither the local moments (normalised convolution) nor the
 // average, so they have no influence on the value or its gradient.
-// All five (six with a weight) moment maps go through one depthwise convolution.
+// All five (six with a weight) moment maps go through one separable Gaussian
+// blur (losses/gaussian_blur.h).
 torch::Tensor ssim_map(const torch::Tensor& x, const torch::Tensor& y, const SsimOptions& opt,
                        const torch::Tensor& weight = {});
 // Mean SSIM (weighted by the weight's valid-region centre values when given).

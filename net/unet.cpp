@@ -3,6 +3,8 @@
 #include <sstream>
 
 #include "io/error.h"
+#include "net/instance_norm_act.h"
+#include "net/onednn_conv.h"
 
 namespace iic {
 
@@ -11,18 +13,19 @@ namespace F = torch::nn::functional;
 
 namespace {
 
-// A 3x3 convolution with zero padding 1. LibTorch 1.13 sends a batch-1
-// float32 convolution to oneDNN only when its input has more than 20480
-// elements, and smaller ones to im2col + GEMM, which measured 2.2x slower
-// here for 64 -> 64 channels at 16 x 16 (0.77 vs 0.35 ms forward and
-// backward) and 1.25x for 256 -> 128 at 8 x 8. Padding the input explicitly
-// and convolving without padding is the same convolution, and the padded
-// input counts, so it is done where that alone crosses the threshold.
+// A 3x3 convolution with zero padding 1, by oneDNN directly (kernels "iic";
+// see net/onednn_conv.h) or by torch::conv2d ("torch"). For the latter:
+// LibTorch 1.13 sends a batch-1 float32 convolution to oneDNN only when its
+// input has more than 20480 elements, and smaller ones to im2col + GEMM,
+// which measured 2.2x slower here for 64 -> 64 channels at 16 x 16, so
+// where padding the input explicitly crosses that threshold it is done
+// (the same convolution).
 class Conv3x3Impl : public nn::Module {
  public:
-  Conv3x3Impl(int64_t cin, int64_t cout)
-      : conv_(register_module("conv", nn::Conv2d(nn::Conv2dOptions(cin, cout, 3).padding(1)))) {}
+  Conv3x3Impl(int64_t cin, int64_t cout, bool onednn)
+      : conv_(register_module("conv", nn::Conv2d(nn::Conv2dOptions(cin, cout, 3).padding(1)))), onednn_(onednn) {}
   torch::Tensor forward(const torch::Tensor& x) {
+    if (onednn_) return onednn_conv3x3(x, conv_->weight, conv_->bias);
     constexpr int64_t kOneDnnMinInput = 20480;
     const int64_t padded = x.size(0) * x.size(1) * (x.size(2) + 2) * (x.size(3) + 2);
     if (x.numel() <= kOneDnnMinInput && padded > kOneDnnMinInput)
@@ -32,16 +35,32 @@ class Conv3x3Impl : public nn::Module {
 
  private:
   nn::Conv2d conv_;
+  bool onednn_;
 };
 TORCH_MODULE(Conv3x3);
+
+// Instance norm then LeakyReLU in one op (net/instance_norm_act.h).
+class InstanceNormLeakyReluImpl : public nn::Module {
+ public:
+  explicit InstanceNormLeakyReluImpl(double slope) : slope_(slope) {}
+  torch::Tensor forward(const torch::Tensor& x) { return instance_norm_leaky_relu(x, slope_); }
+
+ private:
+  double slope_;
+};
+TORCH_MODULE(InstanceNormLeakyRelu);
 
 }  // namespace
 
 nn::Sequential UNetImpl::block(int64_t cin, int64_t cout) {
   const double s = options_.leaky_slope();
-  return nn::Sequential(Conv3x3(cin, cout), nn::InstanceNorm2d(cout), nn::LeakyReLU(nn::LeakyReLUOptions().negative_slope(s)),
-                        Conv3x3(cout, cout), nn::InstanceNorm2d(cout),
-                        nn::LeakyReLU(nn::LeakyReLUOptions().negative_slope(s)));
+  const bool own = options_.kernels() == "iic";
+  if (own)
+    return nn::Sequential(Conv3x3(cin, cout, true), InstanceNormLeakyRelu(s), Conv3x3(cout, cout, true),
+                          InstanceNormLeakyRelu(s));
+  return nn::Sequential(Conv3x3(cin, cout, false), nn::InstanceNorm2d(cout),
+                        nn::LeakyReLU(nn::LeakyReLUOptions().negative_slope(s)), Conv3x3(cout, cout, false),
+                        nn::InstanceNorm2d(cout), nn::LeakyReLU(nn::LeakyReLUOptions().negative_slope(s)));
 }
 
 UNetImpl::UNetImpl(const UNetOptions& options) : options_(options) {
@@ -50,6 +69,9 @@ UNetImpl::UNetImpl(const UNetOptions& options) : options_(options) {
   const std::string o = options_.output();
   if (o != "sigmoid" && o != "softplus" && o != "relu" && o != "square")
     throw InputError("net.output '" + o + "': expected sigmoid, softplus, relu or square");
+  if (options_.kernels() != "iic" && options_.kernels() != "torch")
+    throw InputError("kernels '" + options_.kernels() + "': expected iic or torch");
+  if (!(options_.leaky_slope() > 0)) throw InputError("net.leaky_slope: must be > 0");
   down_ = register_module("down", nn::ModuleList());
   up_ = register_module("up", nn::ModuleList());
   dec_ = register_module("dec", nn::ModuleList());

@@ -17,6 +17,11 @@ struct UNetOptions {
   TORCH_ARG(double, leaky_slope) = 0.2;
   // Output non-linearity, which makes l >= 0: "sigmoid", "softplus", "relu", "square".
   TORCH_ARG(std::string, output) = "sigmoid";
+  // Whose kernels run the blocks: "iic" (the 3x3 convolutions by oneDNN
+  // directly, net/onednn_conv.h, and instance norm + LeakyReLU fused,
+  // net/instance_norm_act.h; about 1.4x faster steps here) or "torch"
+  // (LibTorch's modules). The same network either way, to float rounding.
+  TORCH_ARG(std::string, kernels) = "iic";
 };
 
 class UNetImpl : public torch::nn::Module {

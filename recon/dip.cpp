@@ -22,9 +22,12 @@ torch::Tensor autocorr_torch(const torch::Tensor& l) {
   const int64_t n = l.size(-2), m = l.size(-1);
   const auto F = torch::fft::rfft2(l, std::vector<int64_t>{2 * n, 2 * m});
   const auto power = torch::view_as_real(F).square().sum(-1);
-  auto ac = torch::fft::irfft2(power, std::vector<int64_t>{2 * n, 2 * m});
-  ac = torch::fft::fftshift(ac, std::vector<int64_t>{-2, -1});
-  return ac.narrow(-2, 1, 2 * n - 1).narrow(-1, 1, 2 * m - 1);
+  const auto ac = torch::fft::irfft2(power, std::vector<int64_t>{2 * n, 2 * m});
+  // The centred (2n-1) x (2m-1) window of the circular result (zero lag at
+  // [0, 0]): lags n+1..2n-1 (the negative ones) then 0..n-1, per axis. The
+  // same values as fftshift + crop, without torch::roll's copies (0.5 ms a step).
+  const auto rows = torch::cat({ac.narrow(-2, n + 1, n - 1), ac.narrow(-2, 0, n)}, -2);
+  return torch::cat({rows.narrow(-1, m + 1, m - 1), rows.narrow(-1, 0, m)}, -1);
 }
 
 torch::Tensor normalize_autocorr(const torch::Tensor& a, const std::string& how, const torch::Tensor& weight) {
@@ -58,7 +61,7 @@ const std::vector<std::string>& DipOptions::keys() {
       "input_channels", "input_scale",  "input_noise", "output",      "normalize",    "restarts",
       "restart_iterations", "init",     "warm_iterations", "threads", "patience",     "tolerance",
       "divergence_factor", "checkpoint_every", "support_rows", "support_cols", "polish_iterations",
-      "polish_tolerance"};
+      "polish_tolerance", "kernels"};
   return k;
 }
 
@@ -75,6 +78,7 @@ DipOptions dip_options_from_config(const ConfigSection& s) {
   o.input_scale = s.get_double("input_scale", o.input_scale);
   o.input_noise = s.get_double("input_noise", o.input_noise);
   o.output = s.get_string("output", o.output);
+  o.kernels = s.get_string("kernels", o.kernels);
   o.normalize = s.get_string("normalize", o.normalize);
   o.restarts = int(s.get_int("restarts", o.restarts));
   o.restart_iterations = int(s.get_int("restart_iterations", o.restart_iterations));
@@ -121,6 +125,7 @@ void DipOptions::validate(int M) const {
   if (!(polish_tolerance >= 0) || !std::isfinite(polish_tolerance)) bad("polish_tolerance", "must be a finite value >= 0");
   if (output != "sigmoid" && output != "softplus" && output != "relu" && output != "square")
     bad("output", "expected sigmoid, softplus, relu or square, got '" + output + "'");
+  if (kernels != "iic" && kernels != "torch") bad("kernels", "expected iic or torch, got '" + kernels + "'");
 }
 
 std::string DipSummary::brief_report() const {
@@ -159,7 +164,7 @@ struct Trial {
 Trial make_trial(const DipOptions& o, int N, uint64_t seed) {
   torch::manual_seed(seed);
   UNetOptions uo;
-  uo.in_channels(o.input_channels).output(o.output);
+  uo.in_channels(o.input_channels).output(o.output).kernels(o.kernels);
   Trial t{UNet(uo), torch::rand({1, o.input_channels, N, N}) * o.input_scale, nullptr};
   t.adam = std::make_unique<FusedAdam>(t.net->parameters(), o.lr);
   return t;

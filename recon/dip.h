@@ -37,6 +37,11 @@ struct DipOptions {
   double input_scale = 0.1;     // z ~ U(0, input_scale)
   double input_noise = 0.03;    // sigma of fresh Gaussian noise added to z each iteration (DIP regularisation)
   std::string output = "sigmoid";   // U-Net output non-linearity: sigmoid, softplus, relu, square
+  // Whose kernels run the U-Net (net/unet.h): "iic" (oneDNN convolutions
+  // called directly, fused instance norm + LeakyReLU; faster, README) or
+  // "torch" (LibTorch's modules). The same network; results differ at float
+  // rounding level.
+  std::string kernels = "iic";
   // How the predicted autocorrelation is scaled onto the measured one (at
   // unit peak): "peak", "peak_unmasked" (both peaks over the unmasked lags
   // only), "sum", or "fit" (least squares over the unmasked lags); the

@@ -5,7 +5,10 @@
 #include <cmath>
 
 #include "io/error.h"
+#include "losses/gaussian_blur.h"
 #include "losses/losses.h"
+#include "net/instance_norm_act.h"
+#include "net/onednn_conv.h"
 #include "net/unet.h"
 #include "physics/autocorr.h"
 #include "physics/glyphs.h"
@@ -179,6 +182,83 @@ TEST(Model, TorchAutocorrelationEqualsTheFftwOne) {
   EXPECT_LT(fd_check(fn, to_t(a), to_t(iic::test::random_image(25, 25, 5)), torch::Tensor(), 10, 3), 1e-5);
 }
 
+TEST(OneDnnConv, MatchesTorchConv2dAndItsGradients) {
+  // Against LibTorch's own convolution: channel counts on and off oneDNN's
+  // 16-wide blocks, batch 2, non-square and 1 x 1 images, the U-Net's
+  // deepest shape; values and all three gradients.
+  struct Shape { int64_t b, cin, cout, h, w; };
+  torch::manual_seed(11);
+  for (const Shape s : {Shape{1, 32, 16, 20, 20}, Shape{1, 16, 32, 8, 8}, Shape{2, 3, 5, 7, 9}, Shape{1, 256, 256, 4, 4},
+                        Shape{1, 16, 16, 1, 1}}) {
+    const auto x0 = torch::randn({s.b, s.cin, s.h, s.w}), w0 = torch::randn({s.cout, s.cin, 3, 3}) * 0.1,
+               b0 = torch::randn({s.cout}), gy = torch::randn({s.b, s.cout, s.h, s.w});
+    auto run = [&](bool onednn) {
+      auto x = x0.clone().requires_grad_(true), w = w0.clone().requires_grad_(true), b = b0.clone().requires_grad_(true);
+      auto y = onednn ? onednn_conv3x3(x, w, b) : torch::conv2d(x, w, b, 1, 1);
+      y.backward(gy);
+      return std::vector<torch::Tensor>{y.detach(), x.grad(), w.grad(), b.grad()};
+    };
+    const auto a = run(true), r = run(false);
+    const char* what[4] = {"value", "d/dx", "d/dweight", "d/dbias"};
+    for (int k = 0; k < 4; ++k) {
+      ASSERT_EQ(a[k].sizes(), r[k].sizes()) << what[k];
+      const double scale = r[k].abs().max().item<double>();
+      EXPECT_GT(scale, 0.0) << what[k];
+      EXPECT_LT((a[k] - r[k]).abs().max().item<double>(), 1e-5 * scale + 1e-6)
+          << what[k] << " at " << s.b << "x" << s.cin << "->" << s.cout << " " << s.h << "x" << s.w;
+    }
+  }
+  // Only the gradients asked for: a fixed input (the U-Net's z), no bias.
+  auto x = torch::randn({1, 16, 6, 6}), w = torch::randn({16, 16, 3, 3}).requires_grad_(true);
+  onednn_conv3x3(x, w, torch::Tensor()).sum().backward();
+  EXPECT_FALSE(x.grad().defined());
+  const auto w2 = w.detach().clone().requires_grad_(true);
+  torch::conv2d(x, w2, {}, 1, 1).sum().backward();
+  EXPECT_LT((w.grad() - w2.grad()).abs().max().item<double>(), 1e-4 * w2.grad().abs().max().item<double>());
+  EXPECT_THROW(onednn_conv3x3(torch::randn({1, 4, 5, 5}), torch::randn({2, 3, 3, 3}), {}), InputError);
+  EXPECT_THROW(onednn_conv3x3(torch::randn({1, 3, 5, 5}, torch::kFloat64), torch::randn({2, 3, 3, 3}), {}), InputError);
+}
+
+TEST(InstanceNormLeakyRelu, MatchesLibTorchsModulesAndTheirGradient) {
+  // Planes below and above the parallel grain, a large mean (cancellation),
+  // both dtypes; the gradient through LibTorch's autograd of the two modules.
+  torch::manual_seed(8);
+  for (auto dtype : {torch::kFloat64, torch::kFloat32})
+    for (const auto& shape : {std::vector<int64_t>{1, 16, 64, 64}, std::vector<int64_t>{2, 5, 3, 7}}) {
+      const auto x0 = (torch::randn(shape, dtype) * 3 + 100).to(dtype), gy = torch::randn(shape, dtype);
+      auto x = x0.clone().requires_grad_(true), xr = x0.clone().requires_grad_(true);
+      const auto y = instance_norm_leaky_relu(x, 0.2);
+      const auto yr = torch::leaky_relu(torch::instance_norm(xr, {}, {}, {}, {}, true, 0.1, 1e-5, false), 0.2);
+      (y * gy).sum().backward();
+      (yr * gy).sum().backward();
+      const double tol = dtype == torch::kFloat64 ? 1e-10 : 2e-4;
+      EXPECT_LT((y - yr).abs().max().item<double>(), tol) << shape[1];
+      EXPECT_LT((x.grad() - xr.grad()).abs().max().item<double>(), tol * xr.grad().abs().max().item<double>()) << shape[1];
+    }
+  EXPECT_THROW(instance_norm_leaky_relu(torch::randn({1, 2, 3, 3}), 0.0), InputError);
+}
+
+TEST(SeparableBlur, EqualsTheDepthwiseConvolutionWithTheOuterWindow) {
+  // An asymmetric kernel, so a flipped pass or a transposed adjoint shows.
+  const std::vector<double> g = {0.1, 0.5, 0.3, -0.2, 0.05};
+  const auto gt = torch::tensor(g, torch::kFloat64);
+  torch::manual_seed(4);
+  for (auto dtype : {torch::kFloat64, torch::kFloat32}) {
+    const auto x0 = torch::randn({2, 3, 12, 9}, dtype), gy = torch::randn({2, 3, 8, 5}, dtype);
+    const auto window = torch::outer(gt, gt).to(dtype).expand({3, 1, 5, 5}).contiguous();
+    auto x = x0.clone().requires_grad_(true), xr = x0.clone().requires_grad_(true);
+    const auto y = separable_blur(x, g);
+    const auto yr = torch::nn::functional::conv2d(xr, window, torch::nn::functional::Conv2dFuncOptions().groups(3));
+    ASSERT_EQ(y.sizes(), yr.sizes());
+    (y * gy).sum().backward();
+    (yr * gy).sum().backward();
+    const double tol = dtype == torch::kFloat64 ? 1e-12 : 1e-5;
+    EXPECT_LT((y - yr).abs().max().item<double>(), tol * yr.abs().max().item<double>());
+    EXPECT_LT((x.grad() - xr.grad()).abs().max().item<double>(), tol * xr.grad().abs().max().item<double>());
+  }
+  EXPECT_THROW(separable_blur(torch::randn({1, 1, 4, 9}), g), InputError);
+}
+
 TEST(UNet, ShapesParameterCountAndNonNegativeOutput) {
   UNet net(UNetOptions{});
   // Independent count: 3x3 conv = 9 cin cout + cout; 2x2 transposed = 4 cin cout + cout.
@@ -201,6 +281,14 @@ TEST(UNet, ShapesParameterCountAndNonNegativeOutput) {
     EXPECT_GE(other->forward(torch::rand({1, 32, 16, 16})).min().item<double>(), 0.0) << o;
   }
   EXPECT_THROW(UNet(UNetOptions().output("tanh")), InputError);
+  EXPECT_THROW(UNet(UNetOptions().kernels("cudnn")), InputError);
+  // Both convolution paths compute the same network (same initialisation).
+  torch::manual_seed(2);
+  UNet a(UNetOptions{});
+  torch::manual_seed(2);
+  UNet b(UNetOptions().kernels("torch"));
+  const auto z = torch::rand({1, 32, 24, 24});
+  EXPECT_LT((a->forward(z) - b->forward(z)).abs().max().item<double>(), 1e-4);
 }
 
 TEST(FusedAdam, MatchesLibTorchsAdam) {
@@ -248,7 +336,11 @@ TEST(Dip, SameSeedSameResultAndLossDecreases) {
   const cv::Mat t = render_glyph("latin-F", 16);
   const cv::Mat ac = autocorrelation(t);
   DipOptions o;
-  o.iterations = 25, o.seed = 3, o.lr = 1e-2, o.threads = 1;
+  o.iterations = 25, o.seed = 3, o.lr = 1e-2, o.threads = 2;
+  // Two threads as well: oneDNN's weight-gradient reductions must not depend on timing.
+  const DipSummary two = solve_dip(ac, o, cv::Mat(), t), two_again = solve_dip(ac, o, cv::Mat(), t);
+  EXPECT_EQ(cv::norm(two.best - two_again.best), 0.0);
+  o.threads = 1;
   const DipSummary a = solve_dip(ac, o, cv::Mat(), t), b = solve_dip(ac, o, cv::Mat(), t);
   EXPECT_EQ(cv::norm(a.best - b.best), 0.0);
   ASSERT_EQ(a.records.size(), 25u);

@@ -1,0 +1,212 @@
+#include "net/onednn_conv.h"
+
+#include <map>
+#include <mutex>
+#include <tuple>
+
+#include <oneapi/dnnl/dnnl.hpp>
+
+#include "io/error.h"
+#include "net/unet_summary.h"
+
+namespace iic {
+
+namespace {
+
+using dnnl::memory;
+using Tag = memory::format_tag;
+using torch::autograd::AutogradContext;
+using torch::autograd::tensor_list;
+
+dnnl::engine& cpu_engine() {
+  static dnnl::engine e(dnnl::engine::kind::cpu, 0);
+  return e;
+}
+
+// A reorder between two layouts, or nothing where they are the same.
+struct Reorder {
+  memory::desc from, to;
+  dnnl::reorder prim;
+  bool needed = false;
+  Reorder() = default;
+  Reorder(const memory::desc& f, const memory::desc& t) : from(f), to(t), needed(f != t) {
+    if (needed) prim = dnnl::reorder(dnnl::reorder::primitive_desc(cpu_engine(), f, cpu_engine(), t));
+  }
+};
+
+// Everything oneDNN needs for one shape, made once: the three primitives,
+// each in the layouts it runs fastest in (oneDNN's "any"; its optimised
+// backward-data kernel wants the weights blocked differently from the
+// forward's, and forcing the forward's layout on it selects the reference
+// implementation, 1000x slower), and the reorders between those layouts and
+// PyTorch's plain NCHW / OIHW ones.
+struct ConvPlan : torch::CustomClassHolder {
+  dnnl::convolution_forward fwd;
+  dnnl::convolution_backward_data bwd_data;
+  dnnl::convolution_backward_weights bwd_weights;
+  memory::desc bias;
+  Reorder fwd_src, fwd_weights, fwd_dst;              // x -> src, w -> weights, dst -> y
+  Reorder data_diff_dst, data_weights, data_diff_src;  // dy -> diff_dst, w -> weights, diff_src -> dx
+  Reorder wts_src, wts_diff_dst, wts_diff_weights;     // x -> src, dy -> diff_dst, diff_weights -> dw
+  bool optimised = true;  // false: some pass has only oneDNN's reference kernel here
+};
+
+using Key = std::tuple<int64_t, int64_t, int64_t, int64_t, int64_t>;  // B, Cin, Cout, H, W
+
+bool is_reference(const std::string& impl) { return impl.rfind("ref", 0) == 0; }
+
+c10::intrusive_ptr<ConvPlan> make_plan(const Key& k) {
+  const auto [B, cin, cout, H, W] = k;
+  const memory::dims src_d = {B, cin, H, W}, w_d = {cout, cin, 3, 3}, b_d = {cout}, dst_d = {B, cout, H, W};
+  const memory::dims stride = {1, 1}, pad = {1, 1};
+  const auto f32 = memory::data_type::f32;
+  const memory::desc any_src(src_d, f32, Tag::any), any_w(w_d, f32, Tag::any), any_dst(dst_d, f32, Tag::any);
+  const memory::desc bias(b_d, f32, Tag::x);
+  const memory::desc nchw_src(src_d, f32, Tag::nchw), oihw(w_d, f32, Tag::oihw), nchw_dst(dst_d, f32, Tag::nchw);
+  auto& eng = cpu_engine();
+  const auto alg = dnnl::algorithm::convolution_direct;
+  dnnl::convolution_forward::primitive_desc fpd(
+      dnnl::convolution_forward::desc(dnnl::prop_kind::forward_training, alg, any_src, any_w, bias, any_dst, stride, pad, pad),
+      eng);
+  dnnl::convolution_backward_data::primitive_desc dpd(
+      dnnl::convolution_backward_data::desc(alg, any_src, any_w, any_dst, stride, pad, pad), eng, fpd);
+  dnnl::convolution_backward_weights::primitive_desc wpd(
+      dnnl::convolution_backward_weights::desc(alg, any_src, any_w, bias, any_dst, stride, pad, pad), eng, fpd);
+  auto plan = c10::make_intrusive<ConvPlan>();
+  plan->bias = bias;
+  plan->optimised = !is_reference(fpd.impl_info_str()) && !is_reference(dpd.impl_info_str()) &&
+                    !is_reference(wpd.impl_info_str());
+  plan->fwd = dnnl::convolution_forward(fpd);
+  plan->bwd_data = dnnl::convolution_backward_data(dpd);
+  plan->bwd_weights = dnnl::convolution_backward_weights(wpd);
+  plan->fwd_src = Reorder(nchw_src, fpd.src_desc());
+  plan->fwd_weights = Reorder(oihw, fpd.weights_desc());
+  plan->fwd_dst = Reorder(fpd.dst_desc(), nchw_dst);
+  plan->data_diff_dst = Reorder(nchw_dst, dpd.diff_dst_desc());
+  plan->data_weights = Reorder(oihw, dpd.weights_desc());
+  plan->data_diff_src = Reorder(dpd.diff_src_desc(), nchw_src);
+  plan->wts_src = Reorder(nchw_src, wpd.src_desc());
+  plan->wts_diff_dst = Reorder(nchw_dst, wpd.diff_dst_desc());
+  plan->wts_diff_weights = Reorder(wpd.diff_weights_desc(), oihw);
+  return plan;
+}
+
+// One plan per shape for the life of the process, made under a mutex (as
+// FFTW plans are) so concurrent callers share it.
+c10::intrusive_ptr<ConvPlan> plan_for(const Key& k) {
+  static std::mutex mu;
+  static std::map<Key, c10::intrusive_ptr<ConvPlan>> plans;
+  std::lock_guard<std::mutex> lock(mu);
+  auto it = plans.find(k);
+  if (it == plans.end()) it = plans.emplace(k, make_plan(k)).first;
+  return it->second;
+}
+
+memory wrap(const memory::desc& d, const torch::Tensor& t) {
+  return memory(d, cpu_engine(), const_cast<void*>(static_cast<const void*>(t.data_ptr<float>())));
+}
+
+// A float32 buffer of the size a (possibly blocked) layout needs.
+torch::Tensor buffer_for(const memory::desc& d) { return torch::empty({int64_t(d.get_size() / sizeof(float))}); }
+
+// `plain` in the layout r.to: itself where no reorder is needed.
+torch::Tensor to_layout(const Reorder& r, const torch::Tensor& plain, dnnl::stream& s) {
+  if (!r.needed) return plain;
+  torch::Tensor out = buffer_for(r.to);
+  r.prim.execute(s, {{DNNL_ARG_FROM, wrap(r.from, plain)}, {DNNL_ARG_TO, wrap(r.to, out)}});
+  return out;
+}
+
+// `blocked` (layout r.from) into the plain tensor `out`, or `blocked` itself reshaped.
+torch::Tensor from_layout(const Reorder& r, const torch::Tensor& blocked, torch::IntArrayRef sizes, dnnl::stream& s) {
+  if (!r.needed) return blocked.view(sizes);
+  torch::Tensor out = torch::empty(sizes);
+  r.prim.execute(s, {{DNNL_ARG_FROM, wrap(r.from, blocked)}, {DNNL_ARG_TO, wrap(r.to, out)}});
+  return out;
+}
+
+// A plain tensor in a primitive's layout, reusing `done` (the same plain
+// tensor already in layout `done_layout`) where the layouts agree.
+torch::Tensor in_layout(const Reorder& r, const torch::Tensor& plain, const torch::Tensor& done,
+                        const memory::desc& done_layout, dnnl::stream& s) {
+  return r.to == done_layout ? done : to_layout(r, plain, s);
+}
+
+struct OneDnnConv3x3Function : public torch::autograd::Function<OneDnnConv3x3Function> {
+  static torch::Tensor forward(AutogradContext* ctx, const torch::Tensor& x_in, const torch::Tensor& w_in,
+                               const torch::Tensor& b_in, const c10::intrusive_ptr<ConvPlan>& plan) {
+    const torch::Tensor x = x_in.contiguous(), w = w_in.contiguous();
+    const int64_t B = x.size(0), H = x.size(2), W = x.size(3), cout = w.size(0);
+    const torch::Tensor b = b_in.contiguous();
+    dnnl::stream s(cpu_engine());
+    const torch::Tensor src = to_layout(plan->fwd_src, x, s);
+    const torch::Tensor wts = to_layout(plan->fwd_weights, w, s);
+    torch::Tensor dst = buffer_for(plan->fwd_dst.from);
+    plan->fwd.execute(s, {{DNNL_ARG_SRC, wrap(plan->fwd_src.to, src)},
+                          {DNNL_ARG_WEIGHTS, wrap(plan->fwd_weights.to, wts)},
+                          {DNNL_ARG_BIAS, wrap(plan->bias, b)},
+                          {DNNL_ARG_DST, wrap(plan->fwd_dst.from, dst)}});
+    torch::Tensor y = from_layout(plan->fwd_dst, dst, {B, cout, H, W}, s);
+    s.wait();
+    // The plain and the forward's blocked input and weights: the backward
+    // passes take whichever their layouts match.
+    ctx->save_for_backward({x, w, src, wts});
+    ctx->saved_data["plan"] = c10::IValue::make_capsule(plan);
+    return y;
+  }
+
+  static tensor_list backward(AutogradContext* ctx, tensor_list grads) {
+    const auto saved = ctx->get_saved_variables();
+    const torch::Tensor &x = saved[0], &w = saved[1], &src = saved[2], &wts = saved[3];
+    const auto plan = c10::static_intrusive_pointer_cast<ConvPlan>(ctx->saved_data["plan"].toCapsule());
+    const torch::Tensor dy = grads[0].contiguous();
+    dnnl::stream s(cpu_engine());
+    torch::Tensor dx, dw, db;
+    torch::Tensor diff_dst = to_layout(plan->data_diff_dst, dy, s);
+    if (ctx->needs_input_grad(0)) {
+      const torch::Tensor data_w = in_layout(plan->data_weights, w, wts, plan->fwd_weights.to, s);
+      torch::Tensor diff_src = buffer_for(plan->data_diff_src.from);
+      plan->bwd_data.execute(s, {{DNNL_ARG_DIFF_DST, wrap(plan->data_diff_dst.to, diff_dst)},
+                                 {DNNL_ARG_WEIGHTS, wrap(plan->data_weights.to, data_w)},
+                                 {DNNL_ARG_DIFF_SRC, wrap(plan->data_diff_src.from, diff_src)}});
+      dx = from_layout(plan->data_diff_src, diff_src, x.sizes(), s);
+    }
+    if (ctx->needs_input_grad(1) || ctx->needs_input_grad(2)) {
+      const torch::Tensor wsrc = in_layout(plan->wts_src, x, src, plan->fwd_src.to, s);
+      const torch::Tensor wdd = in_layout(plan->wts_diff_dst, dy, diff_dst, plan->data_diff_dst.to, s);
+      torch::Tensor diff_w = buffer_for(plan->wts_diff_weights.from), diff_b = torch::empty({w.size(0)});
+      plan->bwd_weights.execute(s, {{DNNL_ARG_SRC, wrap(plan->wts_src.to, wsrc)},
+                                    {DNNL_ARG_DIFF_DST, wrap(plan->wts_diff_dst.to, wdd)},
+                                    {DNNL_ARG_DIFF_WEIGHTS, wrap(plan->wts_diff_weights.from, diff_w)},
+                                    {DNNL_ARG_DIFF_BIAS, wrap(plan->bias, diff_b)}});
+      dw = from_layout(plan->wts_diff_weights, diff_w, w.sizes(), s);
+      if (ctx->needs_input_grad(2)) db = diff_b;
+    }
+    s.wait();
+    return {dx, dw, db, torch::Tensor()};
+  }
+};
+
+}  // namespace
+
+std::string onednn_version() {
+  const dnnl_version_t* v = dnnl_version();
+  return std::to_string(v->major) + "." + std::to_string(v->minor) + "." + std::to_string(v->patch);
+}
+
+torch::Tensor onednn_conv3x3(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias) {
+  if (x.dim() != 4 || weight.dim() != 4 || weight.size(2) != 3 || weight.size(3) != 3 || weight.size(1) != x.size(1))
+    throw InputError("onednn_conv3x3: expected x [B, Cin, H, W] and weight [Cout, Cin, 3, 3]");
+  if (x.scalar_type() != torch::kFloat32 || weight.scalar_type() != torch::kFloat32 || !x.device().is_cpu())
+    throw InputError("onednn_conv3x3: float32 CPU tensors only");
+  if (bias.defined() && (bias.dim() != 1 || bias.size(0) != weight.size(0)))
+    throw InputError("onednn_conv3x3: bias must be [Cout]");
+  auto plan = plan_for(Key{x.size(0), x.size(1), weight.size(0), x.size(2), x.size(3)});
+  // Where oneDNN has only its reference kernels (an unusual CPU), LibTorch's own path is faster.
+  if (!plan->optimised) return torch::conv2d(x, weight, bias, 1, 1);
+  // LibTorch 1.13's custom functions take no undefined tensors: a zero bias
+  // without a gradient stands in for none.
+  return OneDnnConv3x3Function::apply(x, weight, bias.defined() ? bias : torch::zeros({weight.size(0)}), plan);
+}
+
+}  // namespace iic
