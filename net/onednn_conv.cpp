@@ -39,7 +39,7 @@ struct Reorder {
 // backward-data kernel wants the weights blocked differently from the
 // forward's, and forcing the forward's layout on it selects the reference
 // implementation, 1000x slower), and the reorders between those layouts and
-// PyTorch's plain NCHW / OIHW ones.
+// PyTorch's plain NCHW and the caller's weight layout (OIHW or the stored one).
 struct ConvPlan : torch::CustomClassHolder {
   dnnl::convolution_forward fwd;
   dnnl::convolution_backward_data bwd_data;
@@ -51,18 +51,51 @@ struct ConvPlan : torch::CustomClassHolder {
   bool optimised = true;  // false: some pass has only oneDNN's reference kernel here
 };
 
-using Key = std::tuple<int64_t, int64_t, int64_t, int64_t, int64_t>;  // B, Cin, Cout, H, W
+// B, Cin, Cout, H, W, and whether the weights come in the stored layout
+// (onednn_weights) rather than plain OIHW.
+using Key = std::tuple<int64_t, int64_t, int64_t, int64_t, int64_t, bool>;
 
 bool is_reference(const std::string& impl) { return impl.rfind("ref", 0) == 0; }
 
+memory::desc plain_weights_desc(int64_t cin, int64_t cout) {
+  return memory::desc({cout, cin, 3, 3}, memory::data_type::f32, Tag::oihw);
+}
+
+// The layout the forward convolution picks for these channel counts (at a
+// mid-sized image; oneDNN's direct kernels block the weights by channel
+// only), or plain OIHW where that layout is padded (channels off its
+// blocks) and so would not hold the same number of values.
+memory::desc stored_weights_desc(int64_t cin, int64_t cout) {
+  static std::mutex mu;
+  static std::map<std::pair<int64_t, int64_t>, memory::desc> layouts;
+  std::lock_guard<std::mutex> lock(mu);
+  auto it = layouts.find({cin, cout});
+  if (it == layouts.end()) {
+    const auto f32 = memory::data_type::f32;
+    const memory::dims src_d = {1, cin, 32, 32}, dst_d = {1, cout, 32, 32};
+    dnnl::convolution_forward::primitive_desc fpd(
+        dnnl::convolution_forward::desc(dnnl::prop_kind::forward_training, dnnl::algorithm::convolution_direct,
+                                        memory::desc(src_d, f32, Tag::any), memory::desc({cout, cin, 3, 3}, f32, Tag::any),
+                                        memory::desc({cout}, f32, Tag::x), memory::desc(dst_d, f32, Tag::any), {1, 1},
+                                        {1, 1}, {1, 1}),
+        cpu_engine());
+    memory::desc d = fpd.weights_desc();
+    if (d.get_size() != size_t(cout * cin * 9) * sizeof(float)) d = plain_weights_desc(cin, cout);
+    it = layouts.emplace(std::make_pair(cin, cout), d).first;
+  }
+  return it->second;
+}
+
 c10::intrusive_ptr<ConvPlan> make_plan(const Key& k) {
-  const auto [B, cin, cout, H, W] = k;
+  const auto [B, cin, cout, H, W, stored] = k;
   const memory::dims src_d = {B, cin, H, W}, w_d = {cout, cin, 3, 3}, b_d = {cout}, dst_d = {B, cout, H, W};
   const memory::dims stride = {1, 1}, pad = {1, 1};
   const auto f32 = memory::data_type::f32;
   const memory::desc any_src(src_d, f32, Tag::any), any_w(w_d, f32, Tag::any), any_dst(dst_d, f32, Tag::any);
   const memory::desc bias(b_d, f32, Tag::x);
-  const memory::desc nchw_src(src_d, f32, Tag::nchw), oihw(w_d, f32, Tag::oihw), nchw_dst(dst_d, f32, Tag::nchw);
+  const memory::desc nchw_src(src_d, f32, Tag::nchw), nchw_dst(dst_d, f32, Tag::nchw);
+  // The caller's weight layout: plain OIHW, or the stored one.
+  const memory::desc user_w = stored ? stored_weights_desc(cin, cout) : plain_weights_desc(cin, cout);
   auto& eng = cpu_engine();
   const auto alg = dnnl::algorithm::convolution_direct;
   dnnl::convolution_forward::primitive_desc fpd(
@@ -80,14 +113,14 @@ c10::intrusive_ptr<ConvPlan> make_plan(const Key& k) {
   plan->bwd_data = dnnl::convolution_backward_data(dpd);
   plan->bwd_weights = dnnl::convolution_backward_weights(wpd);
   plan->fwd_src = Reorder(nchw_src, fpd.src_desc());
-  plan->fwd_weights = Reorder(oihw, fpd.weights_desc());
+  plan->fwd_weights = Reorder(user_w, fpd.weights_desc());
   plan->fwd_dst = Reorder(fpd.dst_desc(), nchw_dst);
   plan->data_diff_dst = Reorder(nchw_dst, dpd.diff_dst_desc());
-  plan->data_weights = Reorder(oihw, dpd.weights_desc());
+  plan->data_weights = Reorder(user_w, dpd.weights_desc());
   plan->data_diff_src = Reorder(dpd.diff_src_desc(), nchw_src);
   plan->wts_src = Reorder(nchw_src, wpd.src_desc());
   plan->wts_diff_dst = Reorder(nchw_dst, wpd.diff_dst_desc());
-  plan->wts_diff_weights = Reorder(wpd.diff_weights_desc(), oihw);
+  plan->wts_diff_weights = Reorder(wpd.diff_weights_desc(), user_w);
   return plan;
 }
 
@@ -136,7 +169,7 @@ struct OneDnnConv3x3Function : public torch::autograd::Function<OneDnnConv3x3Fun
   static torch::Tensor forward(AutogradContext* ctx, const torch::Tensor& x_in, const torch::Tensor& w_in,
                                const torch::Tensor& b_in, const c10::intrusive_ptr<ConvPlan>& plan) {
     const torch::Tensor x = x_in.contiguous(), w = w_in.contiguous();
-    const int64_t B = x.size(0), H = x.size(2), W = x.size(3), cout = w.size(0);
+    const int64_t B = x.size(0), H = x.size(2), W = x.size(3), cout = b_in.size(0);
     const torch::Tensor b = b_in.contiguous();
     dnnl::stream s(cpu_engine());
     const torch::Tensor src = to_layout(plan->fwd_src, x, s);
@@ -174,7 +207,7 @@ struct OneDnnConv3x3Function : public torch::autograd::Function<OneDnnConv3x3Fun
     if (ctx->needs_input_grad(1) || ctx->needs_input_grad(2)) {
       const torch::Tensor wsrc = in_layout(plan->wts_src, x, src, plan->fwd_src.to, s);
       const torch::Tensor wdd = in_layout(plan->wts_diff_dst, dy, diff_dst, plan->data_diff_dst.to, s);
-      torch::Tensor diff_w = buffer_for(plan->wts_diff_weights.from), diff_b = torch::empty({w.size(0)});
+      torch::Tensor diff_w = buffer_for(plan->wts_diff_weights.from), diff_b = torch::empty({int64_t(plan->bias.get_size() / sizeof(float))});
       plan->bwd_weights.execute(s, {{DNNL_ARG_SRC, wrap(plan->wts_src.to, wsrc)},
                                     {DNNL_ARG_DIFF_DST, wrap(plan->wts_diff_dst.to, wdd)},
                                     {DNNL_ARG_DIFF_WEIGHTS, wrap(plan->wts_diff_weights.from, diff_w)},
@@ -194,19 +227,43 @@ std::string onednn_version() {
   return std::to_string(v->major) + "." + std::to_string(v->minor) + "." + std::to_string(v->patch);
 }
 
+torch::Tensor onednn_weights(const torch::Tensor& oihw) {
+  if (oihw.dim() != 4 || oihw.size(2) != 3 || oihw.size(3) != 3 || oihw.scalar_type() != torch::kFloat32)
+    throw InputError("onednn_weights: expected float32 weights [Cout, Cin, 3, 3]");
+  const int64_t cout = oihw.size(0), cin = oihw.size(1);
+  const memory::desc to = stored_weights_desc(cin, cout);
+  if (to == plain_weights_desc(cin, cout)) return oihw;
+  dnnl::stream s(cpu_engine());
+  const torch::Tensor out = to_layout(Reorder(plain_weights_desc(cin, cout), to), oihw.contiguous(), s);
+  s.wait();
+  return out;
+}
+
+torch::Tensor plain_weights(const torch::Tensor& w, int64_t cout, int64_t cin) {
+  if (w.dim() == 4) return w;
+  if (w.dim() != 1 || w.numel() != cout * cin * 9) throw InputError("plain_weights: not the stored weights of this shape");
+  dnnl::stream s(cpu_engine());
+  const torch::Tensor out =
+      from_layout(Reorder(stored_weights_desc(cin, cout), plain_weights_desc(cin, cout)), w.contiguous(), {cout, cin, 3, 3}, s);
+  s.wait();
+  return out;
+}
+
 torch::Tensor onednn_conv3x3(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias) {
-  if (x.dim() != 4 || weight.dim() != 4 || weight.size(2) != 3 || weight.size(3) != 3 || weight.size(1) != x.size(1))
-    throw InputError("onednn_conv3x3: expected x [B, Cin, H, W] and weight [Cout, Cin, 3, 3]");
-  if (x.scalar_type() != torch::kFloat32 || weight.scalar_type() != torch::kFloat32 || !x.device().is_cpu())
+  if (x.dim() != 4 || !bias.defined() || bias.dim() != 1)
+    throw InputError("onednn_conv3x3: expected x [B, Cin, H, W] and a bias [Cout]");
+  const int64_t cin = x.size(1), cout = bias.size(0);
+  const bool stored = weight.dim() == 1;
+  if (stored ? weight.numel() != cout * cin * 9
+             : (weight.dim() != 4 || weight.size(0) != cout || weight.size(1) != cin || weight.size(2) != 3 || weight.size(3) != 3))
+    throw InputError("onednn_conv3x3: expected weight [Cout, Cin, 3, 3] or onednn_weights() of it");
+  if (x.scalar_type() != torch::kFloat32 || weight.scalar_type() != torch::kFloat32 || bias.scalar_type() != torch::kFloat32 ||
+      !x.device().is_cpu())
     throw InputError("onednn_conv3x3: float32 CPU tensors only");
-  if (bias.defined() && (bias.dim() != 1 || bias.size(0) != weight.size(0)))
-    throw InputError("onednn_conv3x3: bias must be [Cout]");
-  auto plan = plan_for(Key{x.size(0), x.size(1), weight.size(0), x.size(2), x.size(3)});
+  auto plan = plan_for(Key{x.size(0), cin, cout, x.size(2), x.size(3), stored});
   // Where oneDNN has only its reference kernels (an unusual CPU), LibTorch's own path is faster.
-  if (!plan->optimised) return torch::conv2d(x, weight, bias, 1, 1);
-  // LibTorch 1.13's custom functions take no undefined tensors: a zero bias
-  // without a gradient stands in for none.
-  return OneDnnConv3x3Function::apply(x, weight, bias.defined() ? bias : torch::zeros({weight.size(0)}), plan);
+  if (!plan->optimised) return torch::conv2d(x, stored ? plain_weights(weight, cout, cin) : weight, bias, 1, 1);
+  return OneDnnConv3x3Function::apply(x, weight, bias, plan);
 }
 
 }  // namespace iic

@@ -12,10 +12,20 @@
 
 namespace iic {
 
-// x: [B, Cin, H, W], weight: [Cout, Cin, 3, 3], bias: [Cout] (may be
-// undefined); all float32 on the CPU. Returns [B, Cout, H, W], the same as
+// x: [B, Cin, H, W]; weight: [Cout, Cin, 3, 3], or onednn_weights() of it;
+// bias: [Cout]; all float32 on the CPU. Returns [B, Cout, H, W], the same as
 // torch::conv2d(x, weight, bias, 1, 1) up to float rounding. Differentiable
-// in all three (only the gradients autograd asks for are computed).
+// in all three (only the gradients autograd asks for are computed; the
+// weight's gradient comes in the weight's own layout).
 torch::Tensor onednn_conv3x3(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias);
+
+// The weights in the blocked layout oneDNN's forward convolution picks for
+// these channel counts, as a flat tensor of the same number of values (or
+// the plain tensor itself where that layout would be padded). Keeping the
+// parameter in this layout saves re-ordering it forward and its gradient
+// backward on every step; Adam, being elementwise, does not care.
+torch::Tensor onednn_weights(const torch::Tensor& oihw);
+// Back to plain [Cout, Cin, 3, 3] (a 4-D input is returned as it is).
+torch::Tensor plain_weights(const torch::Tensor& w, int64_t cout, int64_t cin);
 
 }  // namespace iic

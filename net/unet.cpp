@@ -22,10 +22,20 @@ namespace {
 // (the same convolution).
 class Conv3x3Impl : public nn::Module {
  public:
-  Conv3x3Impl(int64_t cin, int64_t cout, bool onednn)
-      : conv_(register_module("conv", nn::Conv2d(nn::Conv2dOptions(cin, cout, 3).padding(1)))), onednn_(onednn) {}
+  Conv3x3Impl(int64_t cin, int64_t cout, bool onednn) : onednn_(onednn) {
+    // LibTorch's initialisation either way (the same random draws, so both
+    // kernel sets start from the same network).
+    nn::Conv2d conv(nn::Conv2dOptions(cin, cout, 3).padding(1));
+    if (!onednn_) {
+      conv_ = register_module("conv", conv);
+      return;
+    }
+    // The weights live in oneDNN's layout (net/onednn_conv.h).
+    weight_ = register_parameter("weight", onednn_weights(conv->weight.detach()));
+    bias_ = register_parameter("bias", conv->bias.detach().clone());
+  }
   torch::Tensor forward(const torch::Tensor& x) {
-    if (onednn_) return onednn_conv3x3(x, conv_->weight, conv_->bias);
+    if (onednn_) return onednn_conv3x3(x, weight_, bias_);
     constexpr int64_t kOneDnnMinInput = 20480;
     const int64_t padded = x.size(0) * x.size(1) * (x.size(2) + 2) * (x.size(3) + 2);
     if (x.numel() <= kOneDnnMinInput && padded > kOneDnnMinInput)
@@ -34,8 +44,9 @@ class Conv3x3Impl : public nn::Module {
   }
 
  private:
-  nn::Conv2d conv_;
   bool onednn_;
+  nn::Conv2d conv_{nullptr};
+  torch::Tensor weight_, bias_;
 };
 TORCH_MODULE(Conv3x3);
 

@@ -208,15 +208,34 @@ TEST(OneDnnConv, MatchesTorchConv2dAndItsGradients) {
           << what[k] << " at " << s.b << "x" << s.cin << "->" << s.cout << " " << s.h << "x" << s.w;
     }
   }
-  // Only the gradients asked for: a fixed input (the U-Net's z), no bias.
-  auto x = torch::randn({1, 16, 6, 6}), w = torch::randn({16, 16, 3, 3}).requires_grad_(true);
-  onednn_conv3x3(x, w, torch::Tensor()).sum().backward();
+  // Only the gradients asked for: a fixed input (the U-Net's z) and bias.
+  auto x = torch::randn({1, 16, 6, 6}), w = torch::randn({16, 16, 3, 3}).requires_grad_(true), b = torch::zeros({16});
+  onednn_conv3x3(x, w, b).sum().backward();
   EXPECT_FALSE(x.grad().defined());
+  EXPECT_FALSE(b.grad().defined());
   const auto w2 = w.detach().clone().requires_grad_(true);
-  torch::conv2d(x, w2, {}, 1, 1).sum().backward();
+  torch::conv2d(x, w2, b, 1, 1).sum().backward();
   EXPECT_LT((w.grad() - w2.grad()).abs().max().item<double>(), 1e-4 * w2.grad().abs().max().item<double>());
-  EXPECT_THROW(onednn_conv3x3(torch::randn({1, 4, 5, 5}), torch::randn({2, 3, 3, 3}), {}), InputError);
-  EXPECT_THROW(onednn_conv3x3(torch::randn({1, 3, 5, 5}, torch::kFloat64), torch::randn({2, 3, 3, 3}), {}), InputError);
+  // Weights kept in oneDNN's own layout (as the U-Net keeps them): the same
+  // convolution, and the gradient in that layout.
+  const auto x3 = torch::randn({1, 32, 10, 10}), w3 = torch::randn({64, 32, 3, 3}) * 0.1, b3 = torch::randn({64});
+  auto stored = onednn_weights(w3).requires_grad_(true), plain = w3.clone().requires_grad_(true);
+  EXPECT_EQ(stored.dim(), 1);
+  EXPECT_EQ(stored.numel(), w3.numel());
+  EXPECT_EQ((plain_weights(stored.detach(), 64, 32) - w3).abs().max().item<double>(), 0.0);
+  const auto ys = onednn_conv3x3(x3, stored, b3), yp = onednn_conv3x3(x3, plain, b3);
+  EXPECT_LT((ys - yp).abs().max().item<double>(), 1e-5 * yp.abs().max().item<double>());
+  ys.square().sum().backward();
+  yp.square().sum().backward();
+  ASSERT_EQ(stored.grad().dim(), 1);
+  EXPECT_LT((plain_weights(stored.grad(), 64, 32) - plain.grad()).abs().max().item<double>(),
+            1e-5 * plain.grad().abs().max().item<double>());
+  // Channel counts off oneDNN's blocks keep the plain layout.
+  EXPECT_EQ(onednn_weights(torch::randn({5, 3, 3, 3})).dim(), 4);
+  EXPECT_THROW(onednn_conv3x3(torch::randn({1, 4, 5, 5}), torch::randn({2, 3, 3, 3}), torch::zeros({2})), InputError);
+  EXPECT_THROW(onednn_conv3x3(torch::randn({1, 3, 5, 5}), torch::randn({2, 3, 3, 3}), {}), InputError);
+  EXPECT_THROW(onednn_conv3x3(torch::randn({1, 3, 5, 5}, torch::kFloat64), torch::randn({2, 3, 3, 3}), torch::zeros({2})),
+               InputError);
 }
 
 TEST(InstanceNormLeakyRelu, MatchesLibTorchsModulesAndTheirGradient) {
