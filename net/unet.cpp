@@ -4,6 +4,7 @@
 
 #include "io/error.h"
 #include "net/instance_norm_act.h"
+#include "net/max_pool2.h"
 #include "net/onednn_conv.h"
 
 namespace iic {
@@ -112,7 +113,7 @@ torch::Tensor UNetImpl::forward(torch::Tensor x) {
     x = down_[i]->as<nn::Sequential>()->forward(x);
     if (i + 1 < L) {
       skips.push_back(x);
-      x = F::max_pool2d(x, F::MaxPool2dFuncOptions(2));
+      x = options_.kernels() == "iic" ? max_pool2(x) : F::max_pool2d(x, F::MaxPool2dFuncOptions(2));
     }
   }
   for (size_t i = 0; i < up_->size(); ++i) {

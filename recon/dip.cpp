@@ -1,5 +1,7 @@
 #include "recon/dip.h"
 
+#include <ATen/Parallel.h>
+
 #include <chrono>
 #include <cmath>
 #include <sstream>
@@ -28,6 +30,37 @@ torch::Tensor autocorr_torch(const torch::Tensor& l) {
   // same values as fftshift + crop, without torch::roll's copies (0.5 ms a step).
   const auto rows = torch::cat({ac.narrow(-2, n + 1, n - 1), ac.narrow(-2, 0, n)}, -2);
   return torch::cat({rows.narrow(-1, m + 1, m - 1), rows.narrow(-1, 0, m)}, -1);
+}
+
+namespace {
+
+uint64_t splitmix64(uint64_t x) {
+  x += 0x9E3779B97F4A7C15ULL;
+  x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ULL;
+  x = (x ^ (x >> 27)) * 0x94D049BB133111EBULL;
+  return x ^ (x >> 31);
+}
+
+}  // namespace
+
+torch::Tensor noisy_input(const torch::Tensor& z, double sigma, uint64_t seed, int64_t draw) {
+  // A fixed number of chunks, whatever the thread count, so the values do
+  // not depend on it; each drawn by LibTorch's own Gaussian sampler.
+  constexpr int64_t kChunks = 8;
+  const torch::Tensor zc = z.contiguous().view(-1);
+  torch::Tensor out = torch::empty_like(zc);
+  const int64_t n = zc.numel(), per = (n + kChunks - 1) / kChunks;
+  at::parallel_for(0, kChunks, 1, [&](int64_t b, int64_t e) {
+    for (int64_t c = b; c < e; ++c) {
+      const int64_t lo = c * per, len = std::min(per, n - lo);
+      if (len <= 0) continue;
+      auto gen = at::make_generator<at::CPUGeneratorImpl>(splitmix64(splitmix64(seed ^ splitmix64(uint64_t(draw))) + uint64_t(c)));
+      torch::Tensor part = out.narrow(0, lo, len);
+      part.normal_(0.0, sigma, gen);
+      part.add_(zc.narrow(0, lo, len));
+    }
+  });
+  return out.view(z.sizes());
 }
 
 torch::Tensor normalize_autocorr(const torch::Tensor& a, const std::string& how, const torch::Tensor& weight) {
@@ -159,6 +192,8 @@ struct Trial {
   UNet net;
   torch::Tensor z;
   std::unique_ptr<FusedAdam> adam;
+  uint64_t seed = 0;  // of this trial: its network, z and input noise
+  int64_t draws = 0;  // input-noise draws so far
 };
 
 Trial make_trial(const DipOptions& o, int N, uint64_t seed) {
@@ -167,6 +202,7 @@ Trial make_trial(const DipOptions& o, int N, uint64_t seed) {
   uo.in_channels(o.input_channels).output(o.output).kernels(o.kernels);
   Trial t{UNet(uo), torch::rand({1, o.input_channels, N, N}) * o.input_scale, nullptr};
   t.adam = std::make_unique<FusedAdam>(t.net->parameters(), o.lr);
+  t.seed = seed;
   return t;
 }
 
@@ -254,7 +290,7 @@ DipSummary solve_dip(const cv::Mat& ac_in, const DipOptions& opt, const cv::Mat&
     t.adam->set_lr(lr);
     t.adam->zero_grad();
     torch::Tensor zin = t.z;
-    if (opt.input_noise > 0) zin = t.z + opt.input_noise * torch::randn_like(t.z);
+    if (opt.input_noise > 0) zin = noisy_input(t.z, opt.input_noise, t.seed, t.draws++);
     const torch::Tensor l = latent(t, zin);
     const torch::Tensor pred = opt.normalize == "fit" ? fit_scale(autocorr_torch(l), target, weight)
                                                       : normalize_autocorr(autocorr_torch(l), opt.normalize, weight);

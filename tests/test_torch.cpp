@@ -8,6 +8,7 @@
 #include "losses/gaussian_blur.h"
 #include "losses/losses.h"
 #include "net/instance_norm_act.h"
+#include "net/max_pool2.h"
 #include "net/onednn_conv.h"
 #include "net/unet.h"
 #include "physics/autocorr.h"
@@ -257,6 +258,26 @@ TEST(InstanceNormLeakyRelu, MatchesLibTorchsModulesAndTheirGradient) {
   EXPECT_THROW(instance_norm_leaky_relu(torch::randn({1, 2, 3, 3}), 0.0), InputError);
 }
 
+TEST(MaxPool2, MatchesLibTorchsMaxPoolAndItsGradient) {
+  torch::manual_seed(9);
+  for (auto dtype : {torch::kFloat64, torch::kFloat32}) {
+    // Random values, and ties (a constant block, a repeated maximum): the
+    // first maximum in row-major order takes the gradient, as in LibTorch.
+    auto x0 = torch::randn({2, 3, 8, 6}, dtype);
+    x0[0][0].fill_(1.5);
+    x0[1][2][2][3] = x0[1][2][3][2] = 9.0;
+    const auto gy = torch::randn({2, 3, 4, 3}, dtype);
+    auto x = x0.clone().requires_grad_(true), xr = x0.clone().requires_grad_(true);
+    const auto y = max_pool2(x);
+    const auto yr = torch::max_pool2d(xr, {2, 2});
+    (y * gy).sum().backward();
+    (yr * gy).sum().backward();
+    EXPECT_EQ((y - yr).abs().max().item<double>(), 0.0);
+    EXPECT_EQ((x.grad() - xr.grad()).abs().max().item<double>(), 0.0);
+  }
+  EXPECT_THROW(max_pool2(torch::randn({1, 1, 3, 4})), InputError);
+}
+
 TEST(SeparableBlur, EqualsTheDepthwiseConvolutionWithTheOuterWindow) {
   // An asymmetric kernel, so a flipped pass or a transposed adjoint shows.
   const std::vector<double> g = {0.1, 0.5, 0.3, -0.2, 0.05};
@@ -276,6 +297,25 @@ TEST(SeparableBlur, EqualsTheDepthwiseConvolutionWithTheOuterWindow) {
     EXPECT_LT((x.grad() - xr.grad()).abs().max().item<double>(), tol * xr.grad().abs().max().item<double>());
   }
   EXPECT_THROW(separable_blur(torch::randn({1, 1, 4, 9}), g), InputError);
+}
+
+TEST(Dip, InputNoiseIsTheSameForAnyThreadCountAndHasTheRightMoments) {
+  const auto z = torch::rand({1, 32, 40, 40});
+  const int before = torch::get_num_threads();
+  torch::set_num_threads(1);
+  const auto one = noisy_input(z, 0.03, 7, 5);
+  torch::set_num_threads(2);
+  const auto two = noisy_input(z, 0.03, 7, 5);
+  torch::set_num_threads(before);
+  EXPECT_EQ((one - two).abs().max().item<double>(), 0.0);
+  const auto d = one - z;
+  EXPECT_NEAR(d.mean().item<double>(), 0.0, 5e-4);  // 51200 draws: standard error 1.3e-4
+  EXPECT_NEAR(d.std().item<double>(), 0.03, 5e-4);
+  // Another draw, or another seed, is other noise; the chunks are not copies of each other.
+  EXPECT_GT((noisy_input(z, 0.03, 7, 6) - one).abs().max().item<double>(), 0.01);
+  EXPECT_GT((noisy_input(z, 0.03, 8, 5) - one).abs().max().item<double>(), 0.01);
+  const auto flat = d.view(-1);
+  EXPECT_GT((flat.narrow(0, 0, 6400) - flat.narrow(0, 6400, 6400)).abs().max().item<double>(), 0.01);
 }
 
 TEST(UNet, ShapesParameterCountAndNonNegativeOutput) {
