@@ -120,7 +120,17 @@ torch::Tensor UNetImpl::forward(torch::Tensor x) {
     x = up_[i]->as<nn::ConvTranspose2d>()->forward(x);
     x = dec_[i]->as<nn::Sequential>()->forward(torch::cat({x, skips[skips.size() - 1 - i]}, 1));
   }
-  x = out_->forward(x);
+  if (options_.kernels() == "iic") {
+    // The 1 x 1 output convolution as one matrix product: LibTorch's
+    // convolution path measured 6x slower for this 16 -> 1 channel case.
+    const int64_t B = x.size(0), C = x.size(1), H = x.size(2), W = x.size(3), O = out_->weight.size(0);
+    const torch::Tensor w = out_->weight.view({O, C});
+    x = (B == 1 ? torch::addmm(out_->bias.view({O, 1}), w, x.view({C, H * W}))
+                : torch::matmul(w, x.view({B, C, H * W})) + out_->bias.view({1, O, 1}))
+            .view({B, O, H, W});
+  } else {
+    x = out_->forward(x);
+  }
   const std::string& o = options_.output();
   if (o == "sigmoid") x = torch::sigmoid(x);
   else if (o == "softplus") x = F::softplus(x);

@@ -346,8 +346,10 @@ TEST(UNet, ShapesParameterCountAndNonNegativeOutput) {
   UNet a(UNetOptions{});
   torch::manual_seed(2);
   UNet b(UNetOptions().kernels("torch"));
-  const auto z = torch::rand({1, 32, 24, 24});
-  EXPECT_LT((a->forward(z) - b->forward(z)).abs().max().item<double>(), 1e-4);
+  for (int64_t batch : {1, 2}) {
+    const auto z = torch::rand({batch, 32, 24, 24});
+    EXPECT_LT((a->forward(z) - b->forward(z)).abs().max().item<double>(), 1e-4) << batch;
+  }
 }
 
 TEST(FusedAdam, MatchesLibTorchsAdam) {
