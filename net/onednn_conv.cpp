@@ -41,19 +41,20 @@ struct Reorder {
 // implementation, 1000x slower), and the reorders between those layouts and
 // PyTorch's plain NCHW and the caller's weight layout (OIHW or the stored one).
 struct ConvPlan : torch::CustomClassHolder {
-  dnnl::convolution_forward fwd;
-  dnnl::convolution_backward_data bwd_data;
-  dnnl::convolution_backward_weights bwd_weights;
+  dnnl::primitive fwd, bwd_data, bwd_weights;
   memory::desc bias;
+  std::vector<int64_t> out_sizes;                      // [B, Cout, H', W']
   Reorder fwd_src, fwd_weights, fwd_dst;              // x -> src, w -> weights, dst -> y
   Reorder data_diff_dst, data_weights, data_diff_src;  // dy -> diff_dst, w -> weights, diff_src -> dx
   Reorder wts_src, wts_diff_dst, wts_diff_weights;     // x -> src, dy -> diff_dst, diff_weights -> dw
   bool optimised = true;  // false: some pass has only oneDNN's reference kernel here
 };
 
-// B, Cin, Cout, H, W, and whether the weights come in the stored layout
-// (onednn_weights) rather than plain OIHW.
-using Key = std::tuple<int64_t, int64_t, int64_t, int64_t, int64_t, bool>;
+enum class Op { conv3x3, up2x2 };
+
+// The op, B, Cin, Cout, H, W, and whether the weights come in the stored
+// layout (onednn_weights) rather than LibTorch's plain one.
+using Key = std::tuple<Op, int64_t, int64_t, int64_t, int64_t, int64_t, bool>;
 
 bool is_reference(const std::string& impl) { return impl.rfind("ref", 0) == 0; }
 
@@ -86,42 +87,70 @@ memory::desc stored_weights_desc(int64_t cin, int64_t cout) {
   return it->second;
 }
 
-c10::intrusive_ptr<ConvPlan> make_plan(const Key& k) {
-  const auto [B, cin, cout, H, W, stored] = k;
-  const memory::dims src_d = {B, cin, H, W}, w_d = {cout, cin, 3, 3}, b_d = {cout}, dst_d = {B, cout, H, W};
-  const memory::dims stride = {1, 1}, pad = {1, 1};
-  const auto f32 = memory::data_type::f32;
-  const memory::desc any_src(src_d, f32, Tag::any), any_w(w_d, f32, Tag::any), any_dst(dst_d, f32, Tag::any);
-  const memory::desc bias(b_d, f32, Tag::x);
-  const memory::desc nchw_src(src_d, f32, Tag::nchw), nchw_dst(dst_d, f32, Tag::nchw);
-  // The caller's weight layout: plain OIHW, or the stored one.
-  const memory::desc user_w = stored ? stored_weights_desc(cin, cout) : plain_weights_desc(cin, cout);
-  auto& eng = cpu_engine();
-  const auto alg = dnnl::algorithm::convolution_direct;
-  dnnl::convolution_forward::primitive_desc fpd(
-      dnnl::convolution_forward::desc(dnnl::prop_kind::forward_training, alg, any_src, any_w, bias, any_dst, stride, pad, pad),
-      eng);
-  dnnl::convolution_backward_data::primitive_desc dpd(
-      dnnl::convolution_backward_data::desc(alg, any_src, any_w, any_dst, stride, pad, pad), eng, fpd);
-  dnnl::convolution_backward_weights::primitive_desc wpd(
-      dnnl::convolution_backward_weights::desc(alg, any_src, any_w, bias, any_dst, stride, pad, pad), eng, fpd);
+// The primitives and reorders from the three primitive descriptors (of a
+// convolution or a deconvolution: their interfaces are the same).
+template <class Fwd, class Data, class Weights>
+c10::intrusive_ptr<ConvPlan> plan_from(const typename Fwd::primitive_desc& fpd, const typename Data::primitive_desc& dpd,
+                                       const typename Weights::primitive_desc& wpd, const memory::desc& plain_src,
+                                       const memory::desc& plain_dst, const memory::desc& user_w,
+                                       const memory::desc& bias, const memory::dims& out_dims) {
   auto plan = c10::make_intrusive<ConvPlan>();
   plan->bias = bias;
   plan->optimised = !is_reference(fpd.impl_info_str()) && !is_reference(dpd.impl_info_str()) &&
                     !is_reference(wpd.impl_info_str());
-  plan->fwd = dnnl::convolution_forward(fpd);
-  plan->bwd_data = dnnl::convolution_backward_data(dpd);
-  plan->bwd_weights = dnnl::convolution_backward_weights(wpd);
-  plan->fwd_src = Reorder(nchw_src, fpd.src_desc());
+  plan->fwd = Fwd(fpd);
+  plan->bwd_data = Data(dpd);
+  plan->bwd_weights = Weights(wpd);
+  plan->out_sizes.assign(out_dims.begin(), out_dims.end());
+  plan->fwd_src = Reorder(plain_src, fpd.src_desc());
   plan->fwd_weights = Reorder(user_w, fpd.weights_desc());
-  plan->fwd_dst = Reorder(fpd.dst_desc(), nchw_dst);
-  plan->data_diff_dst = Reorder(nchw_dst, dpd.diff_dst_desc());
+  plan->fwd_dst = Reorder(fpd.dst_desc(), plain_dst);
+  plan->data_diff_dst = Reorder(plain_dst, dpd.diff_dst_desc());
   plan->data_weights = Reorder(user_w, dpd.weights_desc());
-  plan->data_diff_src = Reorder(dpd.diff_src_desc(), nchw_src);
-  plan->wts_src = Reorder(nchw_src, wpd.src_desc());
-  plan->wts_diff_dst = Reorder(nchw_dst, wpd.diff_dst_desc());
+  plan->data_diff_src = Reorder(dpd.diff_src_desc(), plain_src);
+  plan->wts_src = Reorder(plain_src, wpd.src_desc());
+  plan->wts_diff_dst = Reorder(plain_dst, wpd.diff_dst_desc());
   plan->wts_diff_weights = Reorder(wpd.diff_weights_desc(), user_w);
   return plan;
+}
+
+c10::intrusive_ptr<ConvPlan> make_plan(const Key& k) {
+  const auto [op, B, cin, cout, H, W, stored] = k;
+  const bool up = op == Op::up2x2;
+  const int64_t kh = up ? 2 : 3, oh = up ? 2 * H : H, ow = up ? 2 * W : W;
+  const memory::dims src_d = {B, cin, H, W}, w_d = {cout, cin, kh, kh}, b_d = {cout}, dst_d = {B, cout, oh, ow};
+  const memory::dims stride = up ? memory::dims{2, 2} : memory::dims{1, 1}, pad = up ? memory::dims{0, 0} : memory::dims{1, 1};
+  const auto f32 = memory::data_type::f32;
+  const memory::desc any_src(src_d, f32, Tag::any), any_w(w_d, f32, Tag::any), any_dst(dst_d, f32, Tag::any);
+  const memory::desc bias(b_d, f32, Tag::x);
+  const memory::desc nchw_src(src_d, f32, Tag::nchw), nchw_dst(dst_d, f32, Tag::nchw);
+  auto& eng = cpu_engine();
+  const auto train = dnnl::prop_kind::forward_training;
+  if (up) {
+    // LibTorch's transposed-convolution weights are [Cin, Cout, 2, 2]:
+    // oneDNN's (Cout, Cin, kh, kw) stored input-channel first.
+    const memory::desc user_w(w_d, f32, Tag::iohw);
+    const auto alg = dnnl::algorithm::deconvolution_direct;
+    dnnl::deconvolution_forward::primitive_desc fpd(
+        dnnl::deconvolution_forward::desc(train, alg, any_src, any_w, bias, any_dst, stride, pad, pad), eng);
+    dnnl::deconvolution_backward_data::primitive_desc dpd(
+        dnnl::deconvolution_backward_data::desc(alg, any_src, any_w, any_dst, stride, pad, pad), eng, fpd);
+    dnnl::deconvolution_backward_weights::primitive_desc wpd(
+        dnnl::deconvolution_backward_weights::desc(alg, any_src, any_w, bias, any_dst, stride, pad, pad), eng, fpd);
+    return plan_from<dnnl::deconvolution_forward, dnnl::deconvolution_backward_data, dnnl::deconvolution_backward_weights>(
+        fpd, dpd, wpd, nchw_src, nchw_dst, user_w, bias, dst_d);
+  }
+  // The caller's weight layout: plain OIHW, or the stored one.
+  const memory::desc user_w = stored ? stored_weights_desc(cin, cout) : plain_weights_desc(cin, cout);
+  const auto alg = dnnl::algorithm::convolution_direct;
+  dnnl::convolution_forward::primitive_desc fpd(
+      dnnl::convolution_forward::desc(train, alg, any_src, any_w, bias, any_dst, stride, pad, pad), eng);
+  dnnl::convolution_backward_data::primitive_desc dpd(
+      dnnl::convolution_backward_data::desc(alg, any_src, any_w, any_dst, stride, pad, pad), eng, fpd);
+  dnnl::convolution_backward_weights::primitive_desc wpd(
+      dnnl::convolution_backward_weights::desc(alg, any_src, any_w, bias, any_dst, stride, pad, pad), eng, fpd);
+  return plan_from<dnnl::convolution_forward, dnnl::convolution_backward_data, dnnl::convolution_backward_weights>(
+      fpd, dpd, wpd, nchw_src, nchw_dst, user_w, bias, dst_d);
 }
 
 // One plan per shape for the life of the process, made under a mutex (as
@@ -165,11 +194,10 @@ torch::Tensor in_layout(const Reorder& r, const torch::Tensor& plain, const torc
   return r.to == done_layout ? done : to_layout(r, plain, s);
 }
 
-struct OneDnnConv3x3Function : public torch::autograd::Function<OneDnnConv3x3Function> {
+struct OneDnnConvFunction : public torch::autograd::Function<OneDnnConvFunction> {
   static torch::Tensor forward(AutogradContext* ctx, const torch::Tensor& x_in, const torch::Tensor& w_in,
                                const torch::Tensor& b_in, const c10::intrusive_ptr<ConvPlan>& plan) {
     const torch::Tensor x = x_in.contiguous(), w = w_in.contiguous();
-    const int64_t B = x.size(0), H = x.size(2), W = x.size(3), cout = b_in.size(0);
     const torch::Tensor b = b_in.contiguous();
     dnnl::stream s(cpu_engine());
     const torch::Tensor src = to_layout(plan->fwd_src, x, s);
@@ -179,7 +207,7 @@ struct OneDnnConv3x3Function : public torch::autograd::Function<OneDnnConv3x3Fun
                           {DNNL_ARG_WEIGHTS, wrap(plan->fwd_weights.to, wts)},
                           {DNNL_ARG_BIAS, wrap(plan->bias, b)},
                           {DNNL_ARG_DST, wrap(plan->fwd_dst.from, dst)}});
-    torch::Tensor y = from_layout(plan->fwd_dst, dst, {B, cout, H, W}, s);
+    torch::Tensor y = from_layout(plan->fwd_dst, dst, plan->out_sizes, s);
     s.wait();
     // The plain and the forward's blocked input and weights: the backward
     // passes take whichever their layouts match.
@@ -260,10 +288,22 @@ torch::Tensor onednn_conv3x3(const torch::Tensor& x, const torch::Tensor& weight
   if (x.scalar_type() != torch::kFloat32 || weight.scalar_type() != torch::kFloat32 || bias.scalar_type() != torch::kFloat32 ||
       !x.device().is_cpu())
     throw InputError("onednn_conv3x3: float32 CPU tensors only");
-  auto plan = plan_for(Key{x.size(0), cin, cout, x.size(2), x.size(3), stored});
+  auto plan = plan_for(Key{Op::conv3x3, x.size(0), cin, cout, x.size(2), x.size(3), stored});
   // Where oneDNN has only its reference kernels (an unusual CPU), LibTorch's own path is faster.
   if (!plan->optimised) return torch::conv2d(x, stored ? plain_weights(weight, cout, cin) : weight, bias, 1, 1);
-  return OneDnnConv3x3Function::apply(x, weight, bias, plan);
+  return OneDnnConvFunction::apply(x, weight, bias, plan);
+}
+
+torch::Tensor onednn_up2x2(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias) {
+  if (x.dim() != 4 || weight.dim() != 4 || weight.size(0) != x.size(1) || weight.size(2) != 2 || weight.size(3) != 2 ||
+      !bias.defined() || bias.dim() != 1 || bias.size(0) != weight.size(1))
+    throw InputError("onednn_up2x2: expected x [B, Cin, H, W], weight [Cin, Cout, 2, 2] and bias [Cout]");
+  if (x.scalar_type() != torch::kFloat32 || weight.scalar_type() != torch::kFloat32 || bias.scalar_type() != torch::kFloat32 ||
+      !x.device().is_cpu())
+    throw InputError("onednn_up2x2: float32 CPU tensors only");
+  auto plan = plan_for(Key{Op::up2x2, x.size(0), x.size(1), weight.size(1), x.size(2), x.size(3), false});
+  if (!plan->optimised) return torch::conv_transpose2d(x, weight, bias, 2);
+  return OneDnnConvFunction::apply(x, weight, bias, plan);
 }
 
 }  // namespace iic

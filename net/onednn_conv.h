@@ -1,6 +1,7 @@
 #pragma once
-// A 3x3, stride-1, zero-padded (padding 1) convolution computed by oneDNN
-// (the library LibTorch itself calls for convolutions) directly.
+// The U-Net's convolutions computed by oneDNN (the library LibTorch itself
+// calls for convolutions) directly: the 3x3, stride-1, zero-padded
+// (padding 1) ones and the 2x2 stride-2 transposed ones.
 //
 // Why not torch::conv2d: at batch 1 LibTorch 1.13 sends small inputs to
 // im2col + GEMM, and where it does use oneDNN it re-creates the primitive
@@ -18,6 +19,13 @@ namespace iic {
 // in all three (only the gradients autograd asks for are computed; the
 // weight's gradient comes in the weight's own layout).
 torch::Tensor onednn_conv3x3(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias);
+
+// The U-Net's up-sampling: a 2 x 2 transposed convolution with stride 2.
+// x: [B, Cin, H, W]; weight: [Cin, Cout, 2, 2] (LibTorch's layout); bias:
+// [Cout]. Returns [B, Cout, 2H, 2W], the same as
+// torch::conv_transpose2d(x, weight, bias, 2) up to float rounding
+// (LibTorch's own kernel measured 2x slower here). Differentiable in all three.
+torch::Tensor onednn_up2x2(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias);
 
 // The weights in the blocked layout oneDNN's forward convolution picks for
 // these channel counts, as a flat tensor of the same number of values (or

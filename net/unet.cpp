@@ -117,7 +117,8 @@ torch::Tensor UNetImpl::forward(torch::Tensor x) {
     }
   }
   for (size_t i = 0; i < up_->size(); ++i) {
-    x = up_[i]->as<nn::ConvTranspose2d>()->forward(x);
+    auto& up = *up_[i]->as<nn::ConvTranspose2d>();
+    x = options_.kernels() == "iic" ? onednn_up2x2(x, up.weight, up.bias) : up.forward(x);
     x = dec_[i]->as<nn::Sequential>()->forward(torch::cat({x, skips[skips.size() - 1 - i]}, 1));
   }
   if (options_.kernels() == "iic") {

@@ -239,6 +239,30 @@ TEST(OneDnnConv, MatchesTorchConv2dAndItsGradients) {
                InputError);
 }
 
+TEST(OneDnnConv, UpSamplingMatchesTorchsTransposedConvolutionAndItsGradients) {
+  struct Shape { int64_t b, cin, cout, h, w; };
+  torch::manual_seed(12);
+  for (const Shape s : {Shape{1, 256, 128, 4, 4}, Shape{1, 32, 16, 32, 32}, Shape{2, 5, 3, 3, 6}}) {
+    const auto x0 = torch::randn({s.b, s.cin, s.h, s.w}), w0 = torch::randn({s.cin, s.cout, 2, 2}) * 0.1,
+               b0 = torch::randn({s.cout}), gy = torch::randn({s.b, s.cout, 2 * s.h, 2 * s.w});
+    auto run = [&](bool onednn) {
+      auto x = x0.clone().requires_grad_(true), w = w0.clone().requires_grad_(true), b = b0.clone().requires_grad_(true);
+      auto y = onednn ? onednn_up2x2(x, w, b) : torch::conv_transpose2d(x, w, b, 2);
+      y.backward(gy);
+      return std::vector<torch::Tensor>{y.detach(), x.grad(), w.grad(), b.grad()};
+    };
+    const auto a = run(true), r = run(false);
+    const char* what[4] = {"value", "d/dx", "d/dweight", "d/dbias"};
+    for (int k = 0; k < 4; ++k) {
+      ASSERT_EQ(a[k].sizes(), r[k].sizes()) << what[k];
+      const double scale = r[k].abs().max().item<double>();
+      EXPECT_GT(scale, 0.0) << what[k];
+      EXPECT_LT((a[k] - r[k]).abs().max().item<double>(), 1e-5 * scale + 1e-6) << what[k] << " at " << s.cin << "->" << s.cout;
+    }
+  }
+  EXPECT_THROW(onednn_up2x2(torch::randn({1, 4, 3, 3}), torch::randn({3, 2, 2, 2}), torch::zeros({2})), InputError);
+}
+
 TEST(InstanceNormLeakyRelu, MatchesLibTorchsModulesAndTheirGradient) {
   // Planes below and above the parallel grain, a large mean (cancellation),
   // both dtypes; the gradient through LibTorch's autograd of the two modules.
