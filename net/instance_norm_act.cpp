@@ -5,6 +5,7 @@
 #include <cmath>
 
 #include "io/error.h"
+#include "net/plane_grain.h"
 
 namespace iic {
 
@@ -13,12 +14,9 @@ namespace {
 using torch::autograd::AutogradContext;
 using torch::autograd::tensor_list;
 
-// Planes of a few thousand values run on the calling thread, larger ones split.
-int64_t grain(int64_t plane_size) { return std::max<int64_t>(1, 16384 / std::max<int64_t>(1, plane_size)); }
-
 template <class T>
 void forward_planes(const T* x, T* y, T* invstd, int64_t planes, int64_t hw, T slope, double eps) {
-  at::parallel_for(0, planes, grain(hw), [&](int64_t b, int64_t e) {
+  at::parallel_for(0, planes, plane_grain(hw), [&](int64_t b, int64_t e) {
     for (int64_t c = b; c < e; ++c) {
       const T* xc = x + c * hw;
       T* yc = y + c * hw;
@@ -51,7 +49,7 @@ void forward_planes(const T* x, T* y, T* invstd, int64_t planes, int64_t hw, T s
 template <class T>
 void backward_planes(const T* y, const T* dy, const T* invstd, T* dx, int64_t planes, int64_t hw, T slope) {
   const T inv_slope = T(1) / slope;
-  at::parallel_for(0, planes, grain(hw), [&](int64_t b, int64_t e) {
+  at::parallel_for(0, planes, plane_grain(hw), [&](int64_t b, int64_t e) {
     for (int64_t c = b; c < e; ++c) {
       const T* yc = y + c * hw;
       const T* gc = dy + c * hw;

@@ -5,6 +5,7 @@
 #include <cmath>
 
 #include "io/error.h"
+#include "net/plane_grain.h"
 
 namespace iic {
 
@@ -13,12 +14,10 @@ namespace {
 using torch::autograd::AutogradContext;
 using torch::autograd::tensor_list;
 
-int64_t grain(int64_t plane_size) { return std::max<int64_t>(1, 16384 / std::max<int64_t>(1, plane_size)); }
-
 template <class T>
 void pool_planes(const T* x, T* y, uint8_t* arg, int64_t planes, int64_t H, int64_t W) {
   const int64_t h = H / 2, w = W / 2;
-  at::parallel_for(0, planes, grain(H * W), [&](int64_t b, int64_t e) {
+  at::parallel_for(0, planes, plane_grain(H * W), [&](int64_t b, int64_t e) {
     for (int64_t p = b; p < e; ++p) {
       const T* xp = x + p * H * W;
       T* yp = y + p * h * w;
@@ -45,7 +44,7 @@ void pool_planes(const T* x, T* y, uint8_t* arg, int64_t planes, int64_t H, int6
 template <class T>
 void unpool_planes(const T* dy, const uint8_t* arg, T* dx, int64_t planes, int64_t H, int64_t W) {
   const int64_t h = H / 2, w = W / 2;
-  at::parallel_for(0, planes, grain(H * W), [&](int64_t b, int64_t e) {
+  at::parallel_for(0, planes, plane_grain(H * W), [&](int64_t b, int64_t e) {
     for (int64_t p = b; p < e; ++p) {
       const T* dp = dy + p * h * w;
       const uint8_t* ap = arg + p * h * w;

@@ -87,13 +87,22 @@ memory::desc stored_weights_desc(int64_t cin, int64_t cout) {
   return it->second;
 }
 
-// The primitives and reorders from the three primitive descriptors (of a
-// convolution or a deconvolution: their interfaces are the same).
+// The three primitives of a convolution or a deconvolution (their
+// interfaces are the same), each in the layouts it asks for, and the
+// reorders from and to the caller's.
 template <class Fwd, class Data, class Weights>
-c10::intrusive_ptr<ConvPlan> plan_from(const typename Fwd::primitive_desc& fpd, const typename Data::primitive_desc& dpd,
-                                       const typename Weights::primitive_desc& wpd, const memory::desc& plain_src,
-                                       const memory::desc& plain_dst, const memory::desc& user_w,
-                                       const memory::desc& bias, const memory::dims& out_dims) {
+c10::intrusive_ptr<ConvPlan> plan_from(dnnl::algorithm alg, const memory::dims& src_d, const memory::dims& w_d,
+                                       const memory::dims& dst_d, const memory::dims& stride, const memory::dims& pad,
+                                       const memory::desc& user_w) {
+  const auto f32 = memory::data_type::f32;
+  const memory::desc any_src(src_d, f32, Tag::any), any_w(w_d, f32, Tag::any), any_dst(dst_d, f32, Tag::any);
+  const memory::desc bias({dst_d[1]}, f32, Tag::x), plain_src(src_d, f32, Tag::nchw), plain_dst(dst_d, f32, Tag::nchw);
+  auto& eng = cpu_engine();
+  const typename Fwd::primitive_desc fpd(
+      typename Fwd::desc(dnnl::prop_kind::forward_training, alg, any_src, any_w, bias, any_dst, stride, pad, pad), eng);
+  const typename Data::primitive_desc dpd(typename Data::desc(alg, any_src, any_w, any_dst, stride, pad, pad), eng, fpd);
+  const typename Weights::primitive_desc wpd(typename Weights::desc(alg, any_src, any_w, bias, any_dst, stride, pad, pad),
+                                             eng, fpd);
   auto plan = c10::make_intrusive<ConvPlan>();
   plan->bias = bias;
   plan->optimised = !is_reference(fpd.impl_info_str()) && !is_reference(dpd.impl_info_str()) &&
@@ -101,7 +110,7 @@ c10::intrusive_ptr<ConvPlan> plan_from(const typename Fwd::primitive_desc& fpd, 
   plan->fwd = Fwd(fpd);
   plan->bwd_data = Data(dpd);
   plan->bwd_weights = Weights(wpd);
-  plan->out_sizes.assign(out_dims.begin(), out_dims.end());
+  plan->out_sizes.assign(dst_d.begin(), dst_d.end());
   plan->fwd_src = Reorder(plain_src, fpd.src_desc());
   plan->fwd_weights = Reorder(user_w, fpd.weights_desc());
   plan->fwd_dst = Reorder(fpd.dst_desc(), plain_dst);
@@ -116,41 +125,18 @@ c10::intrusive_ptr<ConvPlan> plan_from(const typename Fwd::primitive_desc& fpd, 
 
 c10::intrusive_ptr<ConvPlan> make_plan(const Key& k) {
   const auto [op, B, cin, cout, H, W, stored] = k;
-  const bool up = op == Op::up2x2;
-  const int64_t kh = up ? 2 : 3, oh = up ? 2 * H : H, ow = up ? 2 * W : W;
-  const memory::dims src_d = {B, cin, H, W}, w_d = {cout, cin, kh, kh}, b_d = {cout}, dst_d = {B, cout, oh, ow};
-  const memory::dims stride = up ? memory::dims{2, 2} : memory::dims{1, 1}, pad = up ? memory::dims{0, 0} : memory::dims{1, 1};
-  const auto f32 = memory::data_type::f32;
-  const memory::desc any_src(src_d, f32, Tag::any), any_w(w_d, f32, Tag::any), any_dst(dst_d, f32, Tag::any);
-  const memory::desc bias(b_d, f32, Tag::x);
-  const memory::desc nchw_src(src_d, f32, Tag::nchw), nchw_dst(dst_d, f32, Tag::nchw);
-  auto& eng = cpu_engine();
-  const auto train = dnnl::prop_kind::forward_training;
-  if (up) {
+  if (op == Op::up2x2) {
     // LibTorch's transposed-convolution weights are [Cin, Cout, 2, 2]:
     // oneDNN's (Cout, Cin, kh, kw) stored input-channel first.
-    const memory::desc user_w(w_d, f32, Tag::iohw);
-    const auto alg = dnnl::algorithm::deconvolution_direct;
-    dnnl::deconvolution_forward::primitive_desc fpd(
-        dnnl::deconvolution_forward::desc(train, alg, any_src, any_w, bias, any_dst, stride, pad, pad), eng);
-    dnnl::deconvolution_backward_data::primitive_desc dpd(
-        dnnl::deconvolution_backward_data::desc(alg, any_src, any_w, any_dst, stride, pad, pad), eng, fpd);
-    dnnl::deconvolution_backward_weights::primitive_desc wpd(
-        dnnl::deconvolution_backward_weights::desc(alg, any_src, any_w, bias, any_dst, stride, pad, pad), eng, fpd);
+    const memory::dims w_d = {cout, cin, 2, 2};
     return plan_from<dnnl::deconvolution_forward, dnnl::deconvolution_backward_data, dnnl::deconvolution_backward_weights>(
-        fpd, dpd, wpd, nchw_src, nchw_dst, user_w, bias, dst_d);
+        dnnl::algorithm::deconvolution_direct, {B, cin, H, W}, w_d, {B, cout, 2 * H, 2 * W}, {2, 2}, {0, 0},
+        memory::desc(w_d, memory::data_type::f32, Tag::iohw));
   }
   // The caller's weight layout: plain OIHW, or the stored one.
-  const memory::desc user_w = stored ? stored_weights_desc(cin, cout) : plain_weights_desc(cin, cout);
-  const auto alg = dnnl::algorithm::convolution_direct;
-  dnnl::convolution_forward::primitive_desc fpd(
-      dnnl::convolution_forward::desc(train, alg, any_src, any_w, bias, any_dst, stride, pad, pad), eng);
-  dnnl::convolution_backward_data::primitive_desc dpd(
-      dnnl::convolution_backward_data::desc(alg, any_src, any_w, any_dst, stride, pad, pad), eng, fpd);
-  dnnl::convolution_backward_weights::primitive_desc wpd(
-      dnnl::convolution_backward_weights::desc(alg, any_src, any_w, bias, any_dst, stride, pad, pad), eng, fpd);
   return plan_from<dnnl::convolution_forward, dnnl::convolution_backward_data, dnnl::convolution_backward_weights>(
-      fpd, dpd, wpd, nchw_src, nchw_dst, user_w, bias, dst_d);
+      dnnl::algorithm::convolution_direct, {B, cin, H, W}, {cout, cin, 3, 3}, {B, cout, H, W}, {1, 1}, {1, 1},
+      stored ? stored_weights_desc(cin, cout) : plain_weights_desc(cin, cout));
 }
 
 // One plan per shape for the life of the process, made under a mutex (as

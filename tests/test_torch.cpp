@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <functional>
 
 #include "io/error.h"
 #include "losses/gaussian_blur.h"
@@ -70,6 +71,20 @@ double fd_check(const LossFn& fn, const torch::Tensor& p0, const torch::Tensor& 
     worst = std::max(worst, std::abs(num - ana) / std::max(1e-6, std::abs(num) + std::abs(ana)));
   }
   return worst;
+}
+
+// The value and the three gradients of a convolution-like op against
+// LibTorch's: run(true) is ours, run(false) LibTorch's; each returns
+// {y, dy/dx, dy/dweight, dy/dbias}. Relative to each one's largest entry.
+void expect_same_as_torch(const std::function<std::vector<torch::Tensor>(bool)>& run, const std::string& where) {
+  const auto a = run(true), r = run(false);
+  const char* what[4] = {"value", "d/dx", "d/dweight", "d/dbias"};
+  for (int k = 0; k < 4; ++k) {
+    ASSERT_EQ(a[k].sizes(), r[k].sizes()) << what[k] << " at " << where;
+    const double scale = r[k].abs().max().item<double>();
+    EXPECT_GT(scale, 0.0) << what[k] << " at " << where;
+    EXPECT_LT((a[k] - r[k]).abs().max().item<double>(), 1e-5 * scale + 1e-6) << what[k] << " at " << where;
+  }
 }
 
 }  // namespace
@@ -199,15 +214,8 @@ TEST(OneDnnConv, MatchesTorchConv2dAndItsGradients) {
       y.backward(gy);
       return std::vector<torch::Tensor>{y.detach(), x.grad(), w.grad(), b.grad()};
     };
-    const auto a = run(true), r = run(false);
-    const char* what[4] = {"value", "d/dx", "d/dweight", "d/dbias"};
-    for (int k = 0; k < 4; ++k) {
-      ASSERT_EQ(a[k].sizes(), r[k].sizes()) << what[k];
-      const double scale = r[k].abs().max().item<double>();
-      EXPECT_GT(scale, 0.0) << what[k];
-      EXPECT_LT((a[k] - r[k]).abs().max().item<double>(), 1e-5 * scale + 1e-6)
-          << what[k] << " at " << s.b << "x" << s.cin << "->" << s.cout << " " << s.h << "x" << s.w;
-    }
+    expect_same_as_torch(run, std::to_string(s.b) + "x" + std::to_string(s.cin) + "->" + std::to_string(s.cout) + " " +
+                                  std::to_string(s.h) + "x" + std::to_string(s.w));
   }
   // Only the gradients asked for: a fixed input (the U-Net's z) and bias.
   auto x = torch::randn({1, 16, 6, 6}), w = torch::randn({16, 16, 3, 3}).requires_grad_(true), b = torch::zeros({16});
@@ -251,14 +259,7 @@ TEST(OneDnnConv, UpSamplingMatchesTorchsTransposedConvolutionAndItsGradients) {
       y.backward(gy);
       return std::vector<torch::Tensor>{y.detach(), x.grad(), w.grad(), b.grad()};
     };
-    const auto a = run(true), r = run(false);
-    const char* what[4] = {"value", "d/dx", "d/dweight", "d/dbias"};
-    for (int k = 0; k < 4; ++k) {
-      ASSERT_EQ(a[k].sizes(), r[k].sizes()) << what[k];
-      const double scale = r[k].abs().max().item<double>();
-      EXPECT_GT(scale, 0.0) << what[k];
-      EXPECT_LT((a[k] - r[k]).abs().max().item<double>(), 1e-5 * scale + 1e-6) << what[k] << " at " << s.cin << "->" << s.cout;
-    }
+    expect_same_as_torch(run, std::to_string(s.cin) + "->" + std::to_string(s.cout));
   }
   EXPECT_THROW(onednn_up2x2(torch::randn({1, 4, 3, 3}), torch::randn({3, 2, 2, 2}), torch::zeros({2})), InputError);
 }
