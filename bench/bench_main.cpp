@@ -25,16 +25,16 @@ using clk = std::chrono::steady_clock;
 
 namespace {
 
-int arg(int argc, char** argv, const char* name, int fallback) {
-  for (int i = 2; i + 1 < argc; ++i)
-    if (!std::strcmp(argv[i], name)) return std::atoi(argv[i + 1]);
-  return fallback;
-}
-
-std::string arg_string(int argc, char** argv, const char* name, const char* fallback) {
+// The value after `name` among the subcommand's arguments, or `fallback`.
+const char* arg_string(int argc, char** argv, const char* name, const char* fallback) {
   for (int i = 2; i + 1 < argc; ++i)
     if (!std::strcmp(argv[i], name)) return argv[i + 1];
   return fallback;
+}
+
+int arg(int argc, char** argv, const char* name, int fallback) {
+  const char* v = arg_string(argc, argv, name, nullptr);
+  return v ? std::atoi(v) : fallback;
 }
 
 double median(std::vector<double> v) {

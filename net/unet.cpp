@@ -62,12 +62,21 @@ class InstanceNormLeakyReluImpl : public nn::Module {
 };
 TORCH_MODULE(InstanceNormLeakyRelu);
 
+// A 1 x 1 convolution as one matrix product: LibTorch's convolution path
+// measured 6x slower for the output's 16 -> 1 channel case.
+torch::Tensor conv1x1(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias) {
+  const int64_t B = x.size(0), C = x.size(1), H = x.size(2), W = x.size(3), O = weight.size(0);
+  const torch::Tensor w = weight.view({O, C});
+  return (B == 1 ? torch::addmm(bias.view({O, 1}), w, x.view({C, H * W}))
+                 : torch::matmul(w, x.view({B, C, H * W})) + bias.view({1, O, 1}))
+      .view({B, O, H, W});
+}
+
 }  // namespace
 
 nn::Sequential UNetImpl::block(int64_t cin, int64_t cout) {
   const double s = options_.leaky_slope();
-  const bool own = options_.kernels() == "iic";
-  if (own)
+  if (own_kernels_)
     return nn::Sequential(Conv3x3(cin, cout, true), InstanceNormLeakyRelu(s), Conv3x3(cout, cout, true),
                           InstanceNormLeakyRelu(s));
   return nn::Sequential(Conv3x3(cin, cout, false), nn::InstanceNorm2d(cout),
@@ -84,6 +93,7 @@ UNetImpl::UNetImpl(const UNetOptions& options) : options_(options) {
   if (options_.kernels() != "iic" && options_.kernels() != "torch")
     throw InputError("kernels '" + options_.kernels() + "': expected iic or torch");
   if (!(options_.leaky_slope() > 0)) throw InputError("net.leaky_slope: must be > 0");
+  own_kernels_ = options_.kernels() == "iic";
   down_ = register_module("down", nn::ModuleList());
   up_ = register_module("up", nn::ModuleList());
   dec_ = register_module("dec", nn::ModuleList());
@@ -113,25 +123,15 @@ torch::Tensor UNetImpl::forward(torch::Tensor x) {
     x = down_[i]->as<nn::Sequential>()->forward(x);
     if (i + 1 < L) {
       skips.push_back(x);
-      x = options_.kernels() == "iic" ? max_pool2(x) : F::max_pool2d(x, F::MaxPool2dFuncOptions(2));
+      x = own_kernels_ ? max_pool2(x) : F::max_pool2d(x, F::MaxPool2dFuncOptions(2));
     }
   }
   for (size_t i = 0; i < up_->size(); ++i) {
     auto& up = *up_[i]->as<nn::ConvTranspose2d>();
-    x = options_.kernels() == "iic" ? onednn_up2x2(x, up.weight, up.bias) : up.forward(x);
+    x = own_kernels_ ? onednn_up2x2(x, up.weight, up.bias) : up.forward(x);
     x = dec_[i]->as<nn::Sequential>()->forward(torch::cat({x, skips[skips.size() - 1 - i]}, 1));
   }
-  if (options_.kernels() == "iic") {
-    // The 1 x 1 output convolution as one matrix product: LibTorch's
-    // convolution path measured 6x slower for this 16 -> 1 channel case.
-    const int64_t B = x.size(0), C = x.size(1), H = x.size(2), W = x.size(3), O = out_->weight.size(0);
-    const torch::Tensor w = out_->weight.view({O, C});
-    x = (B == 1 ? torch::addmm(out_->bias.view({O, 1}), w, x.view({C, H * W}))
-                : torch::matmul(w, x.view({B, C, H * W})) + out_->bias.view({1, O, 1}))
-            .view({B, O, H, W});
-  } else {
-    x = out_->forward(x);
-  }
+  x = own_kernels_ ? conv1x1(x, out_->weight, out_->bias) : out_->forward(x);
   const std::string& o = options_.output();
   if (o == "sigmoid") x = torch::sigmoid(x);
   else if (o == "softplus") x = F::softplus(x);

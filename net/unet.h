@@ -17,10 +17,11 @@ struct UNetOptions {
   TORCH_ARG(double, leaky_slope) = 0.2;
   // Output non-linearity, which makes l >= 0: "sigmoid", "softplus", "relu", "square".
   TORCH_ARG(std::string, output) = "sigmoid";
-  // Whose kernels run the blocks: "iic" (the 3x3 convolutions by oneDNN
-  // directly, net/onednn_conv.h, and instance norm + LeakyReLU fused,
-  // net/instance_norm_act.h; about 1.4x faster steps here) or "torch"
-  // (LibTorch's modules). The same network either way, to float rounding.
+  // Whose kernels run the network: "iic" (the 3x3 and transposed
+  // convolutions by oneDNN directly, net/onednn_conv.h; instance norm +
+  // LeakyReLU fused, net/instance_norm_act.h; net/max_pool2.h; the 1x1 output
+  // convolution as a matrix product; about 1.4x faster steps here) or
+  // "torch" (LibTorch's modules). The same network either way, to float rounding.
   TORCH_ARG(std::string, kernels) = "iic";
 };
 
@@ -38,6 +39,7 @@ class UNetImpl : public torch::nn::Module {
  private:
   torch::nn::Sequential block(int64_t cin, int64_t cout);
   UNetOptions options_;
+  bool own_kernels_ = true;  // options_.kernels() == "iic", decided once
   torch::nn::ModuleList down_{nullptr}, up_{nullptr}, dec_{nullptr};
   torch::nn::Conv2d out_{nullptr};
 };
