@@ -14,8 +14,14 @@ option(IIC_BUILD_BENCH "Build the benchmarks" ON)
 option(IIC_SANITIZE "Build with ASan and UBSan" OFF)
 
 find_package(Torch REQUIRED)
-# oneDNN, which LibTorch itself links, called directly for the U-Net's convolutions.
-find_package(dnnl REQUIRED)
+# oneDNN, which LibTorch itself links, called directly for the U-Net's
+# convolutions. Found by its header and library rather than Debian's
+# dnnl-config.cmake, which requires OpenCL (its GPU runtime) for a CPU-only use.
+find_path(DNNL_INCLUDE_DIR oneapi/dnnl/dnnl.hpp REQUIRED)
+find_library(DNNL_LIBRARY NAMES dnnl REQUIRED)
+add_library(iic_dnnl INTERFACE)
+target_include_directories(iic_dnnl SYSTEM INTERFACE ${DNNL_INCLUDE_DIR})
+target_link_libraries(iic_dnnl INTERFACE ${DNNL_LIBRARY})
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(cxxopts REQUIRED)

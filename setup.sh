@@ -12,6 +12,8 @@
 set -euo pipefail
 cd "$(dirname "$0")"
 
+# What the build and the main job need (about 1.3 GB of packages, most of it
+# LibTorch and OpenCV).
 PACKAGES=(
   cmake g++ ninja-build pkg-config
   libtorch-dev libopencv-dev libfftw3-dev libeigen3-dev libcxxopts-dev
@@ -23,31 +25,48 @@ PACKAGES=(
   # slow reference one. Installing it switches libblas.so.3 over.
   libopenblas0-openmp
 )
+# What only the test suite needs: clang's libFuzzer for the bounded fuzz
+# runs of the image reader and the config parser (tests/fuzz).
+TEST_PACKAGES=(clang libclang-rt-14-dev)
+
+mode=${1:-}
+wanted=("${PACKAGES[@]}")
+[ "$mode" = test ] && wanted+=("${TEST_PACKAGES[@]}")
 
 missing=()
-for p in "${PACKAGES[@]}"; do
+for p in "${wanted[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
 done
 if [ ${#missing[@]} -gt 0 ]; then
-  echo "setup: installing ${missing[*]}"
+  echo "setup: installing ${missing[*]} with apt (a few minutes on a fresh machine)"
   SUDO=""
   [ "$(id -u)" -eq 0 ] || SUDO="sudo"
   $SUDO apt-get update -q
   DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -q --no-install-recommends "${missing[@]}"
 fi
 
-if [ ! -f build/CMakeCache.txt ]; then
-  cmake --preset release
-fi
+# configure PRESET DIR: (re)configure unless DIR holds a finished configure.
+# A configure that failed leaves CMakeCache.txt but no build.ninja: redo it.
+configure() {
+  local preset=$1 dir=$2
+  if [ ! -f "$dir/build.ninja" ]; then
+    echo "setup: configuring $dir (preset $preset)"
+    rm -f "$dir/CMakeCache.txt"
+    cmake --preset "$preset"
+  fi
+}
+
+configure release build
+[ -f build/bin/iic ] || echo "setup: building build/bin/iic with 2 jobs (about 15 minutes on 2 cores, LibTorch is slow to compile)"
 cmake --build --preset release
 
-case "${1:-}" in
+case "$mode" in
   run)  shift; exec build/bin/iic run --config configs/default.yaml --out runs/default "$@" ;;
   test)
     shift
     ctest --preset release "$@"
     if [ "${CI:-}" = "true" ] || [ "${IIC_SANITIZE_TESTS:-0}" = "1" ]; then
-      [ -f build-asan/CMakeCache.txt ] || cmake --preset debug-sanitize
+      configure debug-sanitize build-asan
       cmake --build --preset debug-sanitize
       ctest --preset debug-sanitize
     fi

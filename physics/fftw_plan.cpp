@@ -18,6 +18,11 @@ std::mutex& planner_mutex() {
 }
 }  // namespace
 
+bool fftw_estimate_forced() {
+  const char* p = std::getenv("IIC_FFTW_PLANNER");
+  return p && std::string(p) == "estimate";
+}
+
 std::string fftw_wisdom_path() {
   if (const char* p = std::getenv("IIC_FFTW_WISDOM")) return p;
   std::filesystem::path dir;
@@ -33,6 +38,10 @@ std::string fftw_wisdom_path() {
 FftPlan2D::FftPlan2D(Kind kind, int rows, int cols, unsigned flags, bool use_wisdom)
     : kind_(kind), rows_(rows), cols_(cols) {
   if (rows <= 0 || cols <= 0) throw std::invalid_argument("FFT size must be positive");
+  if (fftw_estimate_forced()) {
+    flags = FFTW_ESTIMATE;
+    use_wisdom = false;
+  }
   std::lock_guard<std::mutex> lock(planner_mutex());
   // One plan per problem for the life of the process. Planning the same
   // problem twice need not give the same algorithm (measuring another size

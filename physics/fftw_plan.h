@@ -66,6 +66,12 @@ class FftPlan2D {
   fftw_plan plan_ = nullptr;
 };
 
+// True when $IIC_FFTW_PLANNER is "estimate": every plan is then made with
+// FFTW_ESTIMATE and no wisdom is read or written, so the plans, and hence
+// chaotic solvers' results, depend only on the FFTW build and the CPU's
+// instruction set, not on what one machine measured (the test suite runs so).
+bool fftw_estimate_forced();
+
 // $IIC_FFTW_WISDOM, else $XDG_CACHE_HOME/iic/fftw-wisdom, else
 // ~/.cache/iic/fftw-wisdom ("" if none can be made).
 std::string fftw_wisdom_path();

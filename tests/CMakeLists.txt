@@ -5,6 +5,11 @@ include(GoogleTest)
 set(IIC_DISCOVERY_TIMEOUT 120)
 set(IIC_SHARED_DIR "${PROJECT_SOURCE_DIR}/../shared")
 
+# Every test runs on FFTW plans that are the same on every machine with this
+# FFTW build (estimate planner, no wisdom: physics/fftw_plan.h), so a bound on
+# a chaotic solver's outcome does not move with one machine's measured plans.
+set(IIC_TEST_ENVIRONMENT "IIC_FFTW_PLANNER=estimate;ASAN_OPTIONS=detect_leaks=0;UBSAN_OPTIONS=print_stacktrace=1")
+
 # iic_test(name label sources...): label "fast" runs under the sanitizer
 # preset too; "slow" (the executable-level tests) only in release.
 function(iic_test name label)
@@ -16,7 +21,7 @@ function(iic_test name label)
     IIC_SHARED_DIR="${IIC_SHARED_DIR}")
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT ${IIC_DISCOVERY_TIMEOUT}
                        PROPERTIES TIMEOUT 600 LABELS ${label}
-                       ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0;UBSAN_OPTIONS=print_stacktrace=1")
+                       ENVIRONMENT "${IIC_TEST_ENVIRONMENT}")
 endfunction()
 
 iic_test(test_io fast test_io.cpp)
@@ -29,23 +34,14 @@ iic_test(test_cli slow test_cli.cpp)
 add_dependencies(test_cli iic)
 
 # Bounded fuzz runs of the image reader and the config parser (libFuzzer,
-# from Debian's clang), only where clang can build a libFuzzer target.
-find_program(IIC_CLANGXX clang++)
-if(IIC_CLANGXX AND NOT IIC_SANITIZE)
-  set(_probe "${CMAKE_CURRENT_BINARY_DIR}/fuzz_probe.cpp")
-  file(WRITE "${_probe}" "#include <cstddef>\n#include <cstdint>\nextern \"C\" int LLVMFuzzerTestOneInput(const uint8_t*, size_t) { return 0; }\n")
-  execute_process(COMMAND ${IIC_CLANGXX} -fsanitize=fuzzer "${_probe}" -o "${CMAKE_CURRENT_BINARY_DIR}/fuzz_probe"
-                  RESULT_VARIABLE _fuzz_rc OUTPUT_QUIET ERROR_QUIET)
-  if(_fuzz_rc EQUAL 0)
-    foreach(target fuzz_config fuzz_image)
-      add_test(NAME ${target}
-               COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/fuzz/run_fuzz.sh ${target} ${PROJECT_SOURCE_DIR}
-                       ${CMAKE_CURRENT_BINARY_DIR}/fuzz 3000)
-      set_tests_properties(${target} PROPERTIES TIMEOUT 300 LABELS "fuzz;slow")
-    endforeach()
-  else()
-    message(STATUS "clang++ cannot build libFuzzer targets: fuzz tests skipped")
-  endif()
-else()
-  message(STATUS "clang++ not found (or sanitizer build): fuzz tests skipped")
+# from Debian's clang, which `./setup.sh test` installs). Always registered:
+# where clang cannot build a libFuzzer target, run_fuzz.sh says so and the
+# test is reported as skipped (exit 77), never silently absent.
+if(NOT IIC_SANITIZE)
+  foreach(target fuzz_config fuzz_image)
+    add_test(NAME ${target}
+             COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/fuzz/run_fuzz.sh ${target} ${PROJECT_SOURCE_DIR}
+                     ${CMAKE_CURRENT_BINARY_DIR}/fuzz 3000)
+    set_tests_properties(${target} PROPERTIES TIMEOUT 300 LABELS "fuzz;slow" SKIP_RETURN_CODE 77)
+  endforeach()
 endif()

@@ -224,6 +224,11 @@ TEST(FrontEnd, ReadingAheadGivesTheSameResultAndPassesErrorsOn) {
 
 TEST(FrontEnd, PatientPlansAreCachedAndReproducible) {
   iic::test::TempDir d;
+  // The suite runs with IIC_FFTW_PLANNER=estimate; this test is about the
+  // measured plans and their wisdom file, so it lifts that for itself.
+  const char* forced = std::getenv("IIC_FFTW_PLANNER");
+  const std::string forced_value = forced ? forced : "";
+  unsetenv("IIC_FFTW_PLANNER");
   setenv("IIC_FFTW_WISDOM", (d / "wisdom").c_str(), 1);
   const cv::Mat frame = iic::test::random_image(60, 60, 8);
   cv::Mat first;
@@ -239,6 +244,7 @@ TEST(FrontEnd, PatientPlansAreCachedAndReproducible) {
   }
   EXPECT_TRUE(std::filesystem::exists(d / "wisdom"));
   unsetenv("IIC_FFTW_WISDOM");
+  if (forced) setenv("IIC_FFTW_PLANNER", forced_value.c_str(), 1);
   FrontEndOptions bad;
   bad.fft_plan = "exhaustive";
   EXPECT_THROW(FrontEnd{bad}, InputError);

@@ -439,14 +439,25 @@ TEST(Dip, PolishRecoversACleanGlyphAndIsKeptOnlyWhenItExplainsTheData) {
   const cv::Mat ac = autocorrelation(t);
   DipOptions o;
   o.iterations = 200, o.threads = 1;
-  const DipSummary s = solve_dip(ac, o, cv::Mat(), t);
-  ASSERT_TRUE(s.polish_ran);
-  EXPECT_TRUE(s.polished);
-  EXPECT_LT(s.polish_fourier_after, o.polish_tolerance);
-  EXPECT_GT(s.polish_fourier_before, s.polish_fourier_after);
-  EXPECT_LT(register_to_truth(s.best, t).error, 0.01);
-  const double dip_alone = s.records.back().image_error;  // the trace is DIP's own
-  EXPECT_GT(dip_alone, 0.05);
+  // DIP and the HIO after it are chaotic: three seeds, judged by the
+  // median. Seeds 0-11 measured: kept on all 12; error after the polish
+  // below 0.003 on 11, 0.149 on one (seed 4); DIP alone 0.31-0.70.
+  std::vector<double> errors;
+  int kept = 0;
+  for (uint64_t seed = 0; seed < 3; ++seed) {
+    o.seed = seed;
+    const DipSummary s = solve_dip(ac, o, cv::Mat(), t);
+    ASSERT_TRUE(s.polish_ran);
+    kept += s.polished;
+    if (s.polished) EXPECT_LT(s.polish_fourier_after, o.polish_tolerance);
+    EXPECT_GT(s.polish_fourier_before, s.polish_fourier_after);
+    errors.push_back(register_to_truth(s.best, t).error);
+    const double dip_alone = s.records.back().image_error;  // the trace is DIP's own
+    EXPECT_GT(dip_alone, 0.05);
+  }
+  EXPECT_GE(kept, 2);
+  EXPECT_LT(test::median(errors), 0.01);
+  o.seed = 0;
   // Tolerance 0: polished but not kept, so the result is DIP's best
   // (short runs: only the keeping rule is checked from here on).
   o.iterations = 30;

@@ -1,5 +1,6 @@
 #pragma once
 // Helpers shared by the tests: temporary folders, running the iic binary.
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
@@ -7,6 +8,7 @@
 #include <random>
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include <opencv2/core.hpp>
 
@@ -60,6 +62,12 @@ inline cv::Mat centrosymmetric_noise(int n, double sigma, uint64_t seed) {
   cv::Mat flipped;
   cv::flip(g, flipped, -1);
   return (g + flipped) / std::sqrt(2.0);
+}
+
+// The median of a few outcomes (the upper one of an even count).
+inline double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v.empty() ? 0.0 : v[v.size() / 2];
 }
 
 inline cv::Mat random_image(int rows, int cols, uint64_t seed, double lo = 0.0, double hi = 1.0) {
