@@ -1,5 +1,8 @@
 #include "physics/glyphs.h"
 
+#include <algorithm>
+#include <cmath>
+
 #include <opencv2/imgproc.hpp>
 
 #include "io/error.h"
@@ -28,6 +31,41 @@ std::vector<Stroke> strokes_of(const std::string& name) {
     return {{{0.1, 0.0}, {0.25, 1.0}, {0.9, 1.0}, {0.9, 0.0}}, {{0.5, 0.0}, {0.55, 0.8}}, {{0.2, 0.4}, {0.55, 0.6}}};
   return {};
 }
+// Twelve points of unit brightness at fixed, irregular places in the
+// span (a sparse object: the case where phase retrieval is easiest for HIO).
+cv::Mat point_cloud(int size, double span, double off) {
+  static const double where[12][2] = {{0.05, 0.10}, {0.30, 0.02}, {0.62, 0.15}, {0.95, 0.05}, {0.12, 0.45}, {0.48, 0.38},
+                                      {0.80, 0.52}, {0.02, 0.85}, {0.35, 0.70}, {0.58, 0.95}, {0.90, 0.88}, {0.70, 0.30}};
+  cv::Mat img = cv::Mat::zeros(size, size, CV_64F);
+  for (const auto& p : where) img.at<double>(int(off + p[1] * (span - 1)), int(off + p[0] * (span - 1))) = 1.0;
+  return img;
+}
+
+// A grey, smoothly textured disc: albedo 0.35-0.85 varying over a few
+// pixels inside, an anti-aliased rim (a grey-level object, unlike the
+// binary strokes).
+cv::Mat grey_disc(int size, double span, double off) {
+  cv::Mat img = cv::Mat::zeros(size, size, CV_64F);
+  const double c = off + span / 2.0 - 0.5, r = span / 2.0;
+  for (int y = 0; y < size; ++y)
+    for (int x = 0; x < size; ++x) {
+      const double dx = x - c, dy = y - c, d = std::sqrt(dx * dx + dy * dy);
+      const double inside = std::clamp(r - d + 0.5, 0.0, 1.0);
+      const double texture = 0.6 + 0.15 * std::sin(0.9 * x + 0.4 * y) + 0.1 * std::cos(0.5 * x - 0.8 * y);
+      img.at<double>(y, x) = inside * texture;
+    }
+  return img;
+}
+
+// A binary letter with two glints of its own brightness beside it (unlike
+// N-glint's one bright glint, which dominates any image error).
+cv::Mat with_glints(cv::Mat img) {
+  const int n = img.rows;
+  img.at<double>(1, n - 2) = 1.0;
+  img.at<double>(n - 2, 1) = 1.0;
+  return img;
+}
+
 }  // namespace
 
 cv::Point glint_position(int size) { return {std::max(1, size / 32), std::max(1, size / 32)}; }
@@ -35,7 +73,8 @@ cv::Point glint_position(int size) { return {std::max(1, size / 32), std::max(1,
 const std::vector<std::string>& glyph_names() {
   static const std::vector<std::string> names = {"latin-F",      "latin-N",   "latin-R",   "latin-5",
                                                  "greek-lambda", "greek-sigma", "cyrillic-zhe", "cjk-wang",
-                                                 "cjk-zhong",    "hebrew-shin", "two-points", "N-glint"};
+                                                 "cjk-zhong",    "hebrew-shin", "two-points", "N-glint",
+                                                 "points-12",    "grey-disc", "F-glints"};
   return names;
 }
 
@@ -52,6 +91,9 @@ cv::Mat render_glyph(const std::string& name, int size, double fill) {
     img.at<double>(int(off + span * 0.6), int(off + span * 0.9)) = 1.0;
     return img;
   }
+  if (name == "points-12") return point_cloud(size, span, off);
+  if (name == "grey-disc") return grey_disc(size, span, off);
+  if (name == "F-glints") return with_glints(render_glyph("latin-F", size, 0.6 * fill / 0.7));
   auto strokes = strokes_of(glint_scene ? "latin-N" : name);
   if (strokes.empty()) {
     std::string all;

@@ -94,7 +94,7 @@ const std::vector<std::string>& DipOptions::keys() {
       "input_channels", "input_scale",  "input_noise", "output",      "normalize",    "restarts",
       "restart_iterations", "init",     "warm_iterations", "threads", "patience",     "tolerance",
       "divergence_factor", "checkpoint_every", "support_rows", "support_cols", "polish_iterations",
-      "polish_tolerance", "kernels"};
+      "polish_tolerance", "kernels", "holdout"};
   return k;
 }
 
@@ -120,6 +120,7 @@ DipOptions dip_options_from_config(const ConfigSection& s) {
   o.threads = int(s.get_int("threads", o.threads));
   o.support_rows = int(s.get_int("support_rows", o.support_rows));
   o.support_cols = int(s.get_int("support_cols", o.support_cols));
+  o.holdout = s.get_double("holdout", o.holdout);
   o.patience = int(s.get_int("patience", o.patience));
   o.tolerance = s.get_double("tolerance", o.tolerance);
   o.divergence_factor = s.get_double("divergence_factor", o.divergence_factor);
@@ -152,6 +153,7 @@ void DipOptions::validate(int M) const {
   if (init != "random" && init != "hio") bad("init", "expected random or hio, got '" + init + "'");
   if (warm_iterations < 0) bad("warm_iterations", "must be >= 0");
   if (patience < 0) bad("patience", "must be >= 0");
+  if (!(holdout >= 0 && holdout <= 0.5)) bad("holdout", "must be a fraction in [0, 0.5]");
   if (!(divergence_factor > 1)) bad("divergence_factor", "must be > 1");
   if (threads < 0) bad("threads", "must be >= 0");
   if (polish_iterations < 0) bad("polish_iterations", "must be >= 0 (0: no polish)");
@@ -165,6 +167,7 @@ std::string DipSummary::brief_report() const {
   std::ostringstream s;
   s << "DIP: " << records.size() << " iterations, best loss " << best_loss << " at iteration " << best_iter << ", "
     << seconds << " s";
+  if (holdout_lags > 0) s << " (chosen by " << holdout_lags << " held-out lags: error " << best_holdout_error << ")";
   if (warm_seconds > 0) s << " (" << warm_seconds << " s warm start)";
   if (polish_ran)
     s << "; HIO polish: Fourier error " << polish_fourier_before << " -> " << polish_fourier_after
@@ -187,6 +190,34 @@ cv::Mat to_mat(const torch::Tensor& t) {
   std::memcpy(m.data, c.data_ptr<double>(), sizeof(double) * m.total());
   return m;
 }
+
+}  // namespace
+
+cv::Mat holdout_lags(const cv::Mat& weight, double fraction, uint64_t seed) {
+  const int M = weight.rows, c = M / 2;
+  cv::Mat held = cv::Mat::zeros(M, M, CV_64F);
+  if (fraction <= 0) return held;
+  cv::RNG rng(seed ^ 0x486f6c644f7574ULL);
+  for (int r = 0; r < M; ++r)
+    for (int q = 0; q < M; ++q) {
+      const int r2 = 2 * c - r, q2 = 2 * c - q;
+      if (r * M + q >= r2 * M + q2) continue;  // each pair once, from its first member; the centre never
+      if (weight.at<double>(r, q) == 0 || weight.at<double>(r2, q2) == 0) continue;
+      if (rng.uniform(0.0, 1.0) < fraction) held.at<double>(r, q) = held.at<double>(r2, q2) = 1;
+    }
+  return held;
+}
+
+// min_s ||s p - t|| / ||t|| over the lags where `where` is 1 (double precision).
+double relative_error(const torch::Tensor& pred, const torch::Tensor& target64, const torch::Tensor& where) {
+  const auto p = pred.to(torch::kFloat64), wp = where * p;
+  const double pm = (wp * target64).sum().item<double>(), pp = (wp * p).sum().item<double>();
+  const double mm = (where * target64 * target64).sum().item<double>();
+  const double s = pp > 0 ? std::max(0.0, pm / pp) : 0.0;
+  return mm > 0 ? std::sqrt(std::max(0.0, (s * s * pp - 2 * s * pm + mm) / mm)) : 0.0;
+}
+
+namespace {
 
 struct Trial {
   UNet net;
@@ -274,15 +305,21 @@ DipSummary solve_dip(const cv::Mat& ac_in, const DipOptions& opt, const cv::Mat&
   const cv::Mat ac_norm =
       opt.normalize == "sum" ? ac / std::abs(cv::sum(ac)[0] > 0 ? cv::sum(ac)[0] : acmax) : ac / peak_measured;
   const torch::Tensor target = to_tensor(ac_norm);
-  const torch::Tensor weight = w.empty() ? torch::Tensor() : to_tensor(w);
+  // The loss sees the measured lags less the held-out ones.
+  const cv::Mat held = holdout_lags(w.empty() ? cv::Mat::ones(ac.size(), CV_64F) : w, opt.holdout, opt.seed);
+  const int n_held = cv::countNonZero(held);
+  const bool validate = n_held > 0;
+  const torch::Tensor weight = validate ? to_tensor((w.empty() ? cv::Mat::ones(ac.size(), CV_64F) : w) - held)
+                                        : (w.empty() ? torch::Tensor() : to_tensor(w));
+  const torch::Tensor held64 = validate ? to_tensor(held).to(torch::kFloat64) : torch::Tensor();
   const LossFn& loss_fn = find_loss(opt.loss).fn;
   // For the per-iteration data error (double precision), computed once.
   const torch::Tensor target64 = target.to(torch::kFloat64);
-  const torch::Tensor weight64 = weight.defined() ? weight.to(torch::kFloat64) : torch::ones_like(target64);
-  const double mm = (weight64 * target64 * target64).sum().item<double>();
+  const torch::Tensor weight64 = w.empty() ? torch::ones_like(target64) : to_tensor(w).to(torch::kFloat64);
 
   DipSummary sum;
   sum.termination = "completed all iterations";
+  sum.holdout_lags = n_held;
   const auto t0 = std::chrono::steady_clock::now();
   auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
 
@@ -343,7 +380,7 @@ DipSummary solve_dip(const cv::Mat& ac_in, const DipOptions& opt, const cv::Mat&
 
   const bool with_truth = !truth.empty();
   Progress progress("dip", opt.iterations);
-  double best_loss = 1e300, first_loss = 0, last_improve_loss = 1e300;
+  double best_loss = 1e300, min_loss = 1e300, first_loss = 0, last_improve = 1e300, best_score = 1e300;
   long last_improve_it = 0;
   int above = 0;
   for (long it = 0; it < opt.iterations; ++it) {
@@ -367,18 +404,21 @@ DipSummary solve_dip(const cv::Mat& ac_in, const DipOptions& opt, const cv::Mat&
     IterationRecord rec;
     rec.iter = it;
     rec.loss = v;
+    double held_error = -1;
     {
       torch::NoGradGuard ng;
-      // data error: min_s ||s p - m|| / ||m|| on the normalised arrays.
-      const auto p = pred.to(torch::kFloat64), wp = weight64 * p;
-      const double pm = (wp * target64).sum().item<double>(), pp = (wp * p).sum().item<double>();
-      const double s = pp > 0 ? std::max(0.0, pm / pp) : 0.0;
-      rec.data_error = mm > 0 ? std::sqrt(std::max(0.0, (s * s * pp - 2 * s * pm + mm) / mm)) : 0.0;
+      // data error: min_s ||s p - m|| / ||m|| on the normalised arrays, every measured lag.
+      rec.data_error = relative_error(pred, target64, weight64);
+      if (validate) rec.holdout_error = held_error = relative_error(pred, target64, held64);
     }
-    if (v < best_loss) {
-      best_loss = v;
+    // The result: the lowest held-out error when lags are held out, else the lowest loss.
+    const double score = validate ? held_error : v;
+    min_loss = std::min(min_loss, v);
+    if (score < best_score) {
+      best_score = score, best_loss = v;
       sum.best = to_mat(latent);
       sum.best_iter = it;
+      sum.best_holdout_error = held_error;
     }
     if (with_truth) rec.image_error = register_to_truth(to_mat(latent), truth).error;
     rec.seconds = elapsed();
@@ -386,16 +426,17 @@ DipSummary solve_dip(const cv::Mat& ac_in, const DipOptions& opt, const cv::Mat&
     progress.update(it + 1, v);
     if (opt.checkpoint_every > 0 && opt.checkpoint && (it + 1) % opt.checkpoint_every == 0) opt.checkpoint(sum.best, it);
     // Divergence: far above both the start and the best for 50 iterations in a row.
-    above = (v > std::max(1.5 * first_loss, opt.divergence_factor * best_loss)) ? above + 1 : 0;
+    above = (v > std::max(1.5 * first_loss, opt.divergence_factor * min_loss)) ? above + 1 : 0;
     if (above >= 50) {
       sum.diverged = true;
       sum.termination = "diverged at iteration " + std::to_string(it) + " (loss far above its best for 50 iterations); best iterate kept";
       break;
     }
     if (opt.patience > 0) {
-      if (v < last_improve_loss * (1 - opt.tolerance)) last_improve_loss = v, last_improve_it = it;
+      if (score < last_improve * (1 - opt.tolerance)) last_improve = score, last_improve_it = it;
       else if (it - last_improve_it >= opt.patience) {
-        sum.termination = "converged: no relative improvement of " + std::to_string(opt.tolerance) + " in " +
+        sum.termination = std::string("converged: no relative improvement of the ") +
+                          (validate ? "held-out error" : "loss") + " by " + std::to_string(opt.tolerance) + " in " +
                           std::to_string(opt.patience) + " iterations";
         break;
       }

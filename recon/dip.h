@@ -52,9 +52,19 @@ struct DipOptions {
   std::string init = "random";  // "random", or "hio": first fit the net's output to an HIO reconstruction
   int warm_iterations = 300;    // iterations of that fit
   int threads = 0;              // LibTorch intra-op threads; 0: leave as set by the process
-  // Stopping rule: stop when the best loss has not improved by `tolerance`
-  // (relative) in `patience` iterations (0: never stop early).
-  int patience = 0;
+  // Held-out lags: this fraction of the measured lags (in centrosymmetric
+  // pairs, the zero lag never) is left out of the loss and scores each
+  // iterate instead: their relative error (after the best scale) rises once
+  // the network starts fitting the noise of the lags it is trained on. With
+  // holdout > 0 the result is the iterate with the lowest held-out error,
+  // and the stopping rule watches that error; 0: the lowest loss, all lags.
+  // 0.1 and patience 200 measured on bench/quality.sh (docs/quality.md):
+  // on noisy data the held-out error bottoms out long before the loss does.
+  double holdout = 0.1;
+  // Stopping rule: stop when the watched value (the held-out error, else
+  // the loss) has not improved by `tolerance` (relative) in `patience`
+  // iterations (0: never stop early).
+  int patience = 200;
   double tolerance = 1e-4;
   double divergence_factor = 50;  // loss > factor * best loss (or non-finite): diverged, stop with the best
   int checkpoint_every = 0;     // > 0: call `checkpoint` with the best so far every so many iterations
@@ -80,6 +90,8 @@ struct DipSummary {
   cv::Mat best;                  // N x N latent image with the lowest loss
   long best_iter = -1;
   double best_loss = 0;
+  double best_holdout_error = -1;  // held-out error of `best` (-1: no lags held out)
+  int holdout_lags = 0;            // how many lags were held out
   std::vector<IterationRecord> records;
   double seconds = 0;
   double warm_seconds = 0;       // HIO + fit, included in `seconds`

@@ -1,6 +1,9 @@
 #pragma once
 // The physical model of the self-supervised reconstruction, in LibTorch:
 // the linear (zero-padded to 2N) autocorrelation of the latent image.
+#include <cstdint>
+
+#include <opencv2/core.hpp>
 #include <torch/torch.h>
 
 namespace iic {
@@ -21,6 +24,15 @@ torch::Tensor fit_scale(const torch::Tensor& pred, const torch::Tensor& target, 
 // run with this seed. Drawn in parallel, in fixed chunks with generators of
 // their own, so the values are the same for any thread count (and twice
 // faster than torch::randn_like on 2 cores at the U-Net's 32 x 128 x 128 input).
+// The held-out lags of DipOptions::holdout (CV_64F, 1 = held out): about
+// `fraction` of the lags where `weight` (M x M, centred) is non-zero, drawn
+// in centrosymmetric pairs (the measured autocorrelation is symmetric, so a
+// lag's twin would give it away), never the zero lag; fixed by the seed.
+cv::Mat holdout_lags(const cv::Mat& weight, double fraction, uint64_t seed);
+
+// min_s ||s p - t|| / ||t|| over the lags where `where` (double) is 1.
+double relative_error(const torch::Tensor& pred, const torch::Tensor& target64, const torch::Tensor& where);
+
 torch::Tensor noisy_input(const torch::Tensor& z, double sigma, uint64_t seed, int64_t draw);
 
 }  // namespace iic

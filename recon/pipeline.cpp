@@ -69,10 +69,25 @@ void score(MethodOutcome& m, const cv::Mat& input, const cv::Mat& mask, const cv
 void write_method(const std::string& dir, const MethodOutcome& m) {
   write_tiff_f32(dir + "/recon_" + m.method + ".tiff", m.recon);
   write_png_preview(dir + "/recon_" + m.method + ".png", m.recon);
+  if (m.has_truth) write_png_preview(dir + "/aligned_" + m.method + ".png", m.registration.aligned);
   write_trace_csv(dir + "/trace_" + m.method + ".csv", m.records, m.has_truth);
 }
 
 }  // namespace
+
+double seconds_to_within(const std::vector<IterationRecord>& records, int best_start, bool image_error,
+                         double fraction) {
+  std::vector<const IterationRecord*> run;
+  for (const auto& r : records)
+    if ((best_start < 0 || r.start == best_start) && std::isfinite(image_error ? r.image_error : r.loss)) run.push_back(&r);
+  if (run.empty()) return 0;
+  auto value = [&](const IterationRecord* r) { return image_error ? r->image_error : r->loss; };
+  const double final_value = value(run.back());
+  const double t0 = best_start >= 0 ? run.front()->seconds : 0.0;  // a start's own clock
+  for (const auto* r : run)
+    if (value(r) <= final_value + fraction * std::abs(final_value)) return r->seconds - t0;
+  return run.back()->seconds - t0;
+}
 
 cv::Mat labelled_row(const std::vector<std::pair<std::string, cv::Mat>>& tiles, int tile) {
   std::vector<cv::Mat> cols;
@@ -196,6 +211,9 @@ ReconstructOutcome run_reconstruction(const ReconstructSetup& setup, const std::
       const DipSummary s = solve_dip(out.input, d, out.mask, setup.truth);
       m.recon = s.best, m.records = s.records, m.seconds = s.seconds, m.interrupted = s.interrupted;
       m.report = s.brief_report();
+      if (s.holdout_lags > 0)
+        m.details["holdout"] = {{"lags", s.holdout_lags}, {"best_error", s.best_holdout_error}, {"best_iteration", s.best_iter}};
+      m.details["termination"] = s.termination;
       if (s.polish_ran)
         m.details["polish"] = {{"kept", s.polished},
                                {"fourier_error_before", s.polish_fourier_before},
@@ -224,6 +242,9 @@ nlohmann::json outcome_json(const ReconstructOutcome& o) {
   for (const auto& m : o.methods) {
     nlohmann::json mj = {{"wall_seconds", m.seconds}, {"data_error", m.data_error}, {"iterations", m.records.size()},
                          {"interrupted", m.interrupted}, {"report", m.report}};
+    mj["seconds_to_within_5_percent"] = {
+        {"of", m.has_truth ? "image_error" : "loss"},
+        {"seconds", seconds_to_within(m.records, m.best_start, m.has_truth, 0.05)}};
     if (m.details.is_object()) mj.update(m.details);
     if (m.has_truth) {
       mj["registered_error"] = m.registration.error;

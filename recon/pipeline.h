@@ -62,6 +62,12 @@ ReconstructOutcome prepare_input(const ReconstructSetup& setup);
 // error_vs_time.csv and error_vs_time.png. Returns what it did.
 ReconstructOutcome run_reconstruction(const ReconstructSetup& setup, const std::string& out_dir);
 
+// Seconds until the trace first comes within `fraction` of its final
+// value: of the image error when `image_error`, else of the loss. With
+// best_start >= 0 (HIO) only that start's records, on its own clock.
+double seconds_to_within(const std::vector<IterationRecord>& records, int best_start, bool image_error,
+                         double fraction);
+
 // JSON for summary.json: conditioning report and each method's errors and times.
 nlohmann::json outcome_json(const ReconstructOutcome& o);
 nlohmann::json condition_report_json(const ConditionReport& r);

@@ -1,5 +1,7 @@
 #include "recon/trace.h"
 
+#include <algorithm>
+#include <cmath>
 #include <sstream>
 
 #include "io/atomic_file.h"
@@ -9,10 +11,14 @@ namespace iic {
 void write_trace_csv(const std::string& path, const std::vector<IterationRecord>& records, bool with_image_error) {
   std::ostringstream s;
   s.precision(9);
-  s << "iter,seconds,loss,data_error" << (with_image_error ? ",image_error" : "") << "\n";
+  const bool with_holdout = std::any_of(records.begin(), records.end(),
+                                        [](const IterationRecord& r) { return std::isfinite(r.holdout_error); });
+  s << "iter,seconds,loss,data_error" << (with_image_error ? ",image_error" : "")
+    << (with_holdout ? ",holdout_error" : "") << "\n";
   for (const auto& r : records) {
     s << r.iter << "," << r.seconds << "," << r.loss << "," << r.data_error;
     if (with_image_error) s << "," << r.image_error;
+    if (with_holdout) s << "," << r.holdout_error;
     s << "\n";
   }
   write_text_atomically(path, s.str());

@@ -14,9 +14,11 @@ struct IterationRecord {
   double loss = 0;        // the solver's objective (DIP: the loss; HIO: Fourier error)
   double data_error = 0;  // autocorrelation distance of the current estimate
   double image_error = std::numeric_limits<double>::quiet_NaN();  // registered error, if a truth is known
+  double holdout_error = std::numeric_limits<double>::quiet_NaN(); // DIP: error on the held-out lags, if any
 };
 
-// Columns iter,seconds,loss,data_error[,image_error]; written atomically.
+// Columns iter,seconds,loss,data_error[,image_error][,holdout_error] (the
+// last when any record has one); written atomically.
 void write_trace_csv(const std::string& path, const std::vector<IterationRecord>& records, bool with_image_error);
 
 }  // namespace iic

@@ -155,7 +155,7 @@ TEST(Cli, ReconstructBothWritesEveryFile) {
                         "conditioned.tiff", "mask.tiff"})
     EXPECT_TRUE(fs::exists(d / ("out/" + std::string(f)))) << f;
   const std::string trace = iic::test::read_file(d / "out/trace_dip.csv");
-  EXPECT_EQ(trace.substr(0, trace.find('\n')), "iter,seconds,loss,data_error,image_error");
+  EXPECT_EQ(trace.substr(0, trace.find('\n')), "iter,seconds,loss,data_error,image_error,holdout_error");
   const auto j = read_json(d / "out/summary.json");
   EXPECT_TRUE(j["methods"]["hio"].contains("registered_error"));
   EXPECT_TRUE(j["methods"]["dip"].contains("wall_seconds"));

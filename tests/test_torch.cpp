@@ -423,6 +423,7 @@ TEST(Dip, SameSeedSameResultAndLossDecreases) {
   const cv::Mat ac = autocorrelation(t);
   DipOptions o;
   o.iterations = 25, o.seed = 3, o.lr = 1e-2, o.threads = 2;
+  o.holdout = 0;  // the result is then the lowest-loss iterate, which must beat the first
   // Two threads as well: oneDNN's weight-gradient reductions must not depend on timing.
   const DipSummary two = solve_dip(ac, o, cv::Mat(), t), two_again = solve_dip(ac, o, cv::Mat(), t);
   EXPECT_EQ(cv::norm(two.best - two_again.best), 0.0);
@@ -439,6 +440,7 @@ TEST(Dip, PolishRecoversACleanGlyphAndIsKeptOnlyWhenItExplainsTheData) {
   const cv::Mat ac = autocorrelation(t);
   DipOptions o;
   o.iterations = 200, o.threads = 1;
+  o.holdout = 0;  // the polish from the lowest-loss iterate, as measured below
   // DIP and the HIO after it are chaotic: three seeds, judged by the
   // median. Seeds 0-11 measured: kept on all 12; error after the polish
   // below 0.003 on 11, 0.149 on one (seed 4); DIP alone 0.31-0.70.
@@ -449,7 +451,9 @@ TEST(Dip, PolishRecoversACleanGlyphAndIsKeptOnlyWhenItExplainsTheData) {
     const DipSummary s = solve_dip(ac, o, cv::Mat(), t);
     ASSERT_TRUE(s.polish_ran);
     kept += s.polished;
-    if (s.polished) EXPECT_LT(s.polish_fourier_after, o.polish_tolerance);
+    if (s.polished) {
+      EXPECT_LT(s.polish_fourier_after, o.polish_tolerance);
+    }
     EXPECT_GT(s.polish_fourier_before, s.polish_fourier_after);
     errors.push_back(register_to_truth(s.best, t).error);
     const double dip_alone = s.records.back().image_error;  // the trace is DIP's own
@@ -480,6 +484,44 @@ TEST(Dip, PolishRecoversACleanGlyphAndIsKeptOnlyWhenItExplainsTheData) {
   EXPECT_FALSE(n.polished);
   o.polish_tolerance = -1;
   EXPECT_THROW(solve_dip(ac, o), InputError);
+}
+
+TEST(Dip, HeldOutLagsAreCentrosymmetricPairsOfMeasuredLagsNeverTheZeroLag) {
+  cv::Mat w = cv::Mat::ones(31, 31, CV_64F);
+  w(cv::Rect(0, 0, 31, 4)).setTo(0.0);  // masked rows (and, by symmetry, not their twins' partners)
+  const cv::Mat held = holdout_lags(w, 0.2, 1);
+  EXPECT_EQ(cv::norm(held - rotate180(held), cv::NORM_INF), 0.0);
+  EXPECT_EQ(held.at<double>(15, 15), 0.0);
+  EXPECT_EQ(cv::norm(held(cv::Rect(0, 0, 31, 4))), 0.0);
+  EXPECT_EQ(cv::norm(held(cv::Rect(0, 27, 31, 4))), 0.0);  // twins of masked lags
+  const double eligible = 31.0 * 23 - 1, fraction = cv::countNonZero(held) / eligible;
+  EXPECT_NEAR(fraction, 0.2, 0.04);
+  EXPECT_EQ(cv::countNonZero(holdout_lags(w, 0.0, 1)), 0);
+  EXPECT_GT(cv::norm(held - holdout_lags(w, 0.2, 2)), 0.0);
+  EXPECT_EQ(cv::norm(held - holdout_lags(w, 0.2, 1)), 0.0);
+}
+
+TEST(Dip, HoldoutKeepsTheIterateWithTheLowestHeldOutErrorAndPatienceStopsTheRun) {
+  const cv::Mat t = render_glyph("latin-F", 16);
+  const cv::Mat ac = autocorrelation(t);
+  double peak;
+  cv::minMaxLoc(ac, nullptr, &peak);
+  const cv::Mat noisy = ac + test::centrosymmetric_noise(ac.rows, 0.03 * peak, 4);
+  DipOptions o;
+  o.iterations = 1500, o.threads = 1, o.holdout = 0.1, o.patience = 40, o.polish_iterations = 0;
+  const DipSummary s = solve_dip(noisy, o, cv::Mat(), t);
+  EXPECT_GT(s.holdout_lags, 0);
+  EXPECT_LT(s.records.size(), 1500u) << s.termination;
+  EXPECT_NE(s.termination.find("converged"), std::string::npos) << s.termination;
+  double lowest = 1e300;
+  for (const auto& r : s.records) lowest = std::min(lowest, r.holdout_error);
+  EXPECT_EQ(s.best_holdout_error, lowest);
+  ASSERT_GE(s.best_iter, 0);
+  EXPECT_EQ(s.records[size_t(s.best_iter)].holdout_error, lowest);
+  // The run stopped `patience` iterations after the last improvement.
+  EXPECT_LE(long(s.records.size()), s.best_iter + 1 + o.patience + 1);
+  o.holdout = 0.6;
+  EXPECT_THROW(solve_dip(noisy, o), InputError);
 }
 
 TEST(Dip, SupportBoxKeepsTheLatentInsideIt) {
