@@ -6,7 +6,8 @@
 #   bench/quality.sh OUT_DIR [-- EXTRA_RECONSTRUCT_OPTIONS...]
 #
 # Environment: SEEDS (default "0 1 2"), SIZE (object pixels, default 32),
-# JOBS (parallel one-thread runs, default 2), OBJECTS, LEVELS (subsets).
+# JOBS (parallel one-thread runs, default 2), OBJECTS, LEVELS (subsets),
+# IIC (the iic binary, default build/bin/iic: two builds side by side).
 # EXTRA options go to every `iic reconstruct` (e.g. -- --set dip.loss=ssim),
 # so two recipes compare on the same simulated data. Then
 #   python3 bench/quality_report.py OUT_DIR [--montage PNG]
@@ -15,7 +16,7 @@
 # estimate planner is used (no machine-measured plans).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-W=$PWD/build/bin/iic
+W=${IIC:-$PWD/build/bin/iic}
 O=${1:?usage: bench/quality.sh OUT_DIR [-- EXTRA_RECONSTRUCT_OPTIONS...]}
 shift
 [ "${1:-}" = "--" ] && shift
@@ -26,7 +27,7 @@ JOBS=${JOBS:-2}
 OBJECTS=${OBJECTS:-latin-F greek-lambda cyrillic-zhe cjk-wang hebrew-shin points-12 grey-disc F-glints}
 LEVELS=${LEVELS:-clean r256 r32 r8 photon}
 export IIC_FFTW_PLANNER=estimate
-mkdir -p "$O"
+mkdir -p "$O/runs"
 S=$((4 * SIZE))  # sub-image: room for the object's lags, speckle well sampled
 
 # level -> simulate options (realizations = frames x tiles)

@@ -90,7 +90,7 @@ int cmd_reconstruct(int argc, char** argv) {
   cxxopts::Options o("iic reconstruct", "Phase retrieval from an autocorrelation with HIO, the self-supervised U-Net (dip), or both.");
   add_common_options(o);
   add_recon_options(o);
-  o.add_options("reconstruction")("method", "hio, dip or both", cxxopts::value<std::string>()->default_value("both"))(
+  o.add_options("reconstruction")("method", "hio, dip, both, or auto (both, and the better by held-out lags)", cxxopts::value<std::string>()->default_value("both"))(
       "loss", "DIP loss (see iic compare-losses --help)", cxxopts::value<std::string>());
   const auto r = parse(o, argc, argv);
   if (r.count("help")) return std::cout << o.help(), 0;
@@ -99,8 +99,8 @@ int cmd_reconstruct(int argc, char** argv) {
   Config cfg = load_config(r);
   flags_to_config(r, cfg);
   const std::string method = r["method"].as<std::string>();
-  if (method != "hio" && method != "dip" && method != "both")
-    throw InputError("--method '" + method + "': expected hio, dip or both");
+  if (method != "hio" && method != "dip" && method != "both" && method != "auto")
+    throw InputError("--method '" + method + "': expected hio, dip, both or auto");
   cfg.set("reconstruct.methods=" + std::string(method == "both" ? "[hio, dip]" : "[" + method + "]"));
   if (r.count("loss")) cfg.set("dip.loss=" + r["loss"].as<std::string>());
   ReconstructSetup setup = reconstruct_setup_from_config(cfg);

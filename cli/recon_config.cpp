@@ -11,8 +11,8 @@ ReconstructSetup reconstruct_setup_from_config(const Config& c) {
   s.methods.clear();
   for (const auto& m : rs.get_strings("methods", {"hio", "dip"})) {
     if (m == "both") s.methods.insert(s.methods.end(), {"hio", "dip"});
-    else if (m == "hio" || m == "dip") s.methods.push_back(m);
-    else rs.fail("methods", "a list of hio, dip (or both)");
+    else if (m == "hio" || m == "dip" || m == "auto") s.methods.push_back(m);
+    else rs.fail("methods", "a list of hio, dip, auto (or both)");
   }
   s.condition = rs.get_bool("condition", true);
   s.condition_options = condition_options_from_config(c.section("condition"));

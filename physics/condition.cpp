@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
+#include <limits>
 #include <sstream>
 
 #include <opencv2/imgproc.hpp>
@@ -23,8 +25,13 @@ double median_of(std::vector<double> v) {
   return m;
 }
 
+struct BackgroundStats {
+  double median = 0, sigma = 0;
+  size_t count = 0;  // pixels in the corner region
+};
+
 // Median and MAD-based sigma of the pixels of `a` in the corner region.
-std::pair<double, double> background_stats(const cv::Mat& a, double radius) {
+BackgroundStats background_stats(const cv::Mat& a, double radius) {
   const int cr = a.rows / 2, cc = a.cols / 2;
   std::vector<double> vals;
   for (int r = 0; r < a.rows; ++r)
@@ -32,7 +39,7 @@ std::pair<double, double> background_stats(const cv::Mat& a, double radius) {
       const double dr = double(r - cr) / std::max(1, cr), dc = double(c - cc) / std::max(1, cc);
       if (std::hypot(dr, dc) > radius) vals.push_back(a.at<double>(r, c));
     }
-  if (vals.size() < 8) return {0.0, 0.0};
+  if (vals.size() < 8) return {};
   const double med = median_of(vals);
   double mean = 0, sq = 0;
   for (double v : vals) mean += v, sq += v * v;
@@ -42,7 +49,7 @@ std::pair<double, double> background_stats(const cv::Mat& a, double radius) {
   const double mad = 1.4826 * median_of(vals);
   // 8-bit data can put most background pixels on one value (MAD = 0): fall
   // back to the standard deviation then.
-  return {med, mad > 0 ? mad : sd};
+  return {med, mad > 0 ? mad : sd, vals.size()};
 }
 
 std::string fmt(double v) {
@@ -82,12 +89,221 @@ double centre_line_z(const cv::Mat& a, bool rows) {
   return (stat[c0] - med) / sig;
 }
 
+void check_condition_input(const cv::Mat& input) {
+  if (input.empty() || input.type() != CV_64FC1) throw InputError("condition: expected a non-empty single-channel image");
+  if (input.rows < 3 || input.cols < 3)
+    throw InputError("condition: autocorrelation of " + std::to_string(input.cols) + " x " + std::to_string(input.rows) +
+                     " px is too small (at least 3 x 3)");
+  for (int r = 0; r < input.rows; ++r)
+    for (int c = 0; c < input.cols; ++c)
+      if (!std::isfinite(input.at<double>(r, c))) throw InputError("condition: autocorrelation holds NaN or Inf");
+}
+
+// A real object's autocorrelation is centrosymmetric: average the two halves
+// only when the data are not (round-off aside), and say by how much.
+void symmetrize_step(Conditioned& out) {
+  cv::Mat& a = out.autocorr;
+  const cv::Mat flipped = rotate180(a);
+  const double scale = cv::norm(a);
+  out.report.asymmetry = scale > 0 ? cv::norm(a - flipped) / scale : 0.0;
+  if (out.report.asymmetry <= 1e-12) {
+    out.report.steps.push_back("already centrosymmetric: not symmetrized");
+    return;
+  }
+  a = 0.5 * (a + flipped);
+  out.report.symmetrized = true;
+  out.report.steps.push_back("centrosymmetrized: A = (A(x) + A(-x)) / 2 (relative asymmetry " +
+                             fmt(out.report.asymmetry) + ")");
+}
+
+// The offset is subtracted only when the data show one: the corners'
+// median differs from 0 by more than three standard errors. The standard
+// error of a median is 1.25 sigma / sqrt(n); neighbouring lags are
+// correlated, so n counts 3 x 3 cells rather than pixels.
+void background_step(Conditioned& out, const ConditionOptions& opt) {
+  ConditionReport& rep = out.report;
+  const BackgroundStats bg = background_stats(out.autocorr, opt.background_radius);
+  rep.noise_sigma = bg.sigma;
+  if (!opt.background) return;
+  const double standard_error = 1.2533 * bg.sigma / std::sqrt(std::max(1.0, bg.count / 9.0));
+  if (!(std::abs(bg.median) > 3 * standard_error)) {
+    rep.steps.push_back("no background: corner median " + fmt(bg.median) + " within 3 standard errors (" +
+                        fmt(standard_error) + ") of 0, not subtracted");
+    return;
+  }
+  out.autocorr -= bg.median;
+  rep.background = bg.median;
+  rep.steps.push_back("subtracted background " + fmt(bg.median) + " (median beyond radius " +
+                      fmt(opt.background_radius) + ", " + fmt(std::abs(bg.median) / standard_error) +
+                      " standard errors), noise sigma " + fmt(bg.sigma));
+}
+
+// Median over the strongest off-centre local maxima of peak / largest
+// neighbour. A sparse object (a few points) has an autocorrelation of
+// isolated peaks, its zero lag among them; an extended object's peaks are
+// smooth (ratio near 1). 0 when there are fewer than two such maxima.
+double off_centre_peak_sharpness(const cv::Mat& a, double noise_sigma) {
+  const int n = a.rows, c = n / 2;
+  const double floor = std::max(10 * noise_sigma, 1e-9 * std::abs(a.at<double>(c, c)));
+  std::vector<std::pair<double, double>> peaks;  // (value, sharpness)
+  for (int r = 1; r < n - 1; ++r)
+    for (int q = 1; q < n - 1; ++q) {
+      if (std::abs(r - c) <= 1 && std::abs(q - c) <= 1) continue;
+      const double v = a.at<double>(r, q);
+      if (!(v > floor)) continue;
+      double nmax = -std::numeric_limits<double>::infinity();
+      for (int dr = -1; dr <= 1; ++dr)
+        for (int dq = -1; dq <= 1; ++dq)
+          if (dr || dq) nmax = std::max(nmax, a.at<double>(r + dr, q + dq));
+      if (v > nmax) peaks.push_back({v, nmax > 0 ? v / nmax : std::numeric_limits<double>::max()});
+    }
+  if (peaks.size() < 2) return 0.0;
+  const size_t k = std::min<size_t>(peaks.size(), 16);
+  std::partial_sort(peaks.begin(), peaks.begin() + k, peaks.end(), std::greater<>());
+  std::vector<double> sharp;
+  for (size_t i = 0; i < k; ++i) sharp.push_back(peaks[i].second);
+  return median_of(sharp);
+}
+
+void zero_lag_step(Conditioned& out, const ConditionOptions& opt) {
+  cv::Mat& a = out.autocorr;
+  ConditionReport& rep = out.report;
+  const int c = a.rows / 2;
+  std::vector<double> nb;
+  for (int dr = -1; dr <= 1; ++dr)
+    for (int dc = -1; dc <= 1; ++dc)
+      if (dr || dc) nb.push_back(a.at<double>(c + dr, c + dc));
+  const double v0 = a.at<double>(c, c);
+  const double nmax = *std::max_element(nb.begin(), nb.end());
+  const double nmin = *std::min_element(nb.begin(), nb.end());
+  rep.zero_lag_original = v0;
+  std::string kind = "none";
+  if (nmax > 0 && v0 > opt.spike_factor * nmax) kind = "spike";
+  else if (nmin > 0 && v0 < nmin / opt.spike_factor) kind = "zeroed";
+  if (kind == "spike") {
+    rep.peak_sharpness = off_centre_peak_sharpness(a, rep.noise_sigma);
+    if (rep.peak_sharpness > opt.spike_factor) {
+      // The sum of the squares of a few points stands above its neighbours
+      // like every other peak does: the object's own, kept.
+      rep.zero_lag = "sparse";
+      rep.steps.push_back("zero lag stands out (" + fmt(v0) + ") as the off-centre peaks do (median sharpness " +
+                          fmt(rep.peak_sharpness) + "): a sparse object's, kept");
+      return;
+    }
+  }
+  if (kind == "none") return;
+  // The zero lag is the autocorrelation's maximum: the largest neighbour is
+  // a lower bound that stays consistent with the neighbourhood.
+  a.at<double>(c, c) = nmax;
+  out.mask.at<double>(c, c) = 0;
+  rep.zero_lag = kind;
+  rep.zero_lag_filled = nmax;
+  rep.steps.push_back("zero lag was " + std::string(kind == "spike" ? "a spike" : "zeroed") + " (" + fmt(v0) +
+                      "); filled with " + fmt(nmax) + " and masked");
+}
+
+void lines_step(Conditioned& out, const ConditionOptions& opt) {
+  cv::Mat& a = out.autocorr;
+  ConditionReport& rep = out.report;
+  const int n = a.rows, c = n / 2;
+  rep.row_z = centre_line_z(a, true);
+  rep.col_z = centre_line_z(a, false);
+  if (rep.row_z > opt.line_sigma) {
+    rep.row_masked = true;
+    for (int q = 0; q < n; ++q) {
+      a.at<double>(c, q) = 0.5 * (a.at<double>(c - 1, q) + a.at<double>(c + 1, q));
+      out.mask.at<double>(c, q) = 0;
+    }
+    rep.steps.push_back("masked the centre row (z = " + fmt(rep.row_z) + "), filled from its neighbours");
+  }
+  if (rep.col_z > opt.line_sigma) {
+    rep.col_masked = true;
+    for (int q = 0; q < n; ++q) {
+      a.at<double>(q, c) = 0.5 * (a.at<double>(q, c - 1) + a.at<double>(q, c + 1));
+      out.mask.at<double>(q, c) = 0;
+    }
+    rep.steps.push_back("masked the centre column (z = " + fmt(rep.col_z) + "), filled from its neighbours");
+  }
+}
+
+// Half-extent (rows, cols) of the lags above `thr` in `smooth`: the
+// connected region around the zero lag, and every other region whose peak
+// exceeds `peak_thr` (a sparse object's autocorrelation is isolated peaks,
+// each as much part of the support as the centre).
+std::pair<int, int> support_half_extent(const cv::Mat& smooth, double thr, double peak_thr) {
+  const int n = smooth.rows, c = n / 2;
+  cv::Mat labels;
+  const int count = cv::connectedComponents(smooth > thr, labels, 8, CV_32S);
+  std::vector<double> label_peak(count, -std::numeric_limits<double>::infinity());
+  for (int r = 0; r < n; ++r)
+    for (int q = 0; q < n; ++q) {
+      const int l = labels.at<int>(r, q);
+      label_peak[l] = std::max(label_peak[l], smooth.at<double>(r, q));
+    }
+  const int centre = labels.at<int>(c, c);
+  int hr = 0, hc = 0;
+  for (int r = 0; r < n; ++r)
+    for (int q = 0; q < n; ++q) {
+      const int l = labels.at<int>(r, q);
+      if (l > 0 && (l == centre || label_peak[l] > peak_thr))
+        hr = std::max(hr, std::abs(r - c)), hc = std::max(hc, std::abs(q - c));
+    }
+  return {hr, hc};
+}
+
+void support_step(Conditioned& out, const ConditionOptions& opt) {
+  cv::Mat& a = out.autocorr;
+  ConditionReport& rep = out.report;
+  const int n = a.rows, c = n / 2;
+  cv::Mat smooth;
+  cv::GaussianBlur(a, smooth, cv::Size(5, 5), 1.0, 1.0, cv::BORDER_REFLECT);
+  const double sig_s = background_stats(smooth, opt.background_radius).sigma;
+  const double peak = smooth.at<double>(c, c);
+  const double thr = std::max(opt.support_sigma * sig_s, 1e-3 * std::abs(peak));
+  const double peak_thr = std::max(opt.support_peak_sigma * sig_s, 1e-3 * std::abs(peak));
+  auto [hr, hc] = support_half_extent(smooth, thr, peak_thr);
+  hr += opt.support_margin, hc += opt.support_margin;
+  rep.support_half_rows = std::min(hr, c);
+  rep.support_half_cols = std::min(hc, c);
+  rep.object_extent_rows = rep.support_half_rows + 1;
+  rep.object_extent_cols = rep.support_half_cols + 1;
+  int N = std::max({int(std::ceil(opt.support_slack * std::max(rep.object_extent_rows, rep.object_extent_cols))),
+                    opt.min_latent});
+  N = std::min(N, c + 1);
+  rep.latent_size = N;
+  if (2 * N - 1 >= n) {
+    rep.steps.push_back("support fills the input; no crop (latent " + std::to_string(N) + ")");
+    return;
+  }
+  const cv::Rect box(c - (N - 1), c - (N - 1), 2 * N - 1, 2 * N - 1);
+  a = a(box).clone();
+  out.mask = out.mask(box).clone();
+  rep.steps.push_back("support: half-extent " + std::to_string(rep.support_half_cols) + " x " +
+                      std::to_string(rep.support_half_rows) + " lags (threshold " + fmt(thr) + "); cropped to " +
+                      std::to_string(2 * N - 1) + " x " + std::to_string(2 * N - 1) + " (latent " + std::to_string(N) +
+                      ")");
+}
+
+void spectrum_floor_step(Conditioned& out, const ConditionOptions& opt) {
+  ConditionReport& rep = out.report;
+  FlooredSpectrum f = floor_power_spectrum(out.autocorr, opt.spectrum_floor);
+  rep.spectrum_sigma = f.sigma, rep.spectrum_floor = f.floor, rep.spectrum_zeroed = f.zeroed_fraction;
+  if (f.floor <= 0) {
+    rep.steps.push_back("power spectrum has no negative frequencies: no floor");
+    return;
+  }
+  out.autocorr = f.autocorr;
+  rep.steps.push_back("power spectrum floored at " + fmt(f.floor) + " (" + fmt(opt.spectrum_floor) +
+                      " x its noise sigma " + fmt(f.sigma) + "): " + fmt(100 * f.zeroed_fraction) +
+                      "% of the frequencies set to 0");
+}
+
 }  // namespace
 
 const std::vector<std::string>& ConditionOptions::keys() {
   static const std::vector<std::string> k = {"symmetrize", "background", "background_radius", "zero_lag",
                                              "spike_factor", "lines",    "line_sigma",        "support",
-                                             "support_sigma", "support_margin", "support_slack", "min_latent",
+                                             "support_sigma", "support_peak_sigma", "support_margin", "support_slack", "min_latent",
                                              "spectrum_floor"};
   return k;
 }
@@ -104,6 +320,7 @@ ConditionOptions condition_options_from_config(const ConfigSection& s) {
   o.line_sigma = s.get_double("line_sigma", o.line_sigma);
   o.support = s.get_bool("support", o.support);
   o.support_sigma = s.get_double("support_sigma", o.support_sigma);
+  o.support_peak_sigma = s.get_double("support_peak_sigma", o.support_peak_sigma);
   o.support_margin = int(s.get_int("support_margin", o.support_margin));
   o.min_latent = int(s.get_int("min_latent", o.min_latent));
   o.support_slack = s.get_double("support_slack", o.support_slack);
@@ -112,140 +329,33 @@ ConditionOptions condition_options_from_config(const ConfigSection& s) {
   if (o.support_slack < 1) s.fail("support_slack", "a factor >= 1");
   if (o.background_radius <= 0 || o.background_radius >= 1.414) s.fail("background_radius", "a number in (0, 1.414)");
   if (o.spike_factor <= 1) s.fail("spike_factor", "a number > 1");
+  if (!(o.support_peak_sigma >= o.support_sigma)) s.fail("support_peak_sigma", "a number >= support_sigma");
   if (o.support_margin < 0) s.fail("support_margin", "an integer >= 0");
   if (o.min_latent < 2) s.fail("min_latent", "an integer >= 2");
   return o;
 }
 
 Conditioned condition_autocorr(const cv::Mat& input, const ConditionOptions& opt) {
-  if (input.empty() || input.type() != CV_64FC1) throw InputError("condition: expected a non-empty single-channel image");
-  if (input.rows < 3 || input.cols < 3)
-    throw InputError("condition: autocorrelation of " + std::to_string(input.cols) + " x " + std::to_string(input.rows) +
-                     " px is too small (at least 3 x 3)");
-  for (int r = 0; r < input.rows; ++r)
-    for (int c = 0; c < input.cols; ++c)
-      if (!std::isfinite(input.at<double>(r, c))) throw InputError("condition: autocorrelation holds NaN or Inf");
+  check_condition_input(input);
   Conditioned out;
   ConditionReport& rep = out.report;
   rep.input_rows = input.rows, rep.input_cols = input.cols;
   // Make it odd and square around the zero lag (rows/2, cols/2).
-  cv::Mat a = centered_odd_square(input);
-  if (a.size() != input.size()) rep.steps.push_back("cropped to " + std::to_string(a.cols) + " x " + std::to_string(a.rows) + " (odd, square, centred)");
-  cv::Mat mask = cv::Mat::ones(a.size(), CV_64F);
-  const int n = a.rows, c = n / 2;
-
-  if (opt.symmetrize) {
-    a = 0.5 * (a + rotate180(a));
-    rep.steps.push_back("centrosymmetrized: A = (A(x) + A(-x)) / 2");
-  }
-  if (opt.background) {
-    auto [bg, sig] = background_stats(a, opt.background_radius);
-    a -= bg;
-    rep.background = bg;
-    rep.noise_sigma = sig;
-    rep.steps.push_back("subtracted background " + fmt(bg) + " (median beyond radius " + fmt(opt.background_radius) +
-                        "), noise sigma " + fmt(sig));
-  } else {
-    rep.noise_sigma = background_stats(a, opt.background_radius).second;
-  }
-  if (opt.zero_lag) {
-    std::vector<double> nb;
-    for (int dr = -1; dr <= 1; ++dr)
-      for (int dc = -1; dc <= 1; ++dc)
-        if (dr || dc) nb.push_back(a.at<double>(c + dr, c + dc));
-    const double v0 = a.at<double>(c, c);
-    const double nmax = *std::max_element(nb.begin(), nb.end());
-    const double nmin = *std::min_element(nb.begin(), nb.end());
-    rep.zero_lag_original = v0;
-    std::string kind = "none";
-    if (nmax > 0 && v0 > opt.spike_factor * nmax) kind = "spike";
-    else if (nmin > 0 && v0 < nmin / opt.spike_factor) kind = "zeroed";
-    if (kind != "none") {
-      // The zero lag is the autocorrelation's maximum: the largest neighbour
-      // is a lower bound that stays consistent with the neighbourhood.
-      a.at<double>(c, c) = nmax;
-      mask.at<double>(c, c) = 0;
-      rep.zero_lag = kind;
-      rep.zero_lag_filled = nmax;
-      rep.steps.push_back("zero lag was " + std::string(kind == "spike" ? "a spike" : "zeroed") + " (" + fmt(v0) +
-                          "); filled with " + fmt(nmax) + " and masked");
-    }
-  }
-  if (opt.lines && n >= 7) {
-    rep.row_z = centre_line_z(a, true);
-    rep.col_z = centre_line_z(a, false);
-    if (rep.row_z > opt.line_sigma) {
-      rep.row_masked = true;
-      for (int q = 0; q < n; ++q) {
-        a.at<double>(c, q) = 0.5 * (a.at<double>(c - 1, q) + a.at<double>(c + 1, q));
-        mask.at<double>(c, q) = 0;
-      }
-      rep.steps.push_back("masked the centre row (z = " + fmt(rep.row_z) + "), filled from its neighbours");
-    }
-    if (rep.col_z > opt.line_sigma) {
-      rep.col_masked = true;
-      for (int q = 0; q < n; ++q) {
-        a.at<double>(q, c) = 0.5 * (a.at<double>(q, c - 1) + a.at<double>(q, c + 1));
-        mask.at<double>(q, c) = 0;
-      }
-      rep.steps.push_back("masked the centre column (z = " + fmt(rep.col_z) + "), filled from its neighbours");
-    }
-  }
-  if (opt.support) {
-    cv::Mat smooth;
-    cv::GaussianBlur(a, smooth, cv::Size(5, 5), 1.0, 1.0, cv::BORDER_REFLECT);
-    const double sig_s = background_stats(smooth, opt.background_radius).second;
-    const double peak = smooth.at<double>(c, c);
-    const double thr = std::max(opt.support_sigma * sig_s, 1e-3 * std::abs(peak));
-    cv::Mat above = (smooth > thr);
-    cv::Mat labels;
-    cv::connectedComponents(above, labels, 8, CV_32S);
-    const int lab = labels.at<int>(c, c);
-    int hr = 0, hc = 0;
-    if (lab > 0) {
-      for (int r = 0; r < n; ++r)
-        for (int q = 0; q < n; ++q)
-          if (labels.at<int>(r, q) == lab) hr = std::max(hr, std::abs(r - c)), hc = std::max(hc, std::abs(q - c));
-    }
-    hr += opt.support_margin, hc += opt.support_margin;
-    rep.support_half_rows = std::min(hr, c);
-    rep.support_half_cols = std::min(hc, c);
-    rep.object_extent_rows = rep.support_half_rows + 1;
-    rep.object_extent_cols = rep.support_half_cols + 1;
-    int N = std::max({int(std::ceil(opt.support_slack * std::max(rep.object_extent_rows, rep.object_extent_cols))),
-                      opt.min_latent});
-    N = std::min(N, c + 1);
-    rep.latent_size = N;
-    if (2 * N - 1 < n) {
-      const cv::Rect box(c - (N - 1), c - (N - 1), 2 * N - 1, 2 * N - 1);
-      a = a(box).clone();
-      mask = mask(box).clone();
-      rep.steps.push_back("support: half-extent " + std::to_string(rep.support_half_cols) + " x " +
-                          std::to_string(rep.support_half_rows) + " lags (threshold " + fmt(thr) +
-                          "); cropped to " + std::to_string(2 * N - 1) + " x " + std::to_string(2 * N - 1) +
-                          " (latent " + std::to_string(N) + ")");
-    } else {
-      rep.steps.push_back("support fills the input; no crop (latent " + std::to_string(N) + ")");
-    }
-  } else {
-    rep.latent_size = c + 1;
-  }
-  if (opt.spectrum_floor > 0) {
-    FlooredSpectrum f = floor_power_spectrum(a, opt.spectrum_floor);
-    rep.spectrum_sigma = f.sigma, rep.spectrum_floor = f.floor, rep.spectrum_zeroed = f.zeroed_fraction;
-    if (f.floor > 0) {
-      a = f.autocorr;
-      rep.steps.push_back("power spectrum floored at " + fmt(f.floor) + " (" + fmt(opt.spectrum_floor) +
-                          " x its noise sigma " + fmt(f.sigma) + "): " + fmt(100 * f.zeroed_fraction) +
-                          "% of the frequencies set to 0");
-    } else {
-      rep.steps.push_back("power spectrum has no negative frequencies: no floor");
-    }
-  }
+  out.autocorr = centered_odd_square(input);
+  if (out.autocorr.size() != input.size())
+    rep.steps.push_back("cropped to " + std::to_string(out.autocorr.cols) + " x " + std::to_string(out.autocorr.rows) +
+                        " (odd, square, centred)");
+  out.mask = cv::Mat::ones(out.autocorr.size(), CV_64F);
+  if (opt.symmetrize) symmetrize_step(out);
+  background_step(out, opt);
+  if (opt.zero_lag) zero_lag_step(out, opt);
+  if (opt.lines && out.autocorr.rows >= 7) lines_step(out, opt);
+  if (opt.support) support_step(out, opt);
+  else rep.latent_size = out.autocorr.rows / 2 + 1;
+  if (opt.spectrum_floor > 0) spectrum_floor_step(out, opt);
+  const cv::Mat& a = out.autocorr;
   rep.peak = a.at<double>(a.rows / 2, a.cols / 2);
   rep.snr = rep.noise_sigma > 0 ? rep.peak / rep.noise_sigma : 0.0;
-  out.autocorr = a;
-  out.mask = mask;
   return out;
 }
 

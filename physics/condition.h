@@ -14,15 +14,22 @@ namespace iic {
 class ConfigSection;
 
 struct ConditionOptions {
-  bool symmetrize = true;        // A(x) = A(-x) for a real object: average the two halves
-  bool background = true;        // subtract the offset estimated outside the support
+  // Each step below runs only where the data show its defect, and the
+  // report says what it found either way.
+  bool symmetrize = true;        // A(x) = A(-x) for a real object: average the two halves (when they differ)
+  bool background = true;        // subtract the offset estimated outside the support (when significant)
   double background_radius = 0.92;  // pixels beyond this fraction of the half-size (corners) are background
-  bool zero_lag = true;          // detect a spike or zeroed centre, fill and mask it
+  // Detect a spike or zeroed centre, fill and mask it; a spike is kept when
+  // the off-centre peaks are as sharp (a sparse object's own zero lag).
+  bool zero_lag = true;
   double spike_factor = 1.5;     // centre > factor * max(neighbours): spike; < neighbours' min / factor: hole
   bool lines = true;             // detect a bright centre row/column and mask it
   double line_sigma = 5.0;       // robust z-score above which a centre line is an artifact
   bool support = true;           // estimate the support and crop to 2N-1
   double support_sigma = 3.0;    // threshold over the noise level
+  // A region above the threshold apart from the centre's counts when its
+  // peak exceeds this many noise sigmas (a point cloud's isolated peaks).
+  double support_peak_sigma = 6.0;
   int support_margin = 2;        // pixels added to the support half-extent
   // Latent N = slack x the estimated object extent: measured, a latent just
   // as large as the object hurts the self-supervised reconstruction (README).
@@ -41,11 +48,14 @@ ConditionOptions condition_options_from_config(const ConfigSection& s);
 
 struct ConditionReport {
   std::vector<std::string> steps;  // what was done, in order, in words
+  double asymmetry = 0;            // ||A - A(-x)|| / ||A|| of the input
+  bool symmetrized = false;
   double background = 0;           // subtracted offset
   double noise_sigma = 0;          // robust (MAD) noise level in the background region
   double peak = 0;                 // centre value after conditioning
   double snr = 0;                  // peak / noise_sigma (inf-free: 0 when sigma is 0)
-  std::string zero_lag = "none";   // "none", "spike", "zeroed"
+  std::string zero_lag = "none";   // "none", "spike", "zeroed", "sparse" (a spike kept: the object's own)
+  double peak_sharpness = 0;       // median peak / largest neighbour of the off-centre peaks (spikes only)
   double zero_lag_original = 0, zero_lag_filled = 0;
   bool row_masked = false, col_masked = false;
   double row_z = 0, col_z = 0;

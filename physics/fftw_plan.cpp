@@ -16,6 +16,19 @@ std::mutex& planner_mutex() {
   static std::mutex m;
   return m;
 }
+
+// The process-wide plans, destroyed at exit (a leak checker would otherwise
+// report every plan once the map holding the pointers is gone).
+struct PlanCache {
+  std::map<std::tuple<int, int, int, unsigned>, fftw_plan> plans;
+  PlanCache() = default;
+  PlanCache(const PlanCache&) = delete;
+  PlanCache& operator=(const PlanCache&) = delete;
+  ~PlanCache() {
+    std::lock_guard<std::mutex> lock(planner_mutex());
+    for (auto& entry : plans) fftw_destroy_plan(entry.second);
+  }
+};
 }  // namespace
 
 bool fftw_estimate_forced() {
@@ -49,7 +62,8 @@ FftPlan2D::FftPlan2D(Kind kind, int rows, int cols, unsigned flags, bool use_wis
   // uses measured wisdom when there is some), and a different algorithm
   // changes the last bits, which HIO amplifies: with one plan, every solve in
   // a process with one seed gives the same result to the last bit.
-  static std::map<std::tuple<int, int, int, unsigned>, fftw_plan> cache;
+  static PlanCache plan_cache;
+  auto& cache = plan_cache.plans;
   const auto key = std::make_tuple(int(kind), rows, cols, flags);
   if (auto it = cache.find(key); it != cache.end()) {
     plan_ = it->second;

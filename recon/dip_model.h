@@ -6,6 +6,8 @@
 #include <opencv2/core.hpp>
 #include <torch/torch.h>
 
+#include "recon/metrics.h"  // holdout_lags
+
 namespace iic {
 
 // l: [1, 1, N, N] -> [1, 1, 2N-1, 2N-1], zero lag at (N-1, N-1); differentiable.
@@ -24,15 +26,9 @@ torch::Tensor fit_scale(const torch::Tensor& pred, const torch::Tensor& target, 
 // run with this seed. Drawn in parallel, in fixed chunks with generators of
 // their own, so the values are the same for any thread count (and twice
 // faster than torch::randn_like on 2 cores at the U-Net's 32 x 128 x 128 input).
-// The held-out lags of DipOptions::holdout (CV_64F, 1 = held out): about
-// `fraction` of the lags where `weight` (M x M, centred) is non-zero, drawn
-// in centrosymmetric pairs (the measured autocorrelation is symmetric, so a
-// lag's twin would give it away), never the zero lag; fixed by the seed.
-cv::Mat holdout_lags(const cv::Mat& weight, double fraction, uint64_t seed);
+torch::Tensor noisy_input(const torch::Tensor& z, double sigma, uint64_t seed, int64_t draw);
 
 // min_s ||s p - t|| / ||t|| over the lags where `where` (double) is 1.
 double relative_error(const torch::Tensor& pred, const torch::Tensor& target64, const torch::Tensor& where);
-
-torch::Tensor noisy_input(const torch::Tensor& z, double sigma, uint64_t seed, int64_t draw);
 
 }  // namespace iic

@@ -65,4 +65,19 @@ double data_error(const cv::Mat& recon, const cv::Mat& measured, const cv::Mat& 
   return autocorr_distance(autocorrelation(recon), measured, mask);
 }
 
+cv::Mat holdout_lags(const cv::Mat& weight, double fraction, uint64_t seed) {
+  const int M = weight.rows, c = M / 2;
+  cv::Mat held = cv::Mat::zeros(M, M, CV_64F);
+  if (fraction <= 0) return held;
+  cv::RNG rng(seed ^ 0x486f6c644f7574ULL);
+  for (int r = 0; r < M; ++r)
+    for (int q = 0; q < M; ++q) {
+      const int r2 = 2 * c - r, q2 = 2 * c - q;
+      if (r * M + q >= r2 * M + q2) continue;  // each pair once, from its first member; the centre never
+      if (weight.at<double>(r, q) == 0 || weight.at<double>(r2, q2) == 0) continue;
+      if (rng.uniform(0.0, 1.0) < fraction) held.at<double>(r, q) = held.at<double>(r2, q2) = 1;
+    }
+  return held;
+}
+
 }  // namespace iic

@@ -3,6 +3,8 @@
 // reconstruction recovers"): the autocorrelation fixes an image only up to a
 // translation, the 180-degree "twin" and (for HIO) a scale, so every error
 // against a true image minimises over those.
+#include <cstdint>
+
 #include <opencv2/core.hpp>
 
 namespace iic {
@@ -30,5 +32,12 @@ double registered_ssim(const Registration& reg, const cv::Mat& truth);
 double data_error(const cv::Mat& recon, const cv::Mat& measured, const cv::Mat& mask = cv::Mat());
 // The same for an autocorrelation already computed.
 double autocorr_distance(const cv::Mat& predicted_ac, const cv::Mat& measured, const cv::Mat& mask = cv::Mat());
+
+// The held-out lags of DipOptions::holdout and of `--method auto` (CV_64F,
+// 1 = held out): about `fraction` of the lags where `weight` (M x M,
+// centred) is non-zero, drawn in centrosymmetric pairs (the measured
+// autocorrelation is symmetric, so a lag's twin would give it away), never
+// the zero lag; fixed by the seed.
+cv::Mat holdout_lags(const cv::Mat& weight, double fraction, uint64_t seed);
 
 }  // namespace iic

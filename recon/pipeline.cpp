@@ -1,6 +1,7 @@
 #include "recon/pipeline.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <sstream>
 
@@ -16,6 +17,8 @@ namespace iic {
 
 nlohmann::json condition_report_json(const ConditionReport& r) {
   return {{"steps", r.steps},
+          {"asymmetry", r.asymmetry},
+          {"symmetrized", r.symmetrized},
           {"background", r.background},
           {"noise_sigma", r.noise_sigma},
           {"peak", r.peak},
@@ -23,6 +26,7 @@ nlohmann::json condition_report_json(const ConditionReport& r) {
           {"zero_lag", r.zero_lag},
           {"zero_lag_original", r.zero_lag_original},
           {"zero_lag_filled", r.zero_lag_filled},
+          {"peak_sharpness", r.peak_sharpness},
           {"row_masked", r.row_masked},
           {"col_masked", r.col_masked},
           {"row_z", r.row_z},
@@ -152,10 +156,63 @@ void write_error_vs_time(const std::string& dir, const std::vector<MethodOutcome
   write_line_plot(dir + "/error_vs_time.png", series, po);
 }
 
+std::vector<std::string> methods_to_run(const std::vector<std::string>& asked) {
+  if (asked.empty()) throw InputError("no reconstruction method given (expected hio, dip, both or auto)");
+  for (const auto& m : asked)
+    if (m != "hio" && m != "dip" && m != "auto") throw InputError("method '" + m + "': expected hio, dip, both or auto");
+  auto has = [&](const char* m) { return std::find(asked.begin(), asked.end(), m) != asked.end(); };
+  if (!has("auto")) return asked;
+  // auto chooses between the two: both run first, auto last.
+  std::vector<std::string> run;
+  for (const auto& m : asked)
+    if (m != "auto") run.push_back(m);
+  for (const char* m : {"hio", "dip"})
+    if (!has(m)) run.push_back(m);
+  run.push_back("auto");
+  return run;
+}
+
+namespace {
+
+const MethodOutcome& find_method(const std::vector<MethodOutcome>& done, const std::string& name) {
+  for (const auto& m : done)
+    if (m.method == name) return m;
+  throw std::logic_error("auto: method " + name + " has not run");
+}
+
+}  // namespace
+
+MethodOutcome choose_method(const cv::Mat& input, const cv::Mat& mask, const std::vector<MethodOutcome>& done,
+                            const HioOptions& hio, const DipOptions& dip) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const cv::Mat held = holdout_lags(mask, dip.holdout, dip.seed);  // the very lags DIP left out
+  const cv::Mat trained = mask.mul(1.0 - held);
+  // HIO fits every lag it is given: score a run without the held-out ones.
+  const HioSummary scoring = solve_hio(input, hio, trained);
+  const double hio_error = data_error(scoring.best, input, held);
+  const MethodOutcome& dip_run = find_method(done, "dip");
+  const double dip_error = data_error(dip_run.recon, input, held);
+  const bool dip_wins = dip_error <= hio_error;
+  MethodOutcome a = dip_wins ? dip_run : find_method(done, "hio");
+  const std::string chosen = a.method;
+  a.method = "auto";
+  const double scoring_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  a.seconds = find_method(done, "hio").seconds + dip_run.seconds + scoring_seconds;
+  std::ostringstream rep;
+  rep.precision(4);
+  rep << "auto: chose " << chosen << " (relative error on " << cv::countNonZero(held) << " held-out lags: hio "
+      << hio_error << ", dip " << dip_error << ")";
+  a.report = rep.str();
+  a.details = {{"choice", chosen},
+               {"criterion", "relative error on the held-out lags, after the best scale (lower wins)"},
+               {"held_out_lags", cv::countNonZero(held)},
+               {"held_out_error", {{"hio", hio_error}, {"dip", dip_error}}},
+               {"scoring_seconds", scoring_seconds}};
+  return a;
+}
+
 ReconstructOutcome run_reconstruction(const ReconstructSetup& setup, const std::string& dir) {
-  for (const auto& m : setup.methods)
-    if (m != "hio" && m != "dip") throw InputError("method '" + m + "': expected hio, dip or both");
-  if (setup.methods.empty()) throw InputError("no reconstruction method given (expected hio, dip or both)");
+  const std::vector<std::string> methods = methods_to_run(setup.methods);
   if (!setup.truth.empty()) require_finite(setup.truth, "truth");
   ReconstructOutcome out = prepare_input(setup);
   const int M = out.input.rows;
@@ -167,7 +224,7 @@ ReconstructOutcome run_reconstruction(const ReconstructSetup& setup, const std::
   // another latent size. DIP keeps its whole latent (a box measured worse
   // there: README).
   const ConditionReport& cr = out.condition_report;
-  const bool runs_hio = std::find(setup.methods.begin(), setup.methods.end(), "hio") != setup.methods.end();
+  const bool runs_hio = std::find(methods.begin(), methods.end(), "hio") != methods.end();
   if (runs_hio && out.conditioned && setup.condition_options.support && cr.object_extent_rows > 0) {
     const int N = (M + 1) / 2;
     auto side = [&](int extent) {
@@ -179,9 +236,12 @@ ReconstructOutcome run_reconstruction(const ReconstructSetup& setup, const std::
     }
   }
   // Validate every method before any runs, so a bad option fails fast.
-  for (const auto& m : setup.methods) {
+  for (const auto& m : methods) {
     if (m == "hio") hio.validate(M);
-    else dip.validate(M);
+    else if (m == "dip") dip.validate(M);
+    else if (!(dip.holdout > 0))
+      throw InputError("method auto compares the methods on held-out lags: it needs dip.holdout > 0 (got " +
+                       std::to_string(dip.holdout) + ")");
   }
   if (out.conditioned) {
     write_tiff_f32(dir + "/conditioned.tiff", out.input);
@@ -193,9 +253,14 @@ ReconstructOutcome run_reconstruction(const ReconstructSetup& setup, const std::
                                {"conditioned (sqrt)", to_preview_8u(out.input, sq)},
                                {"mask", to_preview_8u(out.mask)}}));
   }
-  for (const auto& name : setup.methods) {
+  for (const auto& name : methods) {
     MethodOutcome m;
     m.method = name;
+    if (name == "auto") {
+      out.methods.push_back(choose_method(out.input, out.mask, out.methods, hio, dip));
+      write_method(dir, out.methods.back());
+      continue;
+    }
     if (name == "hio") {
       const HioSummary s = solve_hio(out.input, hio, out.mask, setup.truth);
       m.recon = s.best, m.records = s.records, m.seconds = s.seconds, m.interrupted = s.interrupted;

@@ -62,6 +62,18 @@ ReconstructOutcome prepare_input(const ReconstructSetup& setup);
 // error_vs_time.csv and error_vs_time.png. Returns what it did.
 ReconstructOutcome run_reconstruction(const ReconstructSetup& setup, const std::string& out_dir);
 
+// The methods run for `asked`: "auto" adds whichever of hio and dip is
+// missing and goes last. InputError for an unknown or empty list.
+std::vector<std::string> methods_to_run(const std::vector<std::string>& asked);
+
+// `--method auto`: the better of the HIO and DIP results in `done`, by a
+// criterion that needs no truth: each one's relative error on the lags DIP
+// held out (DipOptions::holdout, the same seed). HIO fits every lag it is
+// given, so it is scored by a second run without those lags. The copy of the
+// winner is named "auto"; its details name the choice and both errors.
+MethodOutcome choose_method(const cv::Mat& input, const cv::Mat& mask, const std::vector<MethodOutcome>& done,
+                            const HioOptions& hio, const DipOptions& dip);
+
 // Seconds until the trace first comes within `fraction` of its final
 // value: of the image error when `image_error`, else of the loss. With
 // best_start >= 0 (HIO) only that start's records, on its own clock.

@@ -169,6 +169,27 @@ TEST(Cli, ReconstructBothWritesEveryFile) {
   EXPECT_NEAR(nlohmann::json::parse(m.out)["registered_error"].get<double>(), j["methods"]["hio"]["registered_error"].get<double>(), 1e-6);
 }
 
+TEST(Cli, ReconstructAutoWritesItsChoiceAndTheCriterion) {
+  TempDir d;
+  const cv::Mat t = render_glyph("latin-F", 16);
+  write_tiff_f32(d / "ac.tiff", autocorrelation(t));
+  const Result r = iic_cmd("reconstruct --autocorr " + (d / "ac.tiff") + " --method auto --iters 30 --set hio.starts=1 --out " +
+                           (d / "out"));
+  ASSERT_EQ(r.code, 0) << r.out;
+  for (const char* f : {"recon_auto.tiff", "recon_auto.png", "recon_hio.tiff", "recon_dip.tiff"})
+    EXPECT_TRUE(fs::exists(d / ("out/" + std::string(f)))) << f;
+  const auto j = read_json(d / "out/summary.json");
+  const auto& a = j["methods"]["auto"];
+  const std::string choice = a["choice"].get<std::string>();
+  ASSERT_TRUE(choice == "hio" || choice == "dip") << choice;
+  const double chosen = a["held_out_error"][choice].get<double>();
+  EXPECT_LE(chosen, a["held_out_error"][choice == "hio" ? "dip" : "hio"].get<double>());
+  EXPECT_GT(a["held_out_lags"].get<int>(), 0);
+  // The chosen method's own image, bit for bit.
+  EXPECT_EQ(cv::norm(read_image(d / "out/recon_auto.tiff") - read_image(d / ("out/recon_" + choice + ".tiff"))), 0.0);
+  EXPECT_EQ(iic_cmd("reconstruct --autocorr " + (d / "ac.tiff") + " --method auto --set dip.holdout=0 --out " + (d / "o2")).code, 2);
+}
+
 TEST(Cli, SsimCommand) {
   TempDir d;
   const cv::Mat a = iic::test::random_image(30, 30, 1), b = a + 0.1 * iic::test::random_image(30, 30, 2);

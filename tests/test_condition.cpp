@@ -85,6 +85,47 @@ TEST(Condition, DetectsASpikeAtZeroLag) {
   EXPECT_LE(out.autocorr.at<double>(out.autocorr.rows / 2, out.autocorr.cols / 2), 1.0 + 1e-9);
 }
 
+TEST(Condition, KeepsASparseObjectsZeroLagAndFindsItsWholeSupport) {
+  // Twelve unit points: the zero lag (12) stands far above its neighbours
+  // (0), as every cross term (1) does above its own; the support is
+  // isolated peaks, not one region around the centre.
+  const int N = 32;
+  const cv::Mat obj = render_glyph("points-12", N);
+  cv::Mat a = autocorrelation(obj);
+  const int c = a.rows / 2;
+  const Conditioned out = condition_autocorr(a);
+  EXPECT_EQ(out.report.zero_lag, "sparse");
+  EXPECT_GT(out.report.peak_sharpness, 1e6);
+  EXPECT_EQ(out.mask.at<double>(out.mask.rows / 2, out.mask.cols / 2), 1.0);
+  EXPECT_DOUBLE_EQ(out.report.peak, a.at<double>(c, c));
+  cv::Mat nz;
+  cv::findNonZero(obj > 0, nz);
+  const cv::Rect box = cv::boundingRect(nz);
+  EXPECT_GE(out.report.object_extent_cols, box.width);
+  EXPECT_GE(out.report.object_extent_rows, box.height);
+  // A smooth object's off-centre peaks are not sharp: a spike on its zero
+  // lag is still found and replaced.
+  cv::Mat wang = clean_autocorr("cjk-wang", 24);
+  wang.at<double>(wang.rows / 2, wang.cols / 2) = 100;
+  EXPECT_EQ(condition_autocorr(wang).report.zero_lag, "spike");
+}
+
+TEST(Condition, ExactDataAreNeitherSymmetrizedNorOffset) {
+  const cv::Mat clean = clean_autocorr("latin-F", 24);
+  const Conditioned exact = condition_autocorr(clean);
+  EXPECT_FALSE(exact.report.symmetrized);
+  EXPECT_LT(exact.report.asymmetry, 1e-12);
+  EXPECT_EQ(exact.report.background, 0.0);
+  EXPECT_EQ(exact.report.zero_lag, "none");
+  EXPECT_NE(exact.report.steps[0].find("already centrosymmetric"), std::string::npos) << exact.report.steps[0];
+  EXPECT_NE(exact.report.steps[1].find("no background"), std::string::npos) << exact.report.steps[1];
+  // An offset of 20 noise sigmas is found and removed.
+  const double sigma = 1e-3;
+  const Conditioned offset = condition_autocorr(clean + 20 * sigma + test::gaussian_noise(clean.rows, sigma, 3));
+  EXPECT_TRUE(offset.report.symmetrized);
+  EXPECT_NEAR(offset.report.background, 20 * sigma, 2 * sigma);
+}
+
 TEST(Condition, CentrosymmetrizationIsExactOnSymmetricInputAndHalvesNoiseVariance) {
   const cv::Mat clean = clean_autocorr("greek-lambda", 24);
   ConditionOptions only;

@@ -10,6 +10,7 @@
 #include "physics/glyphs.h"
 #include "recon/hio.h"
 #include "recon/metrics.h"
+#include "recon/pipeline.h"
 #include "test_util.h"
 
 using namespace iic;
@@ -271,4 +272,38 @@ TEST(Hio, NoiseFloorHelpsOnNoisyData) {
   EXPECT_THROW(solve_hio(hopeless, o), InputError);
   o.noise_floor = 0;
   EXPECT_NO_THROW(solve_hio(hopeless, o));
+}
+
+TEST(Auto, ChoosesTheMethodThatExplainsTheHeldOutLags) {
+  // Clean data; one method clearly right, the other clearly wrong, each way
+  // round. HIO is scored by its own run on the lags DIP trained on.
+  const cv::Mat t = render_glyph("latin-F", 16);
+  const cv::Mat ac = autocorrelation(t), mask = cv::Mat::ones(ac.size(), CV_64F);
+  DipOptions dip;  // only its holdout fraction and seed are used
+  MethodOutcome hio_run, dip_run;
+  hio_run.method = "hio", dip_run.method = "dip";
+  HioOptions broken;
+  broken.iterations = 0, broken.er_iterations = 0;  // HIO returns its random start
+  dip_run.recon = t.clone();
+  const MethodOutcome a = choose_method(ac, mask, {hio_run, dip_run}, broken, dip);
+  EXPECT_EQ(a.method, "auto");
+  EXPECT_EQ(a.details["choice"], "dip");
+  EXPECT_EQ(cv::norm(a.recon - t), 0.0);
+  EXPECT_LT(a.details["held_out_error"]["dip"].get<double>(), 1e-9);
+  EXPECT_GT(a.details["held_out_error"]["hio"].get<double>(), 0.1);
+
+  dip_run.recon = test::random_image(16, 16, 3);  // DIP wrong, HIO left to converge
+  hio_run.recon = t.clone();
+  const MethodOutcome b = choose_method(ac, mask, {hio_run, dip_run}, HioOptions{}, dip);
+  EXPECT_EQ(b.details["choice"], "hio");
+  EXPECT_LT(b.details["held_out_error"]["hio"].get<double>(), b.details["held_out_error"]["dip"].get<double>());
+  EXPECT_EQ(b.details["held_out_lags"].get<int>(), cv::countNonZero(holdout_lags(mask, dip.holdout, dip.seed)));
+}
+
+TEST(Auto, RunsBothMethodsFirstAndRejectsUnknownOnes) {
+  EXPECT_EQ(methods_to_run({"auto"}), (std::vector<std::string>{"hio", "dip", "auto"}));
+  EXPECT_EQ(methods_to_run({"dip", "auto"}), (std::vector<std::string>{"dip", "hio", "auto"}));
+  EXPECT_EQ(methods_to_run({"hio"}), (std::vector<std::string>{"hio"}));
+  EXPECT_THROW(methods_to_run({"magic"}), InputError);
+  EXPECT_THROW(methods_to_run({}), InputError);
 }
