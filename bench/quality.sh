@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# The reconstruction quality benchmark (docs/quality.md): both methods, side
+# The reconstruction quality benchmark (docs/quality.md): both methods and
+# their automatic choice (--method auto), side
 # by side, on simulated objects of five scripts, a point cloud, a grey
 # textured disc and a letter with two glints, at five data levels, over seeds.
 #
@@ -74,7 +75,7 @@ printf '%s\n' "${jobs[@]}" | xargs -r -P "$JOBS" -L 1 bash -c '
   case=$0 seed=$1 out=$QO/runs/$0
   [ -f "$out/summary.json" ] && exit 0
   # shellcheck disable=SC2086
-  "$QW" reconstruct --autocorr "$QO/data/$case/input.tiff" --truth "$QO/data/$case/truth.tiff" --method both \
+  "$QW" reconstruct --autocorr "$QO/data/$case/input.tiff" --truth "$QO/data/$case/truth.tiff" --method auto \
     --seed "$seed" --threads 1 --quiet --out "$out" $QEXTRA > "$out.log" 2>&1 \
     || echo "failed: $case (see $out.log)" >&2'
 echo "quality: $(ls "$O/runs" | wc -l) runs in $O/runs; table: python3 bench/quality_report.py $O"
