@@ -8,7 +8,8 @@
 #
 # Environment: SEEDS (default "0 1 2"), SIZE (object pixels, default 32),
 # JOBS (parallel one-thread runs, default 2), OBJECTS, LEVELS (subsets),
-# IIC (the iic binary, default build/bin/iic: two builds side by side).
+# IIC (the iic binary, default build/bin/iic: two builds side by side),
+# METHOD (default auto: HIO, DIP and the choice; both: without the choice).
 # EXTRA options go to every `iic reconstruct` (e.g. -- --set dip.loss=ssim),
 # so two recipes compare on the same simulated data. Then
 #   python3 bench/quality_report.py OUT_DIR [--montage PNG]
@@ -70,12 +71,12 @@ for obj in $OBJECTS; do
 done
 
 # 2. Reconstructions, JOBS at a time, one thread each; a finished run is kept.
-export QO=$O QW=$W QEXTRA="${EXTRA[*]-}"  # options without spaces
+export QMETHOD=${METHOD:-auto} QO=$O QW=$W QEXTRA="${EXTRA[*]-}"  # options without spaces
 printf '%s\n' "${jobs[@]}" | xargs -r -P "$JOBS" -L 1 bash -c '
   case=$0 seed=$1 out=$QO/runs/$0
   [ -f "$out/summary.json" ] && exit 0
   # shellcheck disable=SC2086
-  "$QW" reconstruct --autocorr "$QO/data/$case/input.tiff" --truth "$QO/data/$case/truth.tiff" --method auto \
+  "$QW" reconstruct --autocorr "$QO/data/$case/input.tiff" --truth "$QO/data/$case/truth.tiff" --method "$QMETHOD" \
     --seed "$seed" --threads 1 --quiet --out "$out" $QEXTRA > "$out.log" 2>&1 \
     || echo "failed: $case (see $out.log)" >&2'
 echo "quality: $(ls "$O/runs" | wc -l) runs in $O/runs; table: python3 bench/quality_report.py $O"
