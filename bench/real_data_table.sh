@@ -58,8 +58,8 @@ for f in "${files[@]}"; do
       # the same conditioning: a reference that does not favour DIP.
       own="$OUT/$(basename "${CLEAN[$c]}" .png)_$tag/recon_$m.tiff"
       eo=$($IIC metrics --recon "$o/recon_$m.tiff" --truth "$own" --json | sed 's/.*"registered_error":\([^,}]*\).*/\1/')
-      de=$(grep -A3 "\"$m\": {" "$o/summary.json" | grep -o '"data_error": [0-9.e+-]*' | head -1 | awk '{print $2}')
-      ws=$(grep -A12 "\"$m\": {" "$o/summary.json" | grep -o '"wall_seconds": [0-9.e+-]*' | head -1 | awk '{print $2}')
+      # The method's data error and wall time, read as JSON (their place in the file varies).
+      read -r de ws < <(python3 -c 'import json, sys; m = json.load(open(sys.argv[1]))["methods"][sys.argv[2]]; print(m["data_error"], m["wall_seconds"])' "$o/summary.json" "$m")
       echo -e "$(basename "$f" .png)\t$m\t$tag\t$e\t$de\t$ws\t$eo" >> "$OUT/table.tsv"
     done
   done
