@@ -1,6 +1,7 @@
 #include "physics/condition.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <functional>
 #include <limits>
@@ -138,6 +139,16 @@ void background_step(Conditioned& out, const ConditionOptions& opt) {
                       " standard errors), noise sigma " + fmt(bg.sigma));
 }
 
+// The 8 neighbours of (r, q), which must not be on the border.
+std::array<double, 8> neighbours(const cv::Mat& a, int r, int q) {
+  std::array<double, 8> nb{};
+  int k = 0;
+  for (int dr = -1; dr <= 1; ++dr)
+    for (int dq = -1; dq <= 1; ++dq)
+      if (dr || dq) nb[k++] = a.at<double>(r + dr, q + dq);
+  return nb;
+}
+
 // Median over the strongest off-centre local maxima of peak / largest
 // neighbour. A sparse object (a few points) has an autocorrelation of
 // isolated peaks, its zero lag among them; an extended object's peaks are
@@ -151,10 +162,8 @@ double off_centre_peak_sharpness(const cv::Mat& a, double noise_sigma) {
       if (std::abs(r - c) <= 1 && std::abs(q - c) <= 1) continue;
       const double v = a.at<double>(r, q);
       if (!(v > floor)) continue;
-      double nmax = -std::numeric_limits<double>::infinity();
-      for (int dr = -1; dr <= 1; ++dr)
-        for (int dq = -1; dq <= 1; ++dq)
-          if (dr || dq) nmax = std::max(nmax, a.at<double>(r + dr, q + dq));
+      const auto nb = neighbours(a, r, q);
+      const double nmax = *std::max_element(nb.begin(), nb.end());
       if (v > nmax) peaks.push_back({v, nmax > 0 ? v / nmax : std::numeric_limits<double>::max()});
     }
   if (peaks.size() < 2) return 0.0;
@@ -169,10 +178,7 @@ void zero_lag_step(Conditioned& out, const ConditionOptions& opt) {
   cv::Mat& a = out.autocorr;
   ConditionReport& rep = out.report;
   const int c = a.rows / 2;
-  std::vector<double> nb;
-  for (int dr = -1; dr <= 1; ++dr)
-    for (int dc = -1; dc <= 1; ++dc)
-      if (dr || dc) nb.push_back(a.at<double>(c + dr, c + dc));
+  const auto nb = neighbours(a, c, c);
   const double v0 = a.at<double>(c, c);
   const double nmax = *std::max_element(nb.begin(), nb.end());
   const double nmin = *std::min_element(nb.begin(), nb.end());

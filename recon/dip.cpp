@@ -291,16 +291,16 @@ DipSummary solve_dip(const cv::Mat& ac_in, const DipOptions& opt, const cv::Mat&
       opt.normalize == "sum" ? ac / std::abs(cv::sum(ac)[0] > 0 ? cv::sum(ac)[0] : acmax) : ac / peak_measured;
   const torch::Tensor target = to_tensor(ac_norm);
   // The loss sees the measured lags less the held-out ones.
-  const cv::Mat held = holdout_lags(w.empty() ? cv::Mat::ones(ac.size(), CV_64F) : w, opt.holdout, opt.seed);
+  const cv::Mat measured = w.empty() ? cv::Mat::ones(ac.size(), CV_64F) : w;
+  const cv::Mat held = holdout_lags(measured, opt.holdout, opt.seed);
   const int n_held = cv::countNonZero(held);
   const bool validate = n_held > 0;
-  const torch::Tensor weight = validate ? to_tensor((w.empty() ? cv::Mat::ones(ac.size(), CV_64F) : w) - held)
-                                        : (w.empty() ? torch::Tensor() : to_tensor(w));
+  const torch::Tensor weight = validate ? to_tensor(measured - held) : (w.empty() ? torch::Tensor() : to_tensor(w));
   const torch::Tensor held64 = validate ? to_tensor(held).to(torch::kFloat64) : torch::Tensor();
   const LossFn& loss_fn = find_loss(opt.loss).fn;
   // For the per-iteration data error (double precision), computed once.
   const torch::Tensor target64 = target.to(torch::kFloat64);
-  const torch::Tensor weight64 = w.empty() ? torch::ones_like(target64) : to_tensor(w).to(torch::kFloat64);
+  const torch::Tensor weight64 = to_tensor(measured).to(torch::kFloat64);
 
   DipSummary sum;
   sum.termination = "completed all iterations";

@@ -190,22 +190,23 @@ MethodOutcome choose_method(const cv::Mat& input, const cv::Mat& mask, const std
   // HIO fits every lag it is given: score a run without the held-out ones.
   const HioSummary scoring = solve_hio(input, hio, trained);
   const double hio_error = data_error(scoring.best, input, held);
+  const MethodOutcome& hio_run = find_method(done, "hio");
   const MethodOutcome& dip_run = find_method(done, "dip");
   const double dip_error = data_error(dip_run.recon, input, held);
-  const bool dip_wins = dip_error <= hio_error;
-  MethodOutcome a = dip_wins ? dip_run : find_method(done, "hio");
+  MethodOutcome a = dip_error <= hio_error ? dip_run : hio_run;
   const std::string chosen = a.method;
   a.method = "auto";
   const double scoring_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  a.seconds = find_method(done, "hio").seconds + dip_run.seconds + scoring_seconds;
+  a.seconds = hio_run.seconds + dip_run.seconds + scoring_seconds;
+  const int held_count = cv::countNonZero(held);
   std::ostringstream rep;
   rep.precision(4);
-  rep << "auto: chose " << chosen << " (relative error on " << cv::countNonZero(held) << " held-out lags: hio "
-      << hio_error << ", dip " << dip_error << ")";
+  rep << "auto: chose " << chosen << " (relative error on " << held_count << " held-out lags: hio " << hio_error
+      << ", dip " << dip_error << ")";
   a.report = rep.str();
   a.details = {{"choice", chosen},
                {"criterion", "relative error on the held-out lags, after the best scale (lower wins)"},
-               {"held_out_lags", cv::countNonZero(held)},
+               {"held_out_lags", held_count},
                {"held_out_error", {{"hio", hio_error}, {"dip", dip_error}}},
                {"scoring_seconds", scoring_seconds}};
   return a;

@@ -248,9 +248,7 @@ TEST(Hio, NoiseFloorHelpsOnNoisyData) {
   // 0.44-0.55, so any three floored stay below any three plain.
   const cv::Mat t = render_glyph("latin-F", 32);
   const cv::Mat ac = autocorrelation(t);
-  double peak;
-  cv::minMaxLoc(ac, nullptr, &peak);
-  const cv::Mat noisy = ac + test::centrosymmetric_noise(ac.rows, 0.01 * peak, 5);
+  const cv::Mat noisy = test::with_noise_of_peak(ac, 0.01, 5);
   std::vector<double> floored, plain;
   for (uint64_t seed : {1, 2, 3}) {
     HioOptions o;

@@ -504,9 +504,7 @@ TEST(Dip, HeldOutLagsAreCentrosymmetricPairsOfMeasuredLagsNeverTheZeroLag) {
 TEST(Dip, HoldoutKeepsTheIterateWithTheLowestHeldOutErrorAndPatienceStopsTheRun) {
   const cv::Mat t = render_glyph("latin-F", 16);
   const cv::Mat ac = autocorrelation(t);
-  double peak;
-  cv::minMaxLoc(ac, nullptr, &peak);
-  const cv::Mat noisy = ac + test::centrosymmetric_noise(ac.rows, 0.03 * peak, 4);
+  const cv::Mat noisy = test::with_noise_of_peak(ac, 0.03, 4);
   DipOptions o;
   o.iterations = 1500, o.threads = 1, o.holdout = 0.1, o.patience = 40, o.polish_iterations = 0;
   const DipSummary s = solve_dip(noisy, o, cv::Mat(), t);

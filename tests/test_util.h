@@ -65,6 +65,13 @@ inline cv::Mat centrosymmetric_noise(int n, double sigma, uint64_t seed) {
 }
 
 // The median of a few outcomes (the upper one of an even count).
+// `a` plus centrosymmetric Gaussian noise of `fraction` times its peak.
+inline cv::Mat with_noise_of_peak(const cv::Mat& a, double fraction, uint64_t seed) {
+  double peak;
+  cv::minMaxLoc(a, nullptr, &peak);
+  return a + centrosymmetric_noise(a.rows, fraction * peak, seed);
+}
+
 inline double median(std::vector<double> v) {
   std::sort(v.begin(), v.end());
   return v.empty() ? 0.0 : v[v.size() / 2];
