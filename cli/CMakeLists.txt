@@ -3,9 +3,11 @@ add_executable(iic
   common.cpp
   cmd_geometry.cpp
   cmd_recon.cpp
+  cmd_config.cpp
   cmd_run.cpp
   cmd_speckle.cpp
   recon_config.cpp
+  run_keys.cpp
   simulation.cpp
 )
 target_include_directories(iic PRIVATE ${PROJECT_SOURCE_DIR})

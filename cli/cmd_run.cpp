@@ -8,6 +8,7 @@
 #include "cli/common.h"
 #include "cli/geometry_json.h"
 #include "cli/recon_config.h"
+#include "cli/run_keys.h"
 #include "cli/simulation.h"
 #include "io/atomic_file.h"
 #include "io/error.h"
@@ -45,14 +46,16 @@ int cmd_run(int argc, char** argv) {
   if (r.count("help")) return std::cout << o.help(), 0;
   apply_runtime_options(r);
   Config cfg = load_config(r, "configs/default.yaml");
-  cfg.root().check_keys({"scene", "simulate", "input", "frontend", "reconstruct", "glint", "dip", "hio", "condition"});
+  std::vector<std::string> sections;
+  for (const auto& sec : run_file_sections()) sections.push_back(sec.name);
+  cfg.root().check_keys(sections);
   threads_to_config(r, cfg);
   const ConfigSection in = cfg.section("input");
-  in.check_keys({"autocorr", "roi", "frames", "dark", "truth"});
+  in.check_keys(key_names(input_section().keys));
   const ConfigSection fe_cfg = cfg.section("frontend");
-  fe_cfg.check_keys({"subimage", "crop", "fft_plan"});
+  fe_cfg.check_keys(key_names(frontend_section().keys));
   const ConfigSection gl = cfg.section("glint");
-  gl.check_keys({"readout", "position"});
+  gl.check_keys(key_names(glint_section().keys));
   ReconstructSetup setup = reconstruct_setup_from_config(cfg);  // validates those sections up front
 
   RunRecord rec("run", argc, argv);

@@ -14,5 +14,6 @@ int cmd_metrics(int argc, char** argv);
 int cmd_ssim(int argc, char** argv);
 int cmd_net(int argc, char** argv);
 int cmd_run(int argc, char** argv);
+int cmd_config(int argc, char** argv);
 
 }  // namespace iic::cli

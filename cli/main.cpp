@@ -40,6 +40,7 @@ const std::vector<Subcommand>& table() {
       {"metrics", cmd_metrics, "registered error and SSIM of a reconstruction against a truth"},
       {"ssim", cmd_ssim, "SSIM of two images (Wang et al. 2004)"},
       {"net", cmd_net, "the U-Net's layer table and parameter count"},
+      {"config", cmd_config, "the scene/run file reference: every key, its type, default and meaning"},
   };
   return t;
 }

@@ -1,5 +1,7 @@
 #include "cli/recon_config.h"
 
+#include "cli/run_keys.h"
+
 #include "io/error.h"
 
 namespace iic::cli {
@@ -7,7 +9,7 @@ namespace iic::cli {
 ReconstructSetup reconstruct_setup_from_config(const Config& c) {
   ReconstructSetup s;
   const ConfigSection rs = c.section("reconstruct");
-  rs.check_keys({"methods", "condition"});
+  rs.check_keys(key_names(reconstruct_section().keys));
   s.methods.clear();
   for (const auto& m : rs.get_strings("methods", {"hio", "dip"})) {
     if (m == "both") s.methods.insert(s.methods.end(), {"hio", "dip"});

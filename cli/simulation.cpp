@@ -1,5 +1,7 @@
 #include "cli/simulation.h"
 
+#include "cli/run_keys.h"
+
 #include <opencv2/imgproc.hpp>
 
 #include "io/error.h"
@@ -14,7 +16,7 @@ bool has_simulation(const Config& c) { return c.root().has("simulate"); }
 
 SimulationSetup simulation_from_config(const Config& c) {
   const ConfigSection s = c.section("simulate");
-  s.check_keys({"object", "size", "pitch", "subimage", "tiles", "frames", "photons", "read_noise", "bit_depth", "seed"});
+  s.check_keys(key_names(simulate_section().keys));
   SimulationSetup o;
   o.object = s.get_string("object", o.object);
   o.size = int(s.get_int("size", o.size));

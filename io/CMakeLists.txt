@@ -1,6 +1,7 @@
 add_library(iic_io
   atomic_file.cpp
   config.cpp
+  config_reference.cpp
   heap_reuse.cpp
   image_io.cpp
   interrupt.cpp

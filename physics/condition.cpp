@@ -306,11 +306,32 @@ void spectrum_floor_step(Conditioned& out, const ConditionOptions& opt) {
 
 }  // namespace
 
+std::vector<KeyDoc> ConditionOptions::describe(const ConditionOptions& d) {
+  return {
+      {"symmetrize", "bool", default_text(d.symmetrize), "average A(x) and A(-x) when the input is measurably asymmetric"},
+      {"background", "bool", default_text(d.background), "subtract the corners' median offset when it is significant"},
+      {"background_radius", "number", default_text(d.background_radius), "lags beyond this fraction of the half-size are background"},
+      {"zero_lag", "bool", default_text(d.zero_lag), "fill and mask a spiked or zeroed centre (kept when the object is sparse)"},
+      {"spike_factor", "number", default_text(d.spike_factor), "centre above factor x its neighbours (or below 1/factor): a spike (a hole)"},
+      {"lines", "bool", default_text(d.lines), "mask a fixed-pattern bright centre row or column"},
+      {"line_sigma", "number", default_text(d.line_sigma), "robust z-score above which a centre line is an artifact"},
+      {"support", "bool", default_text(d.support), "estimate the support and crop to 2N-1 (sets the latent size)"},
+      {"support_sigma", "number", default_text(d.support_sigma), "support threshold, in noise sigmas"},
+      {"support_peak_sigma", "number", default_text(d.support_peak_sigma), "an isolated region counts when its peak exceeds this many sigmas (>= support_sigma)"},
+      {"support_margin", "int", default_text(d.support_margin), "pixels added to the support half-extent"},
+      {"support_slack", "number", default_text(d.support_slack), "latent N = slack x the estimated object extent (>= 1)"},
+      {"min_latent", "int", default_text(d.min_latent), "never crop below a (2 min_latent - 1) autocorrelation"},
+      {"spectrum_floor", "number", default_text(d.spectrum_floor), "last: the power spectrum less this many noise sigmas, clipped at 0 (0: off)"},
+  };
+}
+
+const std::vector<KeyDoc>& ConditionOptions::reference() {
+  static const std::vector<KeyDoc> k = describe(ConditionOptions{});
+  return k;
+}
+
 const std::vector<std::string>& ConditionOptions::keys() {
-  static const std::vector<std::string> k = {"symmetrize", "background", "background_radius", "zero_lag",
-                                             "spike_factor", "lines",    "line_sigma",        "support",
-                                             "support_sigma", "support_peak_sigma", "support_margin", "support_slack", "min_latent",
-                                             "spectrum_floor"};
+  static const std::vector<std::string> k = key_names(reference());
   return k;
 }
 

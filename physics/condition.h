@@ -9,6 +9,8 @@
 
 #include <opencv2/core.hpp>
 
+#include "io/config_reference.h"
+
 namespace iic {
 
 class ConfigSection;
@@ -41,7 +43,9 @@ struct ConditionOptions {
   // simulated glyphs (README); HIO floors its own magnitudes (hio.noise_floor).
   double spectrum_floor = 0.0;
 
-  static const std::vector<std::string>& keys();
+  static const std::vector<std::string>& keys();  // the `condition:` keys, from reference()
+  static const std::vector<KeyDoc>& reference();   // docs/config.md's `condition:` table
+  static std::vector<KeyDoc> describe(const ConditionOptions& values);  // the same table, `values` as the defaults
 };
 
 ConditionOptions condition_options_from_config(const ConfigSection& s);

@@ -39,9 +39,25 @@ Eigen::Matrix3d rotation_from_pose_deg(double yaw, double pitch, double roll) {
   return Ry * Rx * Rz;
 }
 
+const std::vector<KeyDoc>& scene_reference() {
+  const Scene d;
+  auto list = [](const auto& v) { return default_text(std::vector<double>(v.data(), v.data() + v.size())); };
+  const Eigen::Matrix<double, 3, 3, Eigen::RowMajor> R = d.R;
+  static const std::vector<KeyDoc> k = {
+      {"wavelength", "number (m)", default_text(d.wavelength), "laser wavelength lambda"},
+      {"pupil_magnification", "number", default_text(d.pupil_magnification), "m_p: the camera's magnification of the wall"},
+      {"sensor_extent", "[number, number] (m)", list(d.sensor_extent), "one sub-image's extent on the sensor [L, H] (or vd_extent, not both)"},
+      {"vd_extent", "[number, number] (m)", list(d.vd_extent()), "the same on the wall (the virtual detector): sensor extent / m_p"},
+      {"subimage_px", "[int, int]", list(d.subimage_px.cast<double>().eval()), "sub-image size in pixels [columns, rows]"},
+      {"t", "[number, number, number] (m)", list(d.t), "the hidden object's centre; the wall is z = 0, +z into the hidden scene"},
+      {"R", "9 numbers (row-major)", list(R), "the object's pose: columns = its x, y and normal (a rotation; or pose_deg, not both)"},
+      {"pose_deg", "[yaw, pitch, roll] (degrees)", "", "the pose as R = Ry(yaw) Rx(pitch) Rz(roll)"},
+  };
+  return k;
+}
+
 const std::vector<std::string>& scene_keys() {
-  static const std::vector<std::string> keys = {"wavelength", "pupil_magnification", "sensor_extent", "vd_extent",
-                                                "subimage_px", "t", "R", "pose_deg"};
+  static const std::vector<std::string> keys = key_names(scene_reference());
   return keys;
 }
 

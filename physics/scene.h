@@ -7,6 +7,8 @@
 
 #include <Eigen/Dense>
 
+#include "io/config_reference.h"
+
 namespace iic {
 
 class ConfigSection;
@@ -40,7 +42,9 @@ Eigen::Matrix3d rotation_from_pose_deg(double yaw, double pitch, double roll);
 // pose_deg. Unknown keys are errors. Validates the result.
 Scene scene_from_config(const ConfigSection& s);
 
-// All keys scene_from_config accepts.
+// All keys scene_from_config accepts, from scene_reference().
 const std::vector<std::string>& scene_keys();
+// docs/config.md's `scene:` table, with the defaults of Scene.
+const std::vector<KeyDoc>& scene_reference();
 
 }  // namespace iic

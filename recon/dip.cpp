@@ -88,13 +88,45 @@ std::string torch_version() {
          std::to_string(TORCH_VERSION_PATCH);
 }
 
+std::vector<KeyDoc> DipOptions::describe(const DipOptions& d) {
+  return {
+      {"size", "int", default_text(d.size), "latent N (0: (M+1)/2 for an M x M autocorrelation; conditioning sets it from the support)"},
+      {"iterations", "int", default_text(d.iterations), "Adam iterations (at most: the stopping rule may end earlier)"},
+      {"lr", "number", default_text(d.lr), "Adam learning rate at the start"},
+      {"lr_final", "number", default_text(d.lr_final), "> 0: cosine decay of the rate to this value by the last iteration"},
+      {"loss", "string", default_text(d.loss), "a loss of the registry (`iic compare-losses --list`); `ssim` is the paper's"},
+      {"seed", "int", default_text(d.seed), "seeds the network, z, the input noise and the held-out lags"},
+      {"input_channels", "int", default_text(d.input_channels), "channels of the fixed random input z"},
+      {"input_scale", "number", default_text(d.input_scale), "z ~ U(0, input_scale)"},
+      {"input_noise", "number", default_text(d.input_noise), "sigma of fresh Gaussian noise added to z each iteration (0: none)"},
+      {"output", "string", default_text(d.output), "output non-linearity: sigmoid, softplus, relu or square"},
+      {"normalize", "string", default_text(d.normalize), "how the prediction is scaled onto the measurement: peak, peak_unmasked, sum or fit"},
+      {"restarts", "int", default_text(d.restarts), "> 1: that many short trials from different seeds; the lowest loss continues"},
+      {"restart_iterations", "int", default_text(d.restart_iterations), "length of each restart trial"},
+      {"init", "string", default_text(d.init), "random, or hio: first fit the output to an HIO reconstruction"},
+      {"warm_iterations", "int", default_text(d.warm_iterations), "iterations of that fit (init: hio)"},
+      {"threads", "int", default_text(d.threads), "LibTorch threads (0: as the process set them; `--threads`)"},
+      {"patience", "int", default_text(d.patience), "stop when the watched error has not improved for this many iterations (0: never)"},
+      {"tolerance", "number", default_text(d.tolerance), "relative improvement that counts for the stopping rule"},
+      {"divergence_factor", "number", default_text(d.divergence_factor), "a loss this far above its best for 50 iterations: diverged, stop with the best"},
+      {"checkpoint_every", "int", default_text(d.checkpoint_every), "> 0: write the best image so far every so many iterations"},
+      {"support_rows", "int", default_text(d.support_rows), "> 0: zero the latent outside a centred box of this many rows (0: all N)"},
+      {"support_cols", "int", default_text(d.support_cols), "the same for columns"},
+      {"polish_iterations", "int", default_text(d.polish_iterations), "HIO iterations of the polish from the result (0: no polish)"},
+      {"polish_tolerance", "number", default_text(d.polish_tolerance), "the polish is kept only below this relative Fourier error"},
+      {"kernels", "string", default_text(d.kernels), "iic (oneDNN called directly) or torch (LibTorch's modules): the same network"},
+      {"holdout", "number", default_text(d.holdout), "fraction of the measured lags held out of the loss to choose the result and stop (0: lowest loss)"},
+      {"average", "number", default_text(d.average), "in (0, 1): the result is a moving average of the outputs with this factor (0: the output itself)"},
+  };
+}
+
+const std::vector<KeyDoc>& DipOptions::reference() {
+  static const std::vector<KeyDoc> k = describe(DipOptions{});
+  return k;
+}
+
 const std::vector<std::string>& DipOptions::keys() {
-  static const std::vector<std::string> k = {
-      "size",         "iterations",     "lr",          "lr_final",    "loss",         "seed",
-      "input_channels", "input_scale",  "input_noise", "output",      "normalize",    "restarts",
-      "restart_iterations", "init",     "warm_iterations", "threads", "patience",     "tolerance",
-      "divergence_factor", "checkpoint_every", "support_rows", "support_cols", "polish_iterations",
-      "polish_tolerance", "kernels", "holdout"};
+  static const std::vector<std::string> k = key_names(reference());
   return k;
 }
 
@@ -121,6 +153,7 @@ DipOptions dip_options_from_config(const ConfigSection& s) {
   o.support_rows = int(s.get_int("support_rows", o.support_rows));
   o.support_cols = int(s.get_int("support_cols", o.support_cols));
   o.holdout = s.get_double("holdout", o.holdout);
+  o.average = s.get_double("average", o.average);
   o.patience = int(s.get_int("patience", o.patience));
   o.tolerance = s.get_double("tolerance", o.tolerance);
   o.divergence_factor = s.get_double("divergence_factor", o.divergence_factor);
@@ -154,6 +187,7 @@ void DipOptions::validate(int M) const {
   if (warm_iterations < 0) bad("warm_iterations", "must be >= 0");
   if (patience < 0) bad("patience", "must be >= 0");
   if (!(holdout >= 0 && holdout <= 0.5)) bad("holdout", "must be a fraction in [0, 0.5]");
+  if (!(average >= 0 && average < 1)) bad("average", "must be a factor in [0, 1) (0: no averaging)");
   if (!(divergence_factor > 1)) bad("divergence_factor", "must be > 1");
   if (threads < 0) bad("threads", "must be >= 0");
   if (polish_iterations < 0) bad("polish_iterations", "must be >= 0 (0: no polish)");
@@ -308,14 +342,18 @@ DipSummary solve_dip(const cv::Mat& ac_in, const DipOptions& opt, const cv::Mat&
   const auto t0 = std::chrono::steady_clock::now();
   auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
 
+  // The latent's autocorrelation, scaled onto the target as the loss sees it.
+  auto predicted = [&](const torch::Tensor& l) {
+    return opt.normalize == "fit" ? fit_scale(autocorr_torch(l), target, weight)
+                                  : normalize_autocorr(autocorr_torch(l), opt.normalize, weight);
+  };
   auto step = [&](Trial& t, double lr, torch::Tensor* latent_out) {
     t.adam->set_lr(lr);
     t.adam->zero_grad();
     torch::Tensor zin = t.z;
     if (opt.input_noise > 0) zin = noisy_input(t.z, opt.input_noise, t.seed, t.draws++);
     const torch::Tensor l = latent(t, zin);
-    const torch::Tensor pred = opt.normalize == "fit" ? fit_scale(autocorr_torch(l), target, weight)
-                                                      : normalize_autocorr(autocorr_torch(l), opt.normalize, weight);
+    const torch::Tensor pred = predicted(l);
     torch::Tensor loss = loss_fn(pred, target, weight);
     const double v = loss.item<double>();
     if (std::isfinite(v)) {
@@ -368,6 +406,7 @@ DipSummary solve_dip(const cv::Mat& ac_in, const DipOptions& opt, const cv::Mat&
   double best_loss = 1e300, min_loss = 1e300, first_loss = 0, last_improve = 1e300, best_score = 1e300;
   long last_improve_it = 0;
   int above = 0;
+  torch::Tensor averaged;  // dip.average's moving average of the outputs
   for (long it = 0; it < opt.iterations; ++it) {
     if (interrupted()) {
       sum.interrupted = true;
@@ -389,23 +428,30 @@ DipSummary solve_dip(const cv::Mat& ac_in, const DipOptions& opt, const cv::Mat&
     IterationRecord rec;
     rec.iter = it;
     rec.loss = v;
-    double held_error = -1;
+    double held_error = -1, candidate_loss = v;
+    torch::Tensor candidate = latent;  // what this iteration offers as the result
     {
       torch::NoGradGuard ng;
+      if (opt.average > 0) {
+        averaged = averaged.defined() ? averaged * opt.average + latent * (1 - opt.average) : latent.clone();
+        candidate = averaged;
+        pred = predicted(candidate);
+        candidate_loss = loss_fn(pred, target, weight).item<double>();
+      }
       // data error: min_s ||s p - m|| / ||m|| on the normalised arrays, every measured lag.
       rec.data_error = relative_error(pred, target64, weight64);
       if (validate) rec.holdout_error = held_error = relative_error(pred, target64, held64);
     }
     // The result: the lowest held-out error when lags are held out, else the lowest loss.
-    const double score = validate ? held_error : v;
+    const double score = validate ? held_error : candidate_loss;
     min_loss = std::min(min_loss, v);
     if (score < best_score) {
-      best_score = score, best_loss = v;
-      sum.best = to_mat(latent);
+      best_score = score, best_loss = candidate_loss;
+      sum.best = to_mat(candidate);
       sum.best_iter = it;
       sum.best_holdout_error = held_error;
     }
-    if (with_truth) rec.image_error = register_to_truth(to_mat(latent), truth).error;
+    if (with_truth) rec.image_error = register_to_truth(to_mat(candidate), truth).error;
     rec.seconds = elapsed();
     sum.records.push_back(rec);
     progress.update(it + 1, v);
@@ -435,9 +481,7 @@ DipSummary solve_dip(const cv::Mat& ac_in, const DipOptions& opt, const cv::Mat&
     sum.best = to_mat(latent(*trial, trial->z));
     sum.best_iter = -1;
     if (opt.iterations == 0) sum.termination = "zero iterations requested: the untrained network's output";
-    auto ac0 = autocorr_torch(to_tensor(sum.best));
-    auto pred = opt.normalize == "fit" ? fit_scale(ac0, target, weight) : normalize_autocorr(ac0, opt.normalize, weight);
-    best_loss = loss_fn(pred, target, weight).item<double>();
+    best_loss = loss_fn(predicted(to_tensor(sum.best)), target, weight).item<double>();
   }
   if (opt.polish_iterations > 0 && !sum.interrupted && sum.best_iter >= 0 && !interrupted())
     polish(ac, w, opt, N, box_mask, sum);

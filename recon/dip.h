@@ -12,6 +12,7 @@
 #include <opencv2/core.hpp>
 
 #include "recon/hio.h"
+#include "io/config_reference.h"
 #include "recon/trace.h"
 
 namespace iic {
@@ -61,6 +62,12 @@ struct DipOptions {
   // 0.1 and patience 200 measured on bench/quality.sh (docs/quality.md):
   // on noisy data the held-out error bottoms out long before the loss does.
   double holdout = 0.1;
+  // Averaged iterate: with a factor a in (0, 1) the candidate result is the
+  // exponential moving average of the network's outputs (avg <- a avg +
+  // (1 - a) latent), scored and kept in place of the latest output. The
+  // outputs' noise-fitting wander averages out; the object does not move.
+  // 0: the latest output itself.
+  double average = 0;
   // Stopping rule: stop when the watched value (the held-out error, else
   // the loss) has not improved by `tolerance` (relative) in `patience`
   // iterations (0: never stop early).
@@ -81,7 +88,9 @@ struct DipOptions {
   HioOptions hio;               // for init = "hio" and the polish (its er_iterations, beta)
 
   void validate(int autocorr_size) const;  // throws InputError naming the field
-  static const std::vector<std::string>& keys();
+  static const std::vector<std::string>& keys();       // the `dip:` keys, from reference()
+  static const std::vector<KeyDoc>& reference();        // docs/config.md's `dip:` table
+  static std::vector<KeyDoc> describe(const DipOptions& values);  // the same table, `values` as the defaults
 };
 
 DipOptions dip_options_from_config(const ConfigSection& s);

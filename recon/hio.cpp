@@ -22,11 +22,36 @@
 
 namespace iic {
 
+std::vector<KeyDoc> HioOptions::describe(const HioOptions& d) {
+  return {
+      {"size", "int", default_text(d.size), "latent N (0: (M+1)/2 for an M x M autocorrelation)"},
+      {"iterations", "int", default_text(d.iterations), "HIO iterations per start"},
+      {"er_iterations", "int", default_text(d.er_iterations), "error-reduction iterations that finish each start"},
+      {"beta", "number", default_text(d.beta), "HIO feedback"},
+      {"starts", "int", default_text(d.starts), "random starts; the lowest final Fourier error wins"},
+      {"seed", "int", default_text(d.seed), "seeds the random starts"},
+      {"support", "string", default_text(d.support), "box (support_rows x support_cols, else N x N) or autocorr (half the thresholded autocorrelation)"},
+      {"support_threshold", "number", default_text(d.support_threshold), "fraction of the peak, for support: autocorr (plus a 2-pixel margin)"},
+      {"shrinkwrap", "bool", default_text(d.shrinkwrap), "refine the support from the blurred estimate"},
+      {"shrinkwrap_every", "int", default_text(d.shrinkwrap_every), "iterations between shrink-wrap updates"},
+      {"shrinkwrap_sigma", "number", default_text(d.shrinkwrap_sigma), "blur (px) of the shrink-wrap estimate"},
+      {"shrinkwrap_threshold", "number", default_text(d.shrinkwrap_threshold), "fraction of the blurred peak kept as support"},
+      {"trace_every", "int", default_text(d.trace_every), "data (and image) error recorded every so many iterations"},
+      {"threads", "int", default_text(d.threads), "starts run in parallel on this many threads (0: all cores; `--threads`)"},
+      {"fft_plan", "string", default_text(d.fft_plan), "measure (wisdom-cached, faster) or estimate"},
+      {"support_rows", "int", default_text(d.support_rows), "support box rows (0: N; set from the conditioned support by default)"},
+      {"support_cols", "int", default_text(d.support_cols), "support box columns (0: N)"},
+      {"noise_floor", "number", default_text(d.noise_floor), "enforce sqrt(max(0, S - k sigma)), sigma the spectrum's noise level (0: no floor)"},
+  };
+}
+
+const std::vector<KeyDoc>& HioOptions::reference() {
+  static const std::vector<KeyDoc> k = describe(HioOptions{});
+  return k;
+}
+
 const std::vector<std::string>& HioOptions::keys() {
-  static const std::vector<std::string> k = {"size", "iterations", "er_iterations", "beta", "starts", "seed", "support",
-                                             "support_threshold", "shrinkwrap", "shrinkwrap_every",
-                                             "shrinkwrap_sigma", "shrinkwrap_threshold", "trace_every",
-                                             "threads", "fft_plan", "support_rows", "support_cols", "noise_floor"};
+  static const std::vector<std::string> k = key_names(reference());
   return k;
 }
 

@@ -8,6 +8,7 @@
 
 #include <opencv2/core.hpp>
 
+#include "io/config_reference.h"
 #include "recon/trace.h"
 
 namespace iic {
@@ -42,7 +43,9 @@ struct HioOptions {
   std::string fft_plan = "measure";  // "measure" (wisdom-cached, faster) or "estimate"
 
   void validate(int autocorr_size) const;  // throws InputError
-  static const std::vector<std::string>& keys();
+  static const std::vector<std::string>& keys();  // the `hio:` keys, from reference()
+  static const std::vector<KeyDoc>& reference();   // docs/config.md's `hio:` table
+  static std::vector<KeyDoc> describe(const HioOptions& values);  // the same table, `values` as the defaults
 };
 
 HioOptions hio_options_from_config(const ConfigSection& s);

@@ -32,6 +32,8 @@ iic_test(test_recon fast test_recon.cpp)
 iic_test(test_torch fast test_torch.cpp)
 iic_test(test_cli slow test_cli.cpp)
 add_dependencies(test_cli iic)
+iic_test(test_config_reference slow test_config_reference.cpp)
+add_dependencies(test_config_reference iic)
 
 # Bounded fuzz runs of the image reader and the config parser (libFuzzer,
 # from Debian's clang, which `./setup.sh test` installs). Always registered:
