@@ -288,73 +288,112 @@ void polish(const cv::Mat& ac, const cv::Mat& w, const DipOptions& opt, int N, c
 
 }  // namespace
 
-DipSummary solve_dip(const cv::Mat& ac_in, const DipOptions& opt, const cv::Mat& mask, const cv::Mat& truth) {
-  if (ac_in.empty() || ac_in.type() != CV_64FC1 || ac_in.rows != ac_in.cols || ac_in.rows % 2 == 0)
-    throw InputError("dip: expected a square, odd-sized, centred autocorrelation");
-  opt.validate(ac_in.rows);
-  set_torch_threads(opt.threads);
-  keep_freed_memory_for_reuse();
-  const int N = opt.size > 0 ? opt.size : (ac_in.rows + 1) / 2;
-  const cv::Mat ac = crop_center(ac_in, 2 * N - 1, 2 * N - 1);
-  const cv::Mat w = mask.empty() ? cv::Mat() : crop_center(mask, 2 * N - 1, 2 * N - 1);
-  double acmax;
-  cv::minMaxLoc(ac, nullptr, &acmax);
-  if (!(acmax > 0)) throw InputError("dip: the autocorrelation has no positive value; nothing to retrieve");
-  // The support box, centred in the latent (undefined: the whole latent).
-  const int box_r = opt.support_rows > 0 ? opt.support_rows : N, box_c = opt.support_cols > 0 ? opt.support_cols : N;
-  const int box_r0 = (N - box_r) / 2, box_c0 = (N - box_c) / 2;
-  cv::Mat box_mask;  // CV_8U, 255 inside (for the polish); empty: the whole latent
-  torch::Tensor box;
-  if (box_r < N || box_c < N) {
-    box_mask = cv::Mat::zeros(N, N, CV_8U);
-    box_mask(cv::Rect(box_c0, box_r0, box_c, box_r)).setTo(255);
-    box = to_tensor(box_mask) / 255;
-  }
-  auto latent = [&](Trial& t, const torch::Tensor& zin) {
-    torch::Tensor l = t.net->forward(zin);
-    return box.defined() ? l * box : l;
-  };
-  // Normalise in double before going to float32, so any dynamic range survives.
-  // The target is at unit peak (or unit sum); with "fit" the prediction is
-  // scaled onto it by least squares over the unmasked lags, so a masked or
-  // biased zero lag does not set the scale.
+namespace {
+
+// The measurement as the loss sees it, on the latent's 2N-1 grid.
+struct DipProblem {
+  int N = 0;
+  cv::Mat ac, w;          // measured autocorrelation and mask (empty: all measured)
+  // The support box, centred in the latent (the whole latent when not set).
+  int box_r = 0, box_c = 0, box_r0 = 0, box_c0 = 0;
+  cv::Mat box_mask;       // CV_8U, 255 inside (for the polish); empty: the whole latent
+  torch::Tensor box;      // the same as a 0/1 tensor (undefined: the whole latent)
+  torch::Tensor target;   // the measurement at unit peak (or sum), float32
+  torch::Tensor weight;   // the lags the loss sees: measured less held out (undefined: all)
+  torch::Tensor target64, weight64, held64;  // for the errors, in double precision
+  int n_held = 0;
+};
+
+// Normalise in double before going to float32, so any dynamic range
+// survives. The target is at unit peak (or unit sum); with "fit" the
+// prediction is scaled onto it by least squares over the unmasked lags, so
+// a masked or biased zero lag does not set the scale.
+torch::Tensor normalized_target(const cv::Mat& ac, const cv::Mat& w, double acmax, const DipOptions& opt) {
   double peak_measured = acmax;  // peak_unmasked: over the unmasked lags, as the prediction's
   if (opt.normalize == "peak_unmasked" && !w.empty()) cv::minMaxLoc(ac, nullptr, &peak_measured, nullptr, nullptr, w > 0);
   if (!(peak_measured > 0)) peak_measured = acmax;
   const cv::Mat ac_norm =
       opt.normalize == "sum" ? ac / std::abs(cv::sum(ac)[0] > 0 ? cv::sum(ac)[0] : acmax) : ac / peak_measured;
-  const torch::Tensor target = to_tensor(ac_norm);
-  // The loss sees the measured lags less the held-out ones.
-  const cv::Mat measured = w.empty() ? cv::Mat::ones(ac.size(), CV_64F) : w;
-  const cv::Mat held = holdout_lags(measured, opt.holdout, opt.seed);
-  const int n_held = cv::countNonZero(held);
-  const bool validate = n_held > 0;
-  const torch::Tensor weight = validate ? to_tensor(measured - held) : (w.empty() ? torch::Tensor() : to_tensor(w));
-  const torch::Tensor held64 = validate ? to_tensor(held).to(torch::kFloat64) : torch::Tensor();
-  const LossFn& loss_fn = find_loss(opt.loss).fn;
-  // For the per-iteration data error (double precision), computed once.
-  const torch::Tensor target64 = target.to(torch::kFloat64);
-  const torch::Tensor weight64 = to_tensor(measured).to(torch::kFloat64);
+  return to_tensor(ac_norm);
+}
 
-  DipSummary sum;
-  sum.termination = "completed all iterations";
-  sum.holdout_lags = n_held;
-  const auto t0 = std::chrono::steady_clock::now();
-  auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
+DipProblem make_dip_problem(const cv::Mat& ac_in, const DipOptions& opt, const cv::Mat& mask) {
+  DipProblem p;
+  const int N = p.N = opt.size > 0 ? opt.size : (ac_in.rows + 1) / 2;
+  p.ac = crop_center(ac_in, 2 * N - 1, 2 * N - 1);
+  p.w = mask.empty() ? cv::Mat() : crop_center(mask, 2 * N - 1, 2 * N - 1);
+  double acmax;
+  cv::minMaxLoc(p.ac, nullptr, &acmax);
+  if (!(acmax > 0)) throw InputError("dip: the autocorrelation has no positive value; nothing to retrieve");
+  p.box_r = opt.support_rows > 0 ? opt.support_rows : N, p.box_c = opt.support_cols > 0 ? opt.support_cols : N;
+  p.box_r0 = (N - p.box_r) / 2, p.box_c0 = (N - p.box_c) / 2;
+  if (p.box_r < N || p.box_c < N) {
+    p.box_mask = cv::Mat::zeros(N, N, CV_8U);
+    p.box_mask(cv::Rect(p.box_c0, p.box_r0, p.box_c, p.box_r)).setTo(255);
+    p.box = to_tensor(p.box_mask) / 255;
+  }
+  p.target = normalized_target(p.ac, p.w, acmax, opt);
+  // The loss sees the measured lags less the held-out ones.
+  const cv::Mat measured = p.w.empty() ? cv::Mat::ones(p.ac.size(), CV_64F) : p.w;
+  const cv::Mat held = holdout_lags(measured, opt.holdout, opt.seed);
+  p.n_held = cv::countNonZero(held);
+  p.weight = p.n_held > 0 ? to_tensor(measured - held) : (p.w.empty() ? torch::Tensor() : to_tensor(p.w));
+  if (p.n_held > 0) p.held64 = to_tensor(held).to(torch::kFloat64);
+  p.target64 = p.target.to(torch::kFloat64);
+  p.weight64 = to_tensor(measured).to(torch::kFloat64);
+  return p;
+}
+
+// One run of the self-supervised reconstruction: the restarts, the warm
+// start, the iterations with their result and stopping rules, the polish.
+class DipRun {
+ public:
+  DipRun(const DipProblem& p, const DipOptions& opt, const cv::Mat& truth)
+      : p_(p), opt_(opt), truth_(truth), loss_fn_(find_loss(opt.loss).fn), t0_(std::chrono::steady_clock::now()) {
+    sum_.termination = "completed all iterations";
+    sum_.holdout_lags = p.n_held;
+  }
+
+  DipSummary solve() {
+    choose_trial();
+    if (opt_.init == "hio") warm_start_from_hio();
+    Progress progress("dip", opt_.iterations);
+    for (long it = 0; it < opt_.iterations; ++it)
+      if (!iteration(it, progress)) break;
+    progress.finish();
+    if (sum_.best.empty()) untrained_result();
+    if (opt_.polish_iterations > 0 && !sum_.interrupted && sum_.best_iter >= 0 && !interrupted())
+      polish(p_.ac, p_.w, opt_, p_.N, p_.box_mask, sum_);
+    if (!std::isfinite(best_loss_)) best_loss_ = 1.0;
+    sum_.best_loss = best_loss_;
+    sum_.seconds = elapsed();
+    return sum_;
+  }
+
+ private:
+  double elapsed() const { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0_).count(); }
+  bool validating() const { return p_.n_held > 0; }
+
+  torch::Tensor latent(Trial& t, const torch::Tensor& zin) {
+    torch::Tensor l = t.net->forward(zin);
+    return p_.box.defined() ? l * p_.box : l;
+  }
 
   // The latent's autocorrelation, scaled onto the target as the loss sees it.
-  auto predicted = [&](const torch::Tensor& l) {
-    return opt.normalize == "fit" ? fit_scale(autocorr_torch(l), target, weight)
-                                  : normalize_autocorr(autocorr_torch(l), opt.normalize, weight);
-  };
-  auto step = [&](Trial& t, double lr, torch::Tensor* latent_out) {
+  torch::Tensor predicted(const torch::Tensor& l) const {
+    return opt_.normalize == "fit" ? fit_scale(autocorr_torch(l), p_.target, p_.weight)
+                                   : normalize_autocorr(autocorr_torch(l), opt_.normalize, p_.weight);
+  }
+
+  // One Adam step at rate lr: the loss and the prediction (and the latent).
+  std::pair<double, torch::Tensor> step(Trial& t, double lr, torch::Tensor* latent_out) {
     t.adam->set_lr(lr);
     t.adam->zero_grad();
     torch::Tensor zin = t.z;
-    if (opt.input_noise > 0) zin = noisy_input(t.z, opt.input_noise, t.seed, t.draws++);
+    if (opt_.input_noise > 0) zin = noisy_input(t.z, opt_.input_noise, t.seed, t.draws++);
     const torch::Tensor l = latent(t, zin);
     const torch::Tensor pred = predicted(l);
-    torch::Tensor loss = loss_fn(pred, target, weight);
+    torch::Tensor loss = loss_fn_(pred, p_.target, p_.weight);
     const double v = loss.item<double>();
     if (std::isfinite(v)) {
       loss.backward();
@@ -362,133 +401,170 @@ DipSummary solve_dip(const cv::Mat& ac_in, const DipOptions& opt, const cv::Mat&
     }
     if (latent_out) *latent_out = l.detach();
     return std::make_pair(v, pred.detach());
-  };
+  }
 
   // Restarts: short trials from different seeds; the one with the lowest loss continues.
-  std::unique_ptr<Trial> trial;
-  if (opt.restarts > 1) {
-    double best = 1e300;
-    for (int r = 0; r < opt.restarts && !interrupted(); ++r) {
-      auto t = std::make_unique<Trial>(make_trial(opt, N, opt.seed + 1000003ULL * r));
-      double last = 1e300;
-      for (int k = 0; k < opt.restart_iterations && !interrupted(); ++k) last = step(*t, opt.lr, nullptr).first;
-      if (std::isfinite(last) && last < best) best = last, trial = std::move(t);
+  void choose_trial() {
+    if (opt_.restarts > 1) {
+      double best = 1e300;
+      for (int r = 0; r < opt_.restarts && !interrupted(); ++r) {
+        auto t = std::make_unique<Trial>(make_trial(opt_, p_.N, opt_.seed + 1000003ULL * r));
+        double last = 1e300;
+        for (int k = 0; k < opt_.restart_iterations && !interrupted(); ++k) last = step(*t, opt_.lr, nullptr).first;
+        if (std::isfinite(last) && last < best) best = last, trial_ = std::move(t);
+      }
     }
+    if (!trial_) trial_ = std::make_unique<Trial>(make_trial(opt_, p_.N, opt_.seed));
   }
-  if (!trial) trial = std::make_unique<Trial>(make_trial(opt, N, opt.seed));
 
-  if (opt.init == "hio") {
-    // Warm start: fit the network's output to an HIO reconstruction (in
-    // the sigmoid's linear range), then refine with the autocorrelation loss.
-    HioOptions ho = opt.hio;
-    ho.size = N;
-    ho.seed = opt.seed;
-    ho.support_rows = box_r, ho.support_cols = box_c;
-    const HioSummary hs = solve_hio(ac, ho, w);
+  // Warm start: fit the network's output to an HIO reconstruction (in the
+  // sigmoid's linear range), then refine with the autocorrelation loss.
+  void warm_start_from_hio() {
+    HioOptions ho = opt_.hio;
+    ho.size = p_.N;
+    ho.seed = opt_.seed;
+    ho.support_rows = p_.box_r, ho.support_cols = p_.box_c;
+    const HioSummary hs = solve_hio(p_.ac, ho, p_.w);
     double hmax;
     cv::minMaxLoc(hs.best, nullptr, &hmax);
     // HIO's box sits at the origin, the latent's in the centre: move it there.
-    cv::Mat hio_img = cv::Mat::zeros(N, N, CV_64F);
-    hs.best(cv::Rect(0, 0, box_c, box_r)).copyTo(hio_img(cv::Rect(box_c0, box_r0, box_c, box_r)));
+    cv::Mat hio_img = cv::Mat::zeros(p_.N, p_.N, CV_64F);
+    hs.best(cv::Rect(0, 0, p_.box_c, p_.box_r)).copyTo(hio_img(cv::Rect(p_.box_c0, p_.box_r0, p_.box_c, p_.box_r)));
     const torch::Tensor goal = to_tensor(hmax > 0 ? hio_img * (0.8 / hmax) : hio_img);
-    for (int k = 0; k < opt.warm_iterations && !interrupted(); ++k) {
-      trial->adam->zero_grad();
-      auto l = latent(*trial, trial->z);
+    for (int k = 0; k < opt_.warm_iterations && !interrupted(); ++k) {
+      trial_->adam->zero_grad();
+      auto l = latent(*trial_, trial_->z);
       auto loss = (l - goal).square().mean();
       loss.backward();
-      trial->adam->step();
+      trial_->adam->step();
     }
-    sum.warm_seconds = elapsed();
+    sum_.warm_seconds = elapsed();
   }
 
-  const bool with_truth = !truth.empty();
-  Progress progress("dip", opt.iterations);
-  double best_loss = 1e300, min_loss = 1e300, first_loss = 0, last_improve = 1e300, best_score = 1e300;
-  long last_improve_it = 0;
-  int above = 0;
-  torch::Tensor averaged;  // dip.average's moving average of the outputs
-  for (long it = 0; it < opt.iterations; ++it) {
+  // The rate at iteration it: cosine decay from lr to lr_final.
+  double rate(long it) const {
+    if (opt_.lr_final > 0 && opt_.iterations > 1)
+      return opt_.lr_final +
+             0.5 * (opt_.lr - opt_.lr_final) * (1 + std::cos(M_PI * double(it) / (opt_.iterations - 1)));
+    return opt_.lr;
+  }
+
+  // One iteration: step, score its candidate, keep it if best, and decide
+  // whether to go on (false: interrupted, diverged or converged).
+  bool iteration(long it, Progress& progress) {
     if (interrupted()) {
-      sum.interrupted = true;
-      sum.termination = "interrupted (SIGINT) at iteration " + std::to_string(it) + "; best so far kept";
-      break;
+      sum_.interrupted = true;
+      sum_.termination = "interrupted (SIGINT) at iteration " + std::to_string(it) + "; best so far kept";
+      return false;
     }
-    double lr = opt.lr;
-    if (opt.lr_final > 0 && opt.iterations > 1)
-      lr = opt.lr_final + 0.5 * (opt.lr - opt.lr_final) * (1 + std::cos(M_PI * double(it) / (opt.iterations - 1)));
     torch::Tensor latent;
-    auto [v, pred] = step(*trial, lr, &latent);
-    const bool finite = std::isfinite(v) && torch::isfinite(latent).all().item<bool>();
-    if (!finite) {
-      sum.diverged = true;
-      sum.termination = "diverged at iteration " + std::to_string(it) + " (non-finite loss); best iterate kept";
-      break;
+    auto [v, pred] = step(*trial_, rate(it), &latent);
+    if (!(std::isfinite(v) && torch::isfinite(latent).all().item<bool>())) {
+      sum_.diverged = true;
+      sum_.termination = "diverged at iteration " + std::to_string(it) + " (non-finite loss); best iterate kept";
+      return false;
     }
-    if (it == 0) first_loss = v;
+    if (it == 0) first_loss_ = v;
     IterationRecord rec;
     rec.iter = it;
     rec.loss = v;
+    const double score = score_candidate(latent, pred, v, it, rec);
+    rec.seconds = elapsed();
+    sum_.records.push_back(rec);
+    progress.update(it + 1, v);
+    if (opt_.checkpoint_every > 0 && opt_.checkpoint && (it + 1) % opt_.checkpoint_every == 0)
+      opt_.checkpoint(sum_.best, it);
+    return !diverging(v, it) && !converged(score, it);
+  }
+
+  // What this iteration offers as the result (the latent, or with
+  // dip.average the moving average of the latents), its data and held-out
+  // errors, kept when its score is the best so far. Returns the score: the
+  // held-out error when lags are held out, else the candidate's loss.
+  double score_candidate(const torch::Tensor& latent, torch::Tensor pred, double v, long it, IterationRecord& rec) {
     double held_error = -1, candidate_loss = v;
-    torch::Tensor candidate = latent;  // what this iteration offers as the result
+    torch::Tensor candidate = latent;
     {
       torch::NoGradGuard ng;
-      if (opt.average > 0) {
-        averaged = averaged.defined() ? averaged * opt.average + latent * (1 - opt.average) : latent.clone();
-        candidate = averaged;
+      if (opt_.average > 0) {
+        averaged_ = averaged_.defined() ? averaged_ * opt_.average + latent * (1 - opt_.average) : latent.clone();
+        candidate = averaged_;
         pred = predicted(candidate);
-        candidate_loss = loss_fn(pred, target, weight).item<double>();
+        candidate_loss = loss_fn_(pred, p_.target, p_.weight).item<double>();
       }
       // data error: min_s ||s p - m|| / ||m|| on the normalised arrays, every measured lag.
-      rec.data_error = relative_error(pred, target64, weight64);
-      if (validate) rec.holdout_error = held_error = relative_error(pred, target64, held64);
+      rec.data_error = relative_error(pred, p_.target64, p_.weight64);
+      if (validating()) rec.holdout_error = held_error = relative_error(pred, p_.target64, p_.held64);
     }
-    // The result: the lowest held-out error when lags are held out, else the lowest loss.
-    const double score = validate ? held_error : candidate_loss;
-    min_loss = std::min(min_loss, v);
-    if (score < best_score) {
-      best_score = score, best_loss = candidate_loss;
-      sum.best = to_mat(candidate);
-      sum.best_iter = it;
-      sum.best_holdout_error = held_error;
+    const double score = validating() ? held_error : candidate_loss;
+    min_loss_ = std::min(min_loss_, v);
+    if (score < best_score_) {
+      best_score_ = score, best_loss_ = candidate_loss;
+      sum_.best = to_mat(candidate);
+      sum_.best_iter = it;
+      sum_.best_holdout_error = held_error;
     }
-    if (with_truth) rec.image_error = register_to_truth(to_mat(candidate), truth).error;
-    rec.seconds = elapsed();
-    sum.records.push_back(rec);
-    progress.update(it + 1, v);
-    if (opt.checkpoint_every > 0 && opt.checkpoint && (it + 1) % opt.checkpoint_every == 0) opt.checkpoint(sum.best, it);
-    // Divergence: far above both the start and the best for 50 iterations in a row.
-    above = (v > std::max(1.5 * first_loss, opt.divergence_factor * min_loss)) ? above + 1 : 0;
-    if (above >= 50) {
-      sum.diverged = true;
-      sum.termination = "diverged at iteration " + std::to_string(it) + " (loss far above its best for 50 iterations); best iterate kept";
-      break;
-    }
-    if (opt.patience > 0) {
-      if (score < last_improve * (1 - opt.tolerance)) last_improve = score, last_improve_it = it;
-      else if (it - last_improve_it >= opt.patience) {
-        sum.termination = std::string("converged: no relative improvement of the ") +
-                          (validate ? "held-out error" : "loss") + " by " + std::to_string(opt.tolerance) + " in " +
-                          std::to_string(opt.patience) + " iterations";
-        break;
-      }
-    }
+    if (!truth_.empty()) rec.image_error = register_to_truth(to_mat(candidate), truth_).error;
+    return score;
   }
-  progress.finish();
-  if (sum.best.empty()) {
-    // No iteration ran (0 iterations or an immediate stop): report the
-    // network's initial output so the caller still has an image.
+
+  // Divergence: far above both the start and the best for 50 iterations in a row.
+  bool diverging(double v, long it) {
+    above_ = (v > std::max(1.5 * first_loss_, opt_.divergence_factor * min_loss_)) ? above_ + 1 : 0;
+    if (above_ < 50) return false;
+    sum_.diverged = true;
+    sum_.termination =
+        "diverged at iteration " + std::to_string(it) + " (loss far above its best for 50 iterations); best iterate kept";
+    return true;
+  }
+
+  // The stopping rule: no relative improvement of the score by `tolerance` in `patience` iterations.
+  bool converged(double score, long it) {
+    if (opt_.patience <= 0) return false;
+    if (score < last_improve_ * (1 - opt_.tolerance)) {
+      last_improve_ = score, last_improve_it_ = it;
+      return false;
+    }
+    if (it - last_improve_it_ < opt_.patience) return false;
+    sum_.termination = std::string("converged: no relative improvement of the ") +
+                       (validating() ? "held-out error" : "loss") + " by " + std::to_string(opt_.tolerance) + " in " +
+                       std::to_string(opt_.patience) + " iterations";
+    return true;
+  }
+
+  // No iteration ran (0 iterations or an immediate stop): the network's
+  // initial output, so the caller still has an image.
+  void untrained_result() {
     torch::NoGradGuard ng;
-    sum.best = to_mat(latent(*trial, trial->z));
-    sum.best_iter = -1;
-    if (opt.iterations == 0) sum.termination = "zero iterations requested: the untrained network's output";
-    best_loss = loss_fn(predicted(to_tensor(sum.best)), target, weight).item<double>();
+    sum_.best = to_mat(latent(*trial_, trial_->z));
+    sum_.best_iter = -1;
+    if (opt_.iterations == 0) sum_.termination = "zero iterations requested: the untrained network's output";
+    best_loss_ = loss_fn_(predicted(to_tensor(sum_.best)), p_.target, p_.weight).item<double>();
   }
-  if (opt.polish_iterations > 0 && !sum.interrupted && sum.best_iter >= 0 && !interrupted())
-    polish(ac, w, opt, N, box_mask, sum);
-  if (!std::isfinite(best_loss)) best_loss = 1.0;
-  sum.best_loss = best_loss;
-  sum.seconds = elapsed();
-  return sum;
+
+  const DipProblem& p_;
+  const DipOptions& opt_;
+  const cv::Mat& truth_;
+  const LossFn& loss_fn_;
+  const std::chrono::steady_clock::time_point t0_;
+  DipSummary sum_;
+  std::unique_ptr<Trial> trial_;
+  torch::Tensor averaged_;  // dip.average's moving average of the outputs
+  double best_loss_ = 1e300, min_loss_ = 1e300, first_loss_ = 0, last_improve_ = 1e300, best_score_ = 1e300;
+  long last_improve_it_ = 0;
+  int above_ = 0;
+};
+
+}  // namespace
+
+DipSummary solve_dip(const cv::Mat& ac_in, const DipOptions& opt, const cv::Mat& mask, const cv::Mat& truth) {
+  if (ac_in.empty() || ac_in.type() != CV_64FC1 || ac_in.rows != ac_in.cols || ac_in.rows % 2 == 0)
+    throw InputError("dip: expected a square, odd-sized, centred autocorrelation");
+  opt.validate(ac_in.rows);
+  set_torch_threads(opt.threads);
+  keep_freed_memory_for_reuse();
+  const DipProblem problem = make_dip_problem(ac_in, opt, mask);
+  return DipRun(problem, opt, truth).solve();
 }
 
 }  // namespace iic
