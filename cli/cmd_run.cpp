@@ -38,6 +38,178 @@ std::string num(double v, int prec = 4) {
 
 }  // namespace
 
+namespace {
+
+// What the stages pass on: the data, and the report's record of each stage.
+struct RunState {
+  explicit RunState(RunRecord& r) : rec(r) {}
+  RunRecord& rec;
+  std::vector<Stage> stages;
+  cv::Mat truth, autocorr;
+  std::optional<cv::Point> glint_pos;
+  nlohmann::json& summary() { return rec.summary(); }
+};
+
+// Geometry, when given: the predicted resolution belongs in the report.
+void resolution_stage(const Config& cfg, RunState& st) {
+  if (!cfg.root().has("scene")) {
+    st.stages.push_back({"resolution", false, "no scene: section, so no geometry to predict from"});
+    return;
+  }
+  const Scene scene = scene_from_config(cfg.section("scene"));
+  st.summary()["resolution"] = resolution_json(scene);
+  st.stages.push_back({"resolution", true, "the scene gives the geometry (t, R, optics)"});
+}
+
+// Simulated or measured frames through the front end: the autocorrelation.
+void frames_stages(const Config& cfg, RunState& st) {
+  const ConfigSection in = cfg.section("input"), fe_cfg = cfg.section("frontend");
+  const bool sim = has_simulation(cfg);
+  const std::optional<SimulationSetup> simulation =
+      sim ? std::optional<SimulationSetup>(simulation_from_config(cfg)) : std::nullopt;
+  FrontEndOptions fo;
+  fo.subimage = int(fe_cfg.get_int("subimage", simulation ? simulation->sim.subimage : 449));
+  fo.fft_plan = fe_cfg.get_string("fft_plan", fo.fft_plan);
+  if (in.has("dark")) fo.dark = read_image(in.get_string("dark", ""));
+  FrontEnd fe(fo);
+  if (sim) {
+    const SimulationSetup& s = *simulation;
+    st.truth = simulated_truth(cfg, s, &st.glint_pos);
+    write_tiff_f32(st.rec.path("truth.tiff"), st.truth);
+    write_png_preview(st.rec.path("truth.png"), st.truth);
+    int shown = 0;
+    simulate_frames(st.truth, s.sim, [&](int, const cv::Mat& f) {
+      if (!shown++) write_png_preview(st.rec.path("frame0.png"), f);
+      fe.add_frame(f, "simulated frame");
+    });
+    st.stages.push_back({"simulate", true, "the scene asks for a simulated object (" + s.object + ", " +
+                                               std::to_string(s.sim.frames) + " frames, seed " + std::to_string(s.sim.seed) + ")"});
+    st.summary()["seed"] = s.sim.seed;
+  } else {
+    st.stages.push_back({"simulate", false, "the scene gives measured frames"});
+    std::optional<cv::Rect> roi;
+    if (in.has("roi")) roi = parse_roi(in.get_string("roi", ""));
+    FrameSource src(in.get_strings("frames", {}), roi);
+    fe.add_frames(src.size(), [&](size_t i) { return read_finite_frame(src, i); }, [&](size_t i) { return src.name(i); });
+  }
+  FrontEndResult res = fe.finish();
+  // No crop by default: conditioning finds the support, and it needs lags
+  // beyond the support to tell the background and fixed-pattern lines apart.
+  const int crop = int(fe_cfg.get_int("crop", 0));
+  if (crop < 0 || crop > res.autocorr.rows) fe_cfg.fail("crop", "0 (none) or a size up to the sub-image size");
+  st.autocorr = crop > 0 ? crop_center(res.autocorr, crop, crop) : centered_odd_square(res.autocorr);
+  write_tiff_f32(st.rec.path("autocorr.tiff"), st.autocorr);
+  write_tiff_f32(st.rec.path("power_spectrum.tiff"), res.power_spectrum);
+  PreviewOptions sq;
+  sq.contrast = Contrast::kSqrt;
+  write_png_preview(st.rec.path("autocorr.png"), st.autocorr, sq);
+  st.stages.push_back({"front end", true, std::to_string(res.frames) + " frames, " + std::to_string(res.subimages) +
+                                              " sub-images of " + std::to_string(fo.subimage) + " px"});
+  st.summary()["frontend"] = {{"frames", res.frames}, {"subimages", res.subimages}, {"subimage", fo.subimage}};
+}
+
+// An autocorrelation given as input: no simulation, no front end.
+void given_autocorrelation(const ConfigSection& in, RunState& st) {
+  st.stages.push_back({"simulate", false, "the scene gives an autocorrelation"});
+  st.stages.push_back({"front end", false, "the input is already an autocorrelation"});
+  std::optional<cv::Rect> roi;
+  if (in.has("roi")) roi = parse_roi(in.get_string("roi", ""));
+  st.autocorr = read_image(in.get_string("autocorr", ""), roi);
+}
+
+// Glint readout: no phase retrieval needed when the object carries a point reflector.
+void glint_stage(const ConfigSection& gl, RunState& st) {
+  const std::string readout = gl.get_string("readout", "auto");
+  if (readout != "auto" && readout != "true" && readout != "false") gl.fail("readout", "auto, true or false");
+  if (gl.has("position")) {
+    const auto p = gl.get_doubles("position", 2, {});
+    st.glint_pos = cv::Point(int(p[0]), int(p[1]));
+  }
+  const bool do_glint = readout == "true" || (readout == "auto" && st.glint_pos.has_value());
+  if (!do_glint) {
+    st.stages.push_back({"glint readout", false, readout == "false" ? "switched off (glint.readout: false)"
+                                                                     : "no glint known in the scene (glint.position)"});
+    return;
+  }
+  const cv::Mat ac = centered_odd_square(st.autocorr);
+  const GlintReadout g = glint_readout(ac, st.glint_pos);
+  write_tiff_f32(st.rec.path("glint_readout.tiff"), g.image);
+  write_png_preview(st.rec.path("glint_readout.png"), g.image);
+  nlohmann::json gj = {{"glint", {g.glint.x, g.glint.y}}, {"detected", g.detected}};
+  std::string why = g.detected ? "glint found from the autocorrelation at (" : "glint position given at (";
+  why += std::to_string(g.glint.x) + ", " + std::to_string(g.glint.y) + ")";
+  if (!st.truth.empty()) {
+    const Registration reg = register_to_truth(g.image, st.truth);
+    gj["registered_error"] = reg.error;
+    why += ", registered error " + num(reg.error);
+  }
+  st.summary()["glint_readout"] = gj;
+  st.stages.push_back({"glint readout", true, why});
+}
+
+ReconstructOutcome reconstruct_stage(ReconstructSetup& setup, RunState& st) {
+  ReconstructOutcome out;
+  if (setup.methods.empty()) {
+    st.stages.push_back({"reconstruct", false, "reconstruct.methods is empty"});
+  } else {
+    setup.autocorr = st.autocorr;
+    setup.truth = st.truth;
+    out = run_reconstruction(setup, st.rec.dir());
+    std::string m;
+    for (const auto& s : setup.methods) m += (m.empty() ? "" : " and ") + s;
+    st.stages.push_back({"condition", out.conditioned, out.conditioned ? "on by default for measured data" : "reconstruct.condition: false"});
+    st.stages.push_back({"reconstruct", true, m + (setup.methods.size() > 1 ? ", side by side on the same input" : "")});
+    st.summary()["reconstruction"] = outcome_json(out);
+  }
+  st.stages.push_back({"metrics", !st.truth.empty(), st.truth.empty() ? "no truth known: data errors only" : "the truth is known"});
+  return out;
+}
+
+// report.md: which stages ran and why, the resolution, the results.
+std::string report_markdown(const Config& cfg, RunState& st, const ReconstructOutcome& out) {
+  std::ostringstream md;
+  md << "# iic run\n\nConfig: `" << cfg.name() << "` (resolved copy: `config.yaml`).\n\n## Stages\n\n| stage | ran | why |\n|---|---|---|\n";
+  for (const auto& s : st.stages) md << "| " << s.name << " | " << (s.ran ? "yes" : "no") << " | " << s.why << " |\n";
+  if (st.summary().contains("resolution")) {
+    const auto& j = st.summary()["resolution"];
+    auto show = [&](const char* k, double scale, const char* unit) {
+      return j[k].is_null() ? std::string("unresolvable") : num(j[k].get<double>() * scale) + " " + unit;
+    };
+    md << "\n## Predicted resolution\n\ndx = " << show("dx_m", 1e6, "um") << ", dy = " << show("dy_m", 1e6, "um")
+       << "; cutoffs " << show("cutoff_x_lp_per_mm", 1, "lp/mm") << " (x), " << show("cutoff_y_lp_per_mm", 1, "lp/mm")
+       << " (y).\n";
+  }
+  if (st.summary().contains("glint_readout")) md << "\n## Glint readout\n\n![glint readout](glint_readout.png)\n";
+  if (out.methods.empty()) return md.str();
+  md << "\n## Reconstruction\n\n| method | wall (s) | data error | registered error | registered SSIM |\n|---|---|---|---|---|\n";
+  for (const auto& m : out.methods)
+    md << "| " << m.method << " | " << num(m.seconds) << " | " << num(m.data_error) << " | "
+       << (m.has_truth ? num(m.registration.error) : "-") << " | " << (m.has_truth ? num(m.registered_ssim) : "-") << " |\n";
+  md << "\n";
+  // The solvers' own one-line reports: iterations, best start, whether DIP's polish was kept.
+  for (const auto& m : out.methods) md << "- " << m.report << "\n";
+  md << "\n![montage](montage.png)\n\n![error against time](error_vs_time.png)\n";
+  if (out.conditioned) {
+    md << "\n## Conditioning\n\n";
+    for (const auto& s : out.condition_report.steps) md << "- " << s << "\n";
+    md << "\n![conditioning](condition_preview.png)\n";
+  }
+  if (out.interrupted) md << "\n**Interrupted**: the results are the best so far.\n";
+  return md.str();
+}
+
+// Every key of the file is known, and exactly one source of data is given.
+void check_run_file(const Config& cfg) {
+  std::vector<std::string> sections;
+  for (const auto& sec : run_file_sections()) sections.push_back(sec.name);
+  cfg.root().check_keys(sections);
+  cfg.section("input").check_keys(key_names(input_section().keys));
+  cfg.section("frontend").check_keys(key_names(frontend_section().keys));
+  cfg.section("glint").check_keys(key_names(glint_section().keys));
+}
+
+}  // namespace
+
 int cmd_run(int argc, char** argv) {
   cxxopts::Options o("iic run", "The main job: a scene file describes what is known; only the stages it needs run.");
   add_common_options(o);
@@ -46,172 +218,33 @@ int cmd_run(int argc, char** argv) {
   if (r.count("help")) return std::cout << o.help(), 0;
   apply_runtime_options(r);
   Config cfg = load_config(r, "configs/default.yaml");
-  std::vector<std::string> sections;
-  for (const auto& sec : run_file_sections()) sections.push_back(sec.name);
-  cfg.root().check_keys(sections);
+  check_run_file(cfg);
   threads_to_config(r, cfg);
   const ConfigSection in = cfg.section("input");
-  in.check_keys(key_names(input_section().keys));
-  const ConfigSection fe_cfg = cfg.section("frontend");
-  fe_cfg.check_keys(key_names(frontend_section().keys));
-  const ConfigSection gl = cfg.section("glint");
-  gl.check_keys(key_names(glint_section().keys));
   ReconstructSetup setup = reconstruct_setup_from_config(cfg);  // validates those sections up front
-
-  RunRecord rec("run", argc, argv);
-  rec.open(r["out"].as<std::string>());
-  std::vector<Stage> stages;
-  nlohmann::json& summary = rec.summary();
-  const bool sim = has_simulation(cfg);
-  const bool frames = in.has("frames");
-  const bool given_ac = in.has("autocorr");
+  const bool sim = has_simulation(cfg), frames = in.has("frames"), given_ac = in.has("autocorr");
   if (int(sim) + int(frames) + int(given_ac) != 1)
     throw InputError(cfg.name() + ": give exactly one source: a simulate: section, input.frames, or input.autocorr");
 
-  // Geometry, when given: the predicted resolution belongs in the report.
-  std::optional<Scene> scene;
-  if (cfg.root().has("scene")) {
-    scene = scene_from_config(cfg.section("scene"));
-    summary["resolution"] = resolution_json(*scene);
-    stages.push_back({"resolution", true, "the scene gives the geometry (t, R, optics)"});
-  } else {
-    stages.push_back({"resolution", false, "no scene: section, so no geometry to predict from"});
-  }
+  RunRecord rec("run", argc, argv);
+  rec.open(r["out"].as<std::string>());
+  RunState st(rec);
+  resolution_stage(cfg, st);
+  if (in.has("truth")) st.truth = read_image(in.get_string("truth", ""));
+  if (sim || frames) frames_stages(cfg, st);
+  else given_autocorrelation(in, st);
+  require_finite(st.autocorr, "autocorrelation");
+  if (!st.truth.empty()) require_finite(st.truth, "truth");
+  glint_stage(cfg.section("glint"), st);
+  const ReconstructOutcome out = reconstruct_stage(setup, st);
 
-  cv::Mat truth, autocorr;
-  std::optional<cv::Point> glint_pos;
-  if (in.has("truth")) truth = read_image(in.get_string("truth", ""));
-  if (sim || frames) {
-    const std::optional<SimulationSetup> simulation =
-        sim ? std::optional<SimulationSetup>(simulation_from_config(cfg)) : std::nullopt;
-    FrontEndOptions fo;
-    fo.subimage = int(fe_cfg.get_int("subimage", simulation ? simulation->sim.subimage : 449));
-    fo.fft_plan = fe_cfg.get_string("fft_plan", fo.fft_plan);
-    if (in.has("dark")) fo.dark = read_image(in.get_string("dark", ""));
-    FrontEnd fe(fo);
-    if (sim) {
-      const SimulationSetup& s = *simulation;
-      truth = simulated_truth(cfg, s, &glint_pos);
-      write_tiff_f32(rec.path("truth.tiff"), truth);
-      write_png_preview(rec.path("truth.png"), truth);
-      int shown = 0;
-      simulate_frames(truth, s.sim, [&](int, const cv::Mat& f) {
-        if (!shown++) write_png_preview(rec.path("frame0.png"), f);
-        fe.add_frame(f, "simulated frame");
-      });
-      stages.push_back({"simulate", true, "the scene asks for a simulated object (" + s.object + ", " +
-                                               std::to_string(s.sim.frames) + " frames, seed " + std::to_string(s.sim.seed) + ")"});
-      summary["seed"] = s.sim.seed;
-    } else {
-      stages.push_back({"simulate", false, "the scene gives measured frames"});
-      std::optional<cv::Rect> roi;
-      if (in.has("roi")) roi = parse_roi(in.get_string("roi", ""));
-      FrameSource src(in.get_strings("frames", {}), roi);
-      fe.add_frames(src.size(), [&](size_t i) { return read_finite_frame(src, i); }, [&](size_t i) { return src.name(i); });
-    }
-    FrontEndResult res = fe.finish();
-    // No crop by default: conditioning finds the support, and it needs lags
-    // beyond the support to tell the background and fixed-pattern lines apart.
-    const int crop = int(fe_cfg.get_int("crop", 0));
-    if (crop < 0 || crop > res.autocorr.rows) fe_cfg.fail("crop", "0 (none) or a size up to the sub-image size");
-    autocorr = crop > 0 ? crop_center(res.autocorr, crop, crop) : centered_odd_square(res.autocorr);
-    write_tiff_f32(rec.path("autocorr.tiff"), autocorr);
-    write_tiff_f32(rec.path("power_spectrum.tiff"), res.power_spectrum);
-    PreviewOptions sq;
-    sq.contrast = Contrast::kSqrt;
-    write_png_preview(rec.path("autocorr.png"), autocorr, sq);
-    stages.push_back({"front end", true, std::to_string(res.frames) + " frames, " + std::to_string(res.subimages) +
-                                             " sub-images of " + std::to_string(fo.subimage) + " px"});
-    summary["frontend"] = {{"frames", res.frames}, {"subimages", res.subimages}, {"subimage", fo.subimage}};
-  } else {
-    stages.push_back({"simulate", false, "the scene gives an autocorrelation"});
-    stages.push_back({"front end", false, "the input is already an autocorrelation"});
-    std::optional<cv::Rect> roi;
-    if (in.has("roi")) roi = parse_roi(in.get_string("roi", ""));
-    autocorr = read_image(in.get_string("autocorr", ""), roi);
-  }
-  require_finite(autocorr, "autocorrelation");
-  if (!truth.empty()) require_finite(truth, "truth");
-
-  // Glint readout: no phase retrieval needed when the object carries a point reflector.
-  const std::string readout = gl.get_string("readout", "auto");
-  if (readout != "auto" && readout != "true" && readout != "false") gl.fail("readout", "auto, true or false");
-  if (gl.has("position")) {
-    const auto p = gl.get_doubles("position", 2, {});
-    glint_pos = cv::Point(int(p[0]), int(p[1]));
-  }
-  const bool do_glint = readout == "true" || (readout == "auto" && glint_pos.has_value());
-  if (do_glint) {
-    const cv::Mat ac = centered_odd_square(autocorr);
-    const GlintReadout g = glint_readout(ac, glint_pos);
-    write_tiff_f32(rec.path("glint_readout.tiff"), g.image);
-    write_png_preview(rec.path("glint_readout.png"), g.image);
-    nlohmann::json gj = {{"glint", {g.glint.x, g.glint.y}}, {"detected", g.detected}};
-    std::string why = g.detected ? "glint found from the autocorrelation at (" : "glint position given at (";
-    why += std::to_string(g.glint.x) + ", " + std::to_string(g.glint.y) + ")";
-    if (!truth.empty()) {
-      const Registration reg = register_to_truth(g.image, truth);
-      gj["registered_error"] = reg.error;
-      why += ", registered error " + num(reg.error);
-    }
-    summary["glint_readout"] = gj;
-    stages.push_back({"glint readout", true, why});
-  } else {
-    stages.push_back({"glint readout", false, readout == "false" ? "switched off (glint.readout: false)"
-                                                                  : "no glint known in the scene (glint.position)"});
-  }
-
-  ReconstructOutcome out;
-  if (!setup.methods.empty()) {
-    setup.autocorr = autocorr;
-    setup.truth = truth;
-    out = run_reconstruction(setup, rec.dir());
-    std::string m;
-    for (const auto& s : setup.methods) m += (m.empty() ? "" : " and ") + s;
-    stages.push_back({"condition", out.conditioned, out.conditioned ? "on by default for measured data" : "reconstruct.condition: false"});
-    stages.push_back({"reconstruct", true, m + (setup.methods.size() > 1 ? ", side by side on the same input" : "")});
-    summary["reconstruction"] = outcome_json(out);
-  } else {
-    stages.push_back({"reconstruct", false, "reconstruct.methods is empty"});
-  }
-  stages.push_back({"metrics", !truth.empty(), truth.empty() ? "no truth known: data errors only" : "the truth is known"});
-
-  // report.md
-  std::ostringstream md;
-  md << "# iic run\n\nConfig: `" << cfg.name() << "` (resolved copy: `config.yaml`).\n\n## Stages\n\n| stage | ran | why |\n|---|---|---|\n";
-  for (const auto& s : stages) md << "| " << s.name << " | " << (s.ran ? "yes" : "no") << " | " << s.why << " |\n";
-  if (summary.contains("resolution")) {
-    const auto& j = summary["resolution"];
-    auto show = [&](const char* k, double scale, const char* unit) {
-      return j[k].is_null() ? std::string("unresolvable") : num(j[k].get<double>() * scale) + " " + unit;
-    };
-    md << "\n## Predicted resolution\n\ndx = " << show("dx_m", 1e6, "um") << ", dy = " << show("dy_m", 1e6, "um")
-       << "; cutoffs " << show("cutoff_x_lp_per_mm", 1, "lp/mm") << " (x), " << show("cutoff_y_lp_per_mm", 1, "lp/mm")
-       << " (y).\n";
-  }
-  if (summary.contains("glint_readout")) md << "\n## Glint readout\n\n![glint readout](glint_readout.png)\n";
-  if (!out.methods.empty()) {
-    md << "\n## Reconstruction\n\n| method | wall (s) | data error | registered error | registered SSIM |\n|---|---|---|---|---|\n";
-    for (const auto& m : out.methods)
-      md << "| " << m.method << " | " << num(m.seconds) << " | " << num(m.data_error) << " | "
-         << (m.has_truth ? num(m.registration.error) : "-") << " | " << (m.has_truth ? num(m.registered_ssim) : "-") << " |\n";
-    md << "\n";
-    // The solvers' own one-line reports: iterations, best start, whether DIP's polish was kept.
-    for (const auto& m : out.methods) md << "- " << m.report << "\n";
-    md << "\n![montage](montage.png)\n\n![error against time](error_vs_time.png)\n";
-    if (out.conditioned) {
-      md << "\n## Conditioning\n\n";
-      for (const auto& s : out.condition_report.steps) md << "- " << s << "\n";
-      md << "\n![conditioning](condition_preview.png)\n";
-    }
-    if (out.interrupted) md << "\n**Interrupted**: the results are the best so far.\n";
-  }
-  write_text_atomically(rec.path("report.md"), md.str());
+  write_text_atomically(rec.path("report.md"), report_markdown(cfg, st, out));
+  nlohmann::json& summary = st.summary();
   summary["stages"] = nlohmann::json::array();
-  for (const auto& s : stages) summary["stages"].push_back({{"stage", s.name}, {"ran", s.ran}, {"why", s.why}});
+  for (const auto& s : st.stages) summary["stages"].push_back({{"stage", s.name}, {"ran", s.ran}, {"why", s.why}});
   summary["interrupted"] = out.interrupted;
   rec.finish(cfg);
-  for (const auto& s : stages) std::cout << (s.ran ? "[ran]  " : "[skip] ") << s.name << ": " << s.why << "\n";
+  for (const auto& s : st.stages) std::cout << (s.ran ? "[ran]  " : "[skip] ") << s.name << ": " << s.why << "\n";
   for (const auto& m : out.methods) std::cout << m.report << "\n";
   std::cout << "report: " << rec.path("report.md") << "\n";
   return out.interrupted ? 130 : 0;
