@@ -73,6 +73,15 @@ torch::Tensor normalize_autocorr(const torch::Tensor& a, const std::string& how,
   return a / a.amax().clamp_min(1e-12);
 }
 
+// sum |grad l| / sum l (anisotropic TV over the mass): scale-free, as the
+// normalised autocorrelation is.
+torch::Tensor relative_total_variation(const torch::Tensor& l) {
+  const int64_t h = l.size(-2), w = l.size(-1);
+  const auto dy = (l.narrow(-2, 1, h - 1) - l.narrow(-2, 0, h - 1)).abs().sum();
+  const auto dx = (l.narrow(-1, 1, w - 1) - l.narrow(-1, 0, w - 1)).abs().sum();
+  return (dx + dy) / l.sum().clamp_min(1e-12);
+}
+
 torch::Tensor fit_scale(const torch::Tensor& pred, const torch::Tensor& target, const torch::Tensor& weight) {
   const torch::Tensor w = weight.defined() ? weight : torch::ones_like(target);
   const auto num = (w * pred * target).sum(), den = (w * pred * pred).sum().clamp_min(1e-30);
@@ -117,6 +126,7 @@ std::vector<KeyDoc> DipOptions::describe(const DipOptions& d) {
       {"kernels", "string", default_text(d.kernels), "iic (oneDNN called directly) or torch (LibTorch's modules): the same network"},
       {"holdout", "number", default_text(d.holdout), "fraction of the measured lags held out of the loss to choose the result and stop (0: lowest loss)"},
       {"average", "number", default_text(d.average), "in (0, 1): the result is a moving average of the outputs with this factor (0: the output itself)"},
+      {"tv", "number", default_text(d.tv), "weight of a total-variation prior, relative to the latent's mass (0: none)"},
   };
 }
 
@@ -154,6 +164,7 @@ DipOptions dip_options_from_config(const ConfigSection& s) {
   o.support_cols = int(s.get_int("support_cols", o.support_cols));
   o.holdout = s.get_double("holdout", o.holdout);
   o.average = s.get_double("average", o.average);
+  o.tv = s.get_double("tv", o.tv);
   o.patience = int(s.get_int("patience", o.patience));
   o.tolerance = s.get_double("tolerance", o.tolerance);
   o.divergence_factor = s.get_double("divergence_factor", o.divergence_factor);
@@ -188,6 +199,7 @@ void DipOptions::validate(int M) const {
   if (patience < 0) bad("patience", "must be >= 0");
   if (!(holdout >= 0 && holdout <= 0.5)) bad("holdout", "must be a fraction in [0, 0.5]");
   if (!(average >= 0 && average < 1)) bad("average", "must be a factor in [0, 1) (0: no averaging)");
+  if (!(tv >= 0) || !std::isfinite(tv)) bad("tv", "must be a finite weight >= 0 (0: none)");
   if (!(divergence_factor > 1)) bad("divergence_factor", "must be > 1");
   if (threads < 0) bad("threads", "must be >= 0");
   if (polish_iterations < 0) bad("polish_iterations", "must be >= 0 (0: no polish)");
@@ -394,6 +406,7 @@ class DipRun {
     const torch::Tensor l = latent(t, zin);
     const torch::Tensor pred = predicted(l);
     torch::Tensor loss = loss_fn_(pred, p_.target, p_.weight);
+    if (opt_.tv > 0) loss = loss + opt_.tv * relative_total_variation(l);
     const double v = loss.item<double>();
     if (std::isfinite(v)) {
       loss.backward();

@@ -68,6 +68,11 @@ struct DipOptions {
   // outputs' noise-fitting wander averages out; the object does not move.
   // 0: the latest output itself.
   double average = 0;
+  // Total-variation prior: the loss gains tv * sum |grad latent| / sum
+  // latent (anisotropic, relative to the latent's mass, so that scaling the
+  // latent, which the normalised autocorrelation cannot see, does not lower
+  // it). 0: none.
+  double tv = 0;
   // Stopping rule: stop when the watched value (the held-out error, else
   // the loss) has not improved by `tolerance` (relative) in `patience`
   // iterations (0: never stop early).

@@ -22,6 +22,10 @@ torch::Tensor normalize_autocorr(const torch::Tensor& a, const std::string& how,
 // onto the target over the unmasked lags (weight undefined: all lags).
 torch::Tensor fit_scale(const torch::Tensor& pred, const torch::Tensor& target, const torch::Tensor& weight);
 
+// The total-variation prior (dip.tv): sum |grad l| / sum l over the last
+// two axes (anisotropic, forward differences), invariant to scaling l.
+torch::Tensor relative_total_variation(const torch::Tensor& l);
+
 // z + sigma * N(0, 1): the DIP's input noise for draw number `draw` of a
 // run with this seed. Drawn in parallel, in fixed chunks with generators of
 // their own, so the values are the same for any thread count (and twice

@@ -212,31 +212,26 @@ MethodOutcome choose_method(const cv::Mat& input, const cv::Mat& mask, const std
   return a;
 }
 
-ReconstructOutcome run_reconstruction(const ReconstructSetup& setup, const std::string& dir) {
-  const std::vector<std::string> methods = methods_to_run(setup.methods);
-  if (!setup.truth.empty()) require_finite(setup.truth, "truth");
-  ReconstructOutcome out = prepare_input(setup);
-  const int M = out.input.rows;
-  HioOptions hio = setup.hio;
-  DipOptions dip = setup.dip;
-  // A conditioned support also bounds the object along each axis: HIO gets
-  // an elongated box for an elongated object (measured on the shared data:
-  // lower data error on every file tried), unless the user set a box or
-  // another latent size. DIP keeps its whole latent (a box measured worse
-  // there: README).
+namespace {
+
+// A conditioned support also bounds the object along each axis: HIO gets
+// an elongated box for an elongated object (measured on the shared data:
+// lower data error on every file tried), unless the user set a box or
+// another latent size. DIP keeps its whole latent (a box measured worse
+// there: docs/conditioning.md).
+void hio_box_from_support(const ReconstructSetup& setup, int M, HioOptions& hio, ReconstructOutcome& out) {
   const ConditionReport& cr = out.condition_report;
-  const bool runs_hio = std::find(methods.begin(), methods.end(), "hio") != methods.end();
-  if (runs_hio && out.conditioned && setup.condition_options.support && cr.object_extent_rows > 0) {
-    const int N = (M + 1) / 2;
-    auto side = [&](int extent) {
-      return std::clamp(int(std::ceil(setup.condition_options.support_slack * extent)), 1, N);
-    };
-    if ((hio.size == 0 || hio.size == N) && hio.support_rows == 0 && hio.support_cols == 0) {
-      hio.support_rows = side(cr.object_extent_rows), hio.support_cols = side(cr.object_extent_cols);
-      out.support_rows = hio.support_rows, out.support_cols = hio.support_cols;
-    }
+  if (!(out.conditioned && setup.condition_options.support && cr.object_extent_rows > 0)) return;
+  const int N = (M + 1) / 2;
+  auto side = [&](int extent) { return std::clamp(int(std::ceil(setup.condition_options.support_slack * extent)), 1, N); };
+  if ((hio.size == 0 || hio.size == N) && hio.support_rows == 0 && hio.support_cols == 0) {
+    hio.support_rows = side(cr.object_extent_rows), hio.support_cols = side(cr.object_extent_cols);
+    out.support_rows = hio.support_rows, out.support_cols = hio.support_cols;
   }
-  // Validate every method before any runs, so a bad option fails fast.
+}
+
+// Every method's options before any runs, so a bad option fails fast.
+void validate_methods(const std::vector<std::string>& methods, int M, const HioOptions& hio, const DipOptions& dip) {
   for (const auto& m : methods) {
     if (m == "hio") hio.validate(M);
     else if (m == "dip") dip.validate(M);
@@ -244,49 +239,71 @@ ReconstructOutcome run_reconstruction(const ReconstructSetup& setup, const std::
       throw InputError("method auto compares the methods on held-out lags: it needs dip.holdout > 0 (got " +
                        std::to_string(dip.holdout) + ")");
   }
-  if (out.conditioned) {
-    write_tiff_f32(dir + "/conditioned.tiff", out.input);
-    write_tiff_f32(dir + "/mask.tiff", out.mask);
-    PreviewOptions sq;
-    sq.contrast = Contrast::kSqrt;
-    write_png_8u(dir + "/condition_preview.png",
-                 labelled_row({{"as measured (sqrt)", to_preview_8u(setup.autocorr, sq)},
-                               {"conditioned (sqrt)", to_preview_8u(out.input, sq)},
-                               {"mask", to_preview_8u(out.mask)}}));
-  }
+}
+
+void write_conditioning(const std::string& dir, const cv::Mat& measured, const ReconstructOutcome& out) {
+  write_tiff_f32(dir + "/conditioned.tiff", out.input);
+  write_tiff_f32(dir + "/mask.tiff", out.mask);
+  PreviewOptions sq;
+  sq.contrast = Contrast::kSqrt;
+  write_png_8u(dir + "/condition_preview.png",
+               labelled_row({{"as measured (sqrt)", to_preview_8u(measured, sq)},
+                             {"conditioned (sqrt)", to_preview_8u(out.input, sq)},
+                             {"mask", to_preview_8u(out.mask)}}));
+}
+
+MethodOutcome run_hio_method(const ReconstructOutcome& out, const HioOptions& hio, const cv::Mat& truth) {
+  MethodOutcome m;
+  m.method = "hio";
+  const HioSummary s = solve_hio(out.input, hio, out.mask, truth);
+  m.recon = s.best, m.records = s.records, m.seconds = s.seconds, m.interrupted = s.interrupted;
+  m.best_start = s.best_start;
+  m.report = s.brief_report();
+  m.details["fourier_floor"] = {{"noise_floor", hio.noise_floor}, {"spectrum_sigma", s.spectrum_sigma}, {"floor", s.floor}};
+  return m;
+}
+
+MethodOutcome run_dip_method(const ReconstructOutcome& out, const DipOptions& dip, const cv::Mat& truth,
+                             const std::string& dir) {
+  MethodOutcome m;
+  m.method = "dip";
+  DipOptions d = dip;
+  if (d.checkpoint_every > 0 && !d.checkpoint)
+    d.checkpoint = [&](const cv::Mat& best, long) { write_tiff_f32(dir + "/recon_dip.tiff", best); };
+  const DipSummary s = solve_dip(out.input, d, out.mask, truth);
+  m.recon = s.best, m.records = s.records, m.seconds = s.seconds, m.interrupted = s.interrupted;
+  m.report = s.brief_report();
+  if (s.holdout_lags > 0)
+    m.details["holdout"] = {{"lags", s.holdout_lags}, {"best_error", s.best_holdout_error}, {"best_iteration", s.best_iter}};
+  m.details["termination"] = s.termination;
+  if (s.polish_ran)
+    m.details["polish"] = {{"kept", s.polished},
+                           {"fourier_error_before", s.polish_fourier_before},
+                           {"fourier_error_after", s.polish_fourier_after},
+                           {"tolerance", d.polish_tolerance},
+                           {"seconds", s.polish_seconds}};
+  return m;
+}
+
+}  // namespace
+
+ReconstructOutcome run_reconstruction(const ReconstructSetup& setup, const std::string& dir) {
+  const std::vector<std::string> methods = methods_to_run(setup.methods);
+  if (!setup.truth.empty()) require_finite(setup.truth, "truth");
+  ReconstructOutcome out = prepare_input(setup);
+  const int M = out.input.rows;
+  HioOptions hio = setup.hio;
+  const DipOptions& dip = setup.dip;
+  if (std::find(methods.begin(), methods.end(), "hio") != methods.end()) hio_box_from_support(setup, M, hio, out);
+  validate_methods(methods, M, hio, dip);
+  if (out.conditioned) write_conditioning(dir, setup.autocorr, out);
   for (const auto& name : methods) {
-    MethodOutcome m;
-    m.method = name;
     if (name == "auto") {
       out.methods.push_back(choose_method(out.input, out.mask, out.methods, hio, dip));
       write_method(dir, out.methods.back());
       continue;
     }
-    if (name == "hio") {
-      const HioSummary s = solve_hio(out.input, hio, out.mask, setup.truth);
-      m.recon = s.best, m.records = s.records, m.seconds = s.seconds, m.interrupted = s.interrupted;
-      m.best_start = s.best_start;
-      m.report = s.brief_report();
-      m.details["fourier_floor"] = {{"noise_floor", hio.noise_floor},
-                                    {"spectrum_sigma", s.spectrum_sigma},
-                                    {"floor", s.floor}};
-    } else {
-      DipOptions d = dip;
-      if (d.checkpoint_every > 0 && !d.checkpoint)
-        d.checkpoint = [&](const cv::Mat& best, long) { write_tiff_f32(dir + "/recon_dip.tiff", best); };
-      const DipSummary s = solve_dip(out.input, d, out.mask, setup.truth);
-      m.recon = s.best, m.records = s.records, m.seconds = s.seconds, m.interrupted = s.interrupted;
-      m.report = s.brief_report();
-      if (s.holdout_lags > 0)
-        m.details["holdout"] = {{"lags", s.holdout_lags}, {"best_error", s.best_holdout_error}, {"best_iteration", s.best_iter}};
-      m.details["termination"] = s.termination;
-      if (s.polish_ran)
-        m.details["polish"] = {{"kept", s.polished},
-                               {"fourier_error_before", s.polish_fourier_before},
-                               {"fourier_error_after", s.polish_fourier_after},
-                               {"tolerance", d.polish_tolerance},
-                               {"seconds", s.polish_seconds}};
-    }
+    MethodOutcome m = name == "hio" ? run_hio_method(out, hio, setup.truth) : run_dip_method(out, dip, setup.truth, dir);
     score(m, out.input, out.mask, setup.truth);
     write_method(dir, m);
     out.interrupted = out.interrupted || m.interrupted;

@@ -42,9 +42,10 @@ void expect_documented_keys_read(const std::string& section, Read read) {
     if (k.type == "int" || k.type == "number") yaml += "  " + k.key + ": " + k.default_value + "1\n";
   const auto changed = Options::describe(read(Config::from_string(yaml).section(section)));
   for (size_t i = 0; i < documented.size(); ++i)
-    if (documented[i].type == "int" || documented[i].type == "number")
+    if (documented[i].type == "int" || documented[i].type == "number") {
       EXPECT_NE(changed[i].default_value, documented[i].default_value)
           << section << "." << documented[i].key << " is documented but not read";
+    }
 }
 
 TEST(ConfigReference, EveryDocumentedKeyIsReadAndItsDefaultReadsBackAsItself) {

@@ -579,3 +579,14 @@ TEST(Dip, ZeroIterationsAndBadOptions) {
   EXPECT_THROW(solve_dip(ac, o), InputError);
   EXPECT_THROW(solve_dip(cv::Mat::zeros(31, 31, CV_64F), DipOptions()), InputError);
 }
+
+TEST(Model, RelativeTotalVariationHasItsClosedFormAndIgnoresScale) {
+  // A 3 x 3 image, one bright pixel of 2 in the middle of ones: each of its
+  // four forward differences is 1, the rest 0; the mass is 10.
+  auto l = torch::ones({1, 1, 3, 3}, torch::kFloat64);
+  l[0][0][1][1] = 2.0;
+  EXPECT_NEAR(relative_total_variation(l).item<double>(), 4.0 / 10.0, 1e-12);
+  EXPECT_NEAR(relative_total_variation(7.5 * l).item<double>(), 0.4, 1e-12);  // scale-free
+  EXPECT_EQ(relative_total_variation(torch::ones({1, 1, 4, 4})).item<double>(), 0.0);
+  EXPECT_TRUE(std::isfinite(relative_total_variation(torch::zeros({1, 1, 4, 4})).item<double>()));
+}
