@@ -46,6 +46,7 @@ add_subdirectory(physics)
 add_subdirectory(losses)
 add_subdirectory(net)
 add_subdirectory(recon)
+add_subdirectory(batch)
 add_subdirectory(cli)
 
 if(IIC_BUILD_TESTS)

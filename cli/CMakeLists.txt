@@ -3,6 +3,7 @@ add_executable(iic
   common.cpp
   cmd_geometry.cpp
   cmd_recon.cpp
+  cmd_batch.cpp
   cmd_config.cpp
   cmd_run.cpp
   cmd_speckle.cpp
@@ -14,4 +15,4 @@ target_include_directories(iic PRIVATE ${PROJECT_SOURCE_DIR})
 # Vector options (--set, --frames, ...) are repeated flags: commas inside a
 # value (--set scene.t=[-0.78,0,0.86]) must not split it.
 target_compile_definitions(iic PRIVATE "CXXOPTS_VECTOR_DELIMITER='|'")
-target_link_libraries(iic PRIVATE iic_recon iic_physics iic_losses iic_net iic_io cxxopts::cxxopts PkgConfig::FFTW iic_options)
+target_link_libraries(iic PRIVATE iic_batch iic_recon iic_physics iic_losses iic_net iic_io cxxopts::cxxopts PkgConfig::FFTW iic_options)

@@ -15,5 +15,6 @@ int cmd_ssim(int argc, char** argv);
 int cmd_net(int argc, char** argv);
 int cmd_run(int argc, char** argv);
 int cmd_config(int argc, char** argv);
+int cmd_batch(int argc, char** argv);
 
 }  // namespace iic::cli

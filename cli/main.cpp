@@ -36,6 +36,7 @@ const std::vector<Subcommand>& table() {
       {"autocorr", cmd_autocorr, "front end: camera frames -> autocorrelation and power spectrum"},
       {"condition", cmd_condition, "condition a measured autocorrelation (background, zero lag, lines, support)"},
       {"reconstruct", cmd_reconstruct, "phase retrieval from an autocorrelation: --method hio|dip|both"},
+      {"batch", cmd_batch, "many runs from a manifest or globs, resumable, sharded over a Slurm array; batch collect DIR: one table"},
       {"compare-losses", cmd_compare_losses, "the self-supervised reconstruction once per loss"},
       {"metrics", cmd_metrics, "registered error and SSIM of a reconstruction against a truth"},
       {"ssim", cmd_ssim, "SSIM of two images (Wang et al. 2004)"},

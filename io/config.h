@@ -63,6 +63,7 @@ class ConfigSection {
 
   const std::string& path() const { return path_; }
   const std::string& file() const { return file_; }
+  const YAML::Node& node() const { return node_; }
 
  private:
   YAML::Node value(const std::string& key) const;

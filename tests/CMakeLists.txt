@@ -14,7 +14,7 @@ set(IIC_TEST_ENVIRONMENT "IIC_FFTW_PLANNER=estimate;ASAN_OPTIONS=detect_leaks=0;
 # preset too; "slow" (the executable-level tests) only in release.
 function(iic_test name label)
   add_executable(${name} ${ARGN})
-  target_link_libraries(${name} PRIVATE iic_recon iic_physics iic_losses iic_net iic_io GTest::gtest_main iic_options)
+  target_link_libraries(${name} PRIVATE iic_batch iic_recon iic_physics iic_losses iic_net iic_io GTest::gtest_main iic_options)
   target_compile_definitions(${name} PRIVATE
     IIC_BINARY="$<TARGET_FILE:iic>"
     IIC_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
@@ -34,6 +34,8 @@ iic_test(test_cli slow test_cli.cpp)
 add_dependencies(test_cli iic)
 iic_test(test_config_reference slow test_config_reference.cpp)
 add_dependencies(test_config_reference iic)
+iic_test(test_batch slow test_batch.cpp)
+add_dependencies(test_batch iic)
 
 # Bounded fuzz runs of the image reader and the config parser (libFuzzer,
 # from Debian's clang, which `./setup.sh test` installs). Always registered:

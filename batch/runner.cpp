@@ -1,0 +1,206 @@
+#include "batch/runner.h"
+
+#include <fcntl.h>
+#include <signal.h>
+#include <sys/prctl.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+
+#include "io/atomic_file.h"
+#include "io/error.h"
+#include "io/interrupt.h"
+
+namespace fs = std::filesystem;
+
+namespace iic {
+
+const char* status_name(ItemStatus s) {
+  switch (s) {
+    case ItemStatus::kDone: return "done";
+    case ItemStatus::kFailed: return "failed";
+    default: return "pending";
+  }
+}
+
+std::string item_dir(const std::string& batch_dir, const BatchItem& item) {
+  return (fs::path(batch_dir) / "items" / item.name).string();
+}
+
+ItemStatus item_status(const std::string& batch_dir, const BatchItem& item) {
+  const fs::path d = item_dir(batch_dir, item);
+  if (fs::exists(d / "summary.json")) {
+    try {
+      std::ifstream f(d / "summary.json");
+      const auto j = nlohmann::json::parse(f);
+      if (!j.value("interrupted", false)) return ItemStatus::kDone;
+    } catch (const std::exception&) {
+    }
+  }
+  if (fs::exists(d / "failed.json")) return ItemStatus::kFailed;
+  return ItemStatus::kPending;
+}
+
+namespace {
+
+nlohmann::json item_json(const BatchItem& it) {
+  return {{"name", it.name}, {"kind", it.kind}, {"inputs", it.inputs}, {"roi", it.roi}, {"truth", it.truth}, {"set", it.sets}};
+}
+
+BatchItem item_from_json(const nlohmann::json& j) {
+  BatchItem it;
+  it.name = j.at("name"), it.kind = j.at("kind"), it.inputs = j.at("inputs").get<std::vector<std::string>>();
+  it.roi = j.value("roi", ""), it.truth = j.value("truth", "");
+  it.sets = j.at("set").get<std::vector<std::string>>();
+  return it;
+}
+
+std::string yaml_list(const std::vector<std::string>& v) {
+  YAML::Emitter e;
+  e << YAML::Flow << v;
+  return e.c_str();
+}
+
+// A YAML scalar that reads back as exactly `v` (a path may hold ": " or "#").
+std::string yaml_scalar(const std::string& v) {
+  YAML::Emitter e;
+  e << YAML::DoubleQuoted << v;
+  return e.c_str();
+}
+
+std::string tail_of_file(const std::string& path, size_t max_chars) {
+  std::ifstream f(path);
+  std::stringstream s;
+  s << f.rdbuf();
+  const std::string t = s.str();
+  return t.size() > max_chars ? t.substr(t.size() - max_chars) : t;
+}
+
+// fork + exec: the child's output goes to `log`, and it is killed when the
+// batch dies (PR_SET_PDEATHSIG), so no orphan finishes an item later.
+// Returns the exit status (128 + signal when killed), -1 if it could not start.
+int run_child(const std::string& exe, const std::vector<std::string>& args, const std::string& log) {
+  std::vector<std::string> argv_s{exe};
+  argv_s.insert(argv_s.end(), args.begin(), args.end());
+  std::vector<char*> argv;  // made before fork: the child only calls exec
+  for (auto& a : argv_s) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  const int fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) return -1;
+  const pid_t parent = getpid();
+  const pid_t pid = fork();
+  if (pid == 0) {
+    prctl(PR_SET_PDEATHSIG, SIGKILL);
+    if (getppid() != parent) _exit(127);  // the batch died before prctl
+    dup2(fd, 1), dup2(fd, 2);
+    execv(exe.c_str(), argv.data());
+    _exit(127);
+  }
+  ::close(fd);
+  if (pid < 0) return -1;
+  int st = 0;
+  while (waitpid(pid, &st, 0) < 0)
+    if (errno != EINTR) return -1;
+  return WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
+}
+
+std::string duration_text(double s) {
+  std::ostringstream o;
+  if (s >= 3600) o << int(s / 3600) << " h " << int(s / 60) % 60 << " min";
+  else if (s >= 60) o << int(s / 60) << " min " << int(s) % 60 << " s";
+  else o << int(s + 0.5) << " s";
+  return o.str();
+}
+
+}  // namespace
+
+void write_batch_plan(const std::string& batch_dir, const Manifest& m) {
+  fs::create_directories(fs::path(batch_dir) / "items");
+  nlohmann::json j = nlohmann::json::array();
+  for (const auto& it : m.items) j.push_back(item_json(it));
+  write_text_atomically((fs::path(batch_dir) / "items.json").string(), j.dump(2) + "\n");
+  YAML::Emitter e;
+  e << (m.base && m.base.IsMap() ? m.base : YAML::Node(YAML::NodeType::Map));
+  write_text_atomically((fs::path(batch_dir) / "base.yaml").string(), std::string(e.c_str()) + "\n");
+}
+
+Manifest read_batch_plan(const std::string& batch_dir) {
+  const fs::path p = fs::path(batch_dir) / "items.json";
+  std::ifstream f(p);
+  if (!f) throw InputError(batch_dir + ": not a batch folder (no items.json; run iic batch --out " + batch_dir + " first)");
+  Manifest m;
+  try {
+    for (const auto& j : nlohmann::json::parse(f)) m.items.push_back(item_from_json(j));
+  } catch (const std::exception& e) {
+    throw InputError(p.string() + ": unreadable (" + e.what() + ")");
+  }
+  return m;
+}
+
+std::vector<std::string> item_arguments(const std::string& batch_dir, const BatchItem& item, const std::string& out,
+                                        int threads) {
+  std::vector<std::string> a{"run", "--quiet", "--out", out};
+  if (item.kind == "config") {
+    a.insert(a.end(), {"--config", item.inputs.front()});
+  } else {
+    a.insert(a.end(), {"--config", (fs::path(batch_dir) / "base.yaml").string()});
+    if (item.kind == "autocorr") a.insert(a.end(), {"--set", "input.autocorr=" + yaml_scalar(item.inputs.front())});
+    else a.insert(a.end(), {"--set", "input.frames=" + yaml_list(item.inputs)});
+  }
+  if (!item.roi.empty()) a.insert(a.end(), {"--set", "input.roi=" + yaml_scalar(item.roi)});
+  if (!item.truth.empty()) a.insert(a.end(), {"--set", "input.truth=" + yaml_scalar(item.truth)});
+  for (const auto& s : item.sets) a.insert(a.end(), {"--set", s});
+  if (threads > 0) a.insert(a.end(), {"--threads", std::to_string(threads)});
+  return a;
+}
+
+BatchSummary run_batch(const std::string& batch_dir, const Manifest& m, const BatchOptions& opt) {
+  BatchSummary sum;
+  std::vector<const BatchItem*> todo;
+  for (size_t k = 0; k < m.items.size(); ++k) {
+    if (!opt.shard.contains(k)) continue;
+    ++sum.in_shard;
+    if (item_status(batch_dir, m.items[k]) == ItemStatus::kDone) ++sum.skipped_done;
+    else todo.push_back(&m.items[k]);
+  }
+  const auto t0 = std::chrono::steady_clock::now();
+  for (size_t k = 0; k < todo.size(); ++k) {
+    if (interrupted()) {
+      sum.interrupted = true;
+      break;
+    }
+    const BatchItem& it = *todo[k];
+    const fs::path dir = item_dir(batch_dir, it);
+    fs::remove_all(dir);  // a partial or failed folder is redone from scratch
+    fs::create_directories(dir);
+    const std::string log = (dir / "log.txt").string();
+    const int status = run_child(opt.iic, item_arguments(batch_dir, it, dir.string(), opt.threads), log);
+    if (status == 130 || interrupted()) {  // Ctrl-C: the item is not done, and the batch stops
+      sum.interrupted = true;
+      break;
+    }
+    if (status == 0 && item_status(batch_dir, it) == ItemStatus::kDone) {
+      ++sum.done;
+    } else {
+      ++sum.failed;
+      const nlohmann::json f = {{"exit_status", status}, {"error", tail_of_file(log, 2000)}};
+      write_text_atomically((dir / "failed.json").string(), f.dump(2) + "\n");
+    }
+    if (!opt.quiet) {
+      const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      const double left = s / double(k + 1) * double(todo.size() - k - 1);
+      std::cerr << "batch: " << (sum.skipped_done + sum.done) << "/" << sum.in_shard << " done, " << sum.failed
+                << " failed; " << it.name << (status == 0 ? " done" : " FAILED (exit " + std::to_string(status) + ")")
+                << "; " << duration_text(left) << " left\n";
+    }
+  }
+  return sum;
+}
+
+}  // namespace iic
