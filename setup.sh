@@ -26,8 +26,10 @@ PACKAGES=(
   libopenblas0-openmp
 )
 # What only the test suite needs: clang's libFuzzer for the bounded fuzz
-# runs of the image reader and the config parser (tests/fuzz).
-TEST_PACKAGES=(clang libclang-rt-14-dev)
+# runs of the image reader and the config parser (tests/fuzz), and Slurm
+# with munge for the end-to-end test of `iic batch` on a job array
+# (tests/slurm: a private single-node cluster in a temporary folder).
+TEST_PACKAGES=(clang libclang-rt-14-dev slurmctld slurmd slurm-client munge)
 
 mode=${1:-}
 wanted=("${PACKAGES[@]}")

@@ -37,6 +37,14 @@ add_dependencies(test_config_reference iic)
 iic_test(test_batch slow test_batch.cpp)
 add_dependencies(test_batch iic)
 
+# iic batch on a real Slurm: a private single-node cluster runs a job array
+# (tests/slurm/slurm_e2e.sh; skipped, exit 77, where Slurm is not installed).
+if(NOT IIC_SANITIZE)
+  add_test(NAME slurm_e2e COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/slurm/slurm_e2e.sh $<TARGET_FILE:iic>)
+  set_tests_properties(slurm_e2e PROPERTIES TIMEOUT 400 LABELS "slow" SKIP_RETURN_CODE 77
+                       ENVIRONMENT "${IIC_TEST_ENVIRONMENT}")
+endif()
+
 # Bounded fuzz runs of the image reader and the config parser (libFuzzer,
 # from Debian's clang, which `./setup.sh test` installs). Always registered:
 # where clang cannot build a libFuzzer target, run_fuzz.sh says so and the
