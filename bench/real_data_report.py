@@ -95,7 +95,7 @@ if a.montage:
     tile = 96
     grid = []
     for name in pick:
-        d_cond, d_raw = os.path.join(a.out, name + "_cond"), os.path.join(a.out, name + "_raw")
+        d_cond, d_raw = os.path.join(a.out, "cond", "items", name), os.path.join(a.out, "raw", "items", name)
         if not os.path.isdir(d_cond):
             continue
         # condition_preview.png: labelled cells of (tile + 6) x (tile + 24),

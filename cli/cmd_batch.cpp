@@ -43,15 +43,17 @@ std::string this_executable() {
 Manifest manifest_from_options(const cxxopts::ParseResult& r) {
   if (r.count("manifest") == r.count("inputs"))
     throw InputError("give either --manifest FILE or --inputs PATH_OR_GLOB... (see 'iic batch --help')");
-  if (r.count("manifest")) {
-    if (r.count("roi") || r.count("set") || r.count("method") || r.count("config"))
-      throw InputError("--roi, --set, --method and --config go with --inputs; a manifest has its own base, set and roi");
-    return load_manifest(r["manifest"].as<std::string>());
-  }
   std::vector<std::string> sets = r.count("set") ? r["set"].as<std::vector<std::string>>() : std::vector<std::string>{};
   if (r.count("method")) {
     const std::string m = r["method"].as<std::string>();
     sets.push_back("reconstruct.methods=" + (m == "both" ? std::string("[hio, dip]") : "[" + m + "]"));
+  }
+  if (r.count("manifest")) {
+    if (r.count("roi") || r.count("config"))
+      throw InputError("--roi and --config go with --inputs; a manifest has its own base and roi");
+    Manifest m = load_manifest(r["manifest"].as<std::string>());
+    for (auto& it : m.items) it.sets.insert(it.sets.end(), sets.begin(), sets.end());  // after the manifest's own
+    return m;
   }
   const YAML::Node base = r.count("config") ? Config::load(r["config"].as<std::string>()).node() : YAML::Node();
   return manifest_from_inputs(r["inputs"].as<std::vector<std::string>>(), r.count("roi") ? r["roi"].as<std::string>() : "",
@@ -72,8 +74,8 @@ int cmd_batch(int argc, char** argv) {
   o.add_options()("manifest", "the items (YAML: base, set, items; README)", cxxopts::value<std::string>())(
       "inputs", "autocorrelation files or globs, one item each (repeatable)", cxxopts::value<std::vector<std::string>>())(
       "roi", "with --inputs: x,y,w,h of every input", cxxopts::value<std::string>())(
-      "set", "with --inputs: KEY=VALUE for every item (repeatable)", cxxopts::value<std::vector<std::string>>())(
-      "method", "with --inputs: hio, dip, both or auto", cxxopts::value<std::string>())(
+      "set", "KEY=VALUE for every item, after the manifest's own (repeatable)", cxxopts::value<std::vector<std::string>>())(
+      "method", "hio, dip, both or auto for every item", cxxopts::value<std::string>())(
       "config", "with --inputs: a base run file without a source", cxxopts::value<std::string>())(
       "out", "the batch folder", cxxopts::value<std::string>())(
       "shard", "run part I of N (0 <= I < N); default: the Slurm array task, else all", cxxopts::value<std::string>())(
