@@ -71,8 +71,11 @@ struct DipOptions {
   // Total-variation prior: the loss gains tv * sum |grad latent| / sum
   // latent (anisotropic, relative to the latent's mass, so that scaling the
   // latent, which the normalised autocorrelation cannot see, does not lower
-  // it). 0: none.
-  double tv = 0;
+  // it). 0: none. 0.02 measured on bench/quality.sh (docs/quality.md): it
+  // suppresses the speckle the network otherwise fits into binary objects
+  // from noisy lags (DIP / HIO at 32 realizations 0.85 -> 0.75; 0.1 is too
+  // strong: strokes merge).
+  double tv = 0.02;
   // Stopping rule: stop when the watched value (the held-out error, else
   // the loss) has not improved by `tolerance` (relative) in `patience`
   // iterations (0: never stop early).
