@@ -1,6 +1,8 @@
 // The `iic` executable as a user meets it: exit codes, outputs, stiff and
 // extreme cases (each with its expected behaviour), Ctrl-C.
 #include <gtest/gtest.h>
+
+#include <algorithm>
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -445,4 +447,31 @@ TEST(RealData, MetzlerPngReadsThroughRoi) {
   const auto j = read_json(d / "summary.json");
   EXPECT_EQ(j["conditioning"]["zero_lag"].get<std::string>(), "zeroed");
   EXPECT_GT(j["conditioning"]["snr"].get<double>(), 5.0);
+}
+
+// The self-supervised reconstruction's reason to exist: on noisy speckle
+// data (a 20 px glyph, 32 realizations at 200 photons per pixel, through the
+// front end) it beats HIO by a margin, median over three seeds (measured:
+// DIP 0.15-0.18, HIO 0.54-0.59 registered error).
+TEST(Reconstruct, DipBeatsHioOnANoisyGlyphOverSeeds) {
+  TempDir d;
+  std::vector<double> hio, dip;
+  for (int s = 0; s < 3; ++s) {
+    const std::string sim = d / ("sim" + std::to_string(s)), fe = d / ("fe" + std::to_string(s)),
+                      out = d / ("r" + std::to_string(s));
+    ASSERT_EQ(iic_cmd("simulate --set simulate.object=latin-F --set simulate.size=20 --set simulate.subimage=80 "
+                      "--set 'simulate.tiles=[4,4]' --set simulate.frames=2 --set simulate.photons=200 "
+                      "--set simulate.read_noise=2 --set simulate.bit_depth=12 --set simulate.seed=" + std::to_string(s + 1) +
+                      " --threads 1 --out " + sim).code, 0);
+    ASSERT_EQ(iic_cmd("autocorr --frames " + sim + "/frames.tiff --subimage 80 --crop 79 --fft-plan estimate --threads 1 --out " + fe).code, 0);
+    const Result r = iic_cmd("reconstruct --autocorr " + fe + "/autocorr.tiff --truth " + sim + "/truth.tiff --method both --seed " +
+                             std::to_string(s) + " --threads 1 --out " + out);
+    ASSERT_EQ(r.code, 0) << r.out;
+    const auto j = read_json(out + "/summary.json")["methods"];
+    hio.push_back(j["hio"]["registered_error"]), dip.push_back(j["dip"]["registered_error"]);
+  }
+  std::sort(hio.begin(), hio.end());
+  std::sort(dip.begin(), dip.end());
+  EXPECT_LT(dip[1], 0.3) << "DIP median";
+  EXPECT_LT(dip[1], 0.7 * hio[1]) << "DIP median " << dip[1] << " against HIO median " << hio[1];
 }
