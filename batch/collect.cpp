@@ -90,7 +90,12 @@ std::vector<std::string> method_columns(const nlohmann::json& rows) {
   return cols;
 }
 
-std::string method_value(const nlohmann::json& r, const std::string& col);
+std::string method_value(const nlohmann::json& r, const std::string& col) {
+  const auto dot = col.find('.');
+  const std::string m = col.substr(0, dot), k = col.substr(dot + 1);
+  if (!r.contains("methods") || !r["methods"].contains(m) || !r["methods"][m].contains(k)) return "";
+  return number(r["methods"][m][k]);
+}
 
 // Only the columns some row has a value in (no registered error without a truth).
 std::vector<std::string> filled_columns(const nlohmann::json& rows, const std::vector<std::string>& cols) {
@@ -102,13 +107,6 @@ std::vector<std::string> filled_columns(const nlohmann::json& rows, const std::v
         break;
       }
   return kept;
-}
-
-std::string method_value(const nlohmann::json& r, const std::string& col) {
-  const auto dot = col.find('.');
-  const std::string m = col.substr(0, dot), k = col.substr(dot + 1);
-  if (!r.contains("methods") || !r["methods"].contains(m) || !r["methods"][m].contains(k)) return "";
-  return number(r["methods"][m][k]);
 }
 
 std::string table_csv(const nlohmann::json& rows, const std::vector<std::string>& cols) {
@@ -149,10 +147,12 @@ std::string table_md(const nlohmann::json& rows, const std::vector<std::string>&
 }
 
 // One labelled row per done item: its reconstructions side by side.
-void write_batch_montage(const std::string& path, const std::string& batch_dir, const Manifest& m) {
+void write_batch_montage(const std::string& path, const std::string& batch_dir, const Manifest& m,
+                         const nlohmann::json& table) {
   std::vector<cv::Mat> rows;
-  for (const auto& it : m.items) {
-    if (item_status(batch_dir, it) != ItemStatus::kDone) continue;
+  for (size_t k = 0; k < m.items.size(); ++k) {
+    const BatchItem& it = m.items[k];
+    if (table[k]["status"] != status_name(ItemStatus::kDone)) continue;
     std::vector<std::pair<std::string, cv::Mat>> tiles;
     for (const char* meth : kMethods) {
       const fs::path png = fs::path(item_dir(batch_dir, it)) / (std::string("recon_") + meth + ".png");
@@ -190,7 +190,7 @@ CollectSummary collect_batch(const std::string& batch_dir) {
   write_text_atomically((d / "batch.md").string(), table_md(rows, cols, c));
   const nlohmann::json j = {{"items", c.items}, {"done", c.done}, {"failed", c.failed}, {"pending", c.pending}, {"rows", rows}};
   write_text_atomically((d / "batch.json").string(), j.dump(2) + "\n");
-  write_batch_montage((d / "montage.png").string(), batch_dir, m);
+  write_batch_montage((d / "montage.png").string(), batch_dir, m, rows);
   return c;
 }
 

@@ -30,15 +30,11 @@ namespace fs = std::filesystem;
 
 namespace {
 
+// Exit status of `iic ARGS`; its output in *out.
 int run_iic(const std::string& args, std::string* out = nullptr) {
-  const std::string cmd = std::string(IIC_BINARY) + " " + args + " 2>&1";
-  FILE* p = popen(cmd.c_str(), "r");
-  std::string o;
-  char buf[4096];
-  while (p && fgets(buf, sizeof buf, p)) o += buf;
-  const int st = p ? pclose(p) : -1;
-  if (out) *out = o;
-  return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+  const auto r = iic::test::run_iic(args);
+  if (out) *out = r.out;
+  return r.code;
 }
 
 // A small glyph's exact autocorrelation, written as a TIFF.

@@ -26,21 +26,10 @@ namespace fs = std::filesystem;
 
 namespace {
 
-struct Result {
-  int code;
-  std::string out;
-};
+using Result = iic::test::CommandResult;
 
 // Runs `iic ARGS` with stderr folded into the output.
-Result iic_raw(const std::string& args) {
-  const std::string cmd = std::string(IIC_BINARY) + " " + args + " 2>&1";
-  FILE* p = popen(cmd.c_str(), "r");
-  std::string out;
-  char buf[4096];
-  while (p && fgets(buf, sizeof buf, p)) out += buf;
-  const int st = p ? pclose(p) : -1;
-  return {WIFEXITED(st) ? WEXITSTATUS(st) : -1, out};
-}
+Result iic_raw(const std::string& args) { return iic::test::run_iic(args); }
 
 // The same with --quiet (every subcommand takes it).
 Result iic_cmd(const std::string& args) { return iic_raw(args + " --quiet"); }

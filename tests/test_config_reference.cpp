@@ -2,7 +2,6 @@
 // parser reads back, and the committed file is what the code says.
 #include <gtest/gtest.h>
 
-#include <cstdio>
 #include <string>
 
 #include "io/config.h"
@@ -73,12 +72,7 @@ TEST(ConfigReference, DefaultsPrintAsTheShortestTextThatReadsBack) {
 
 TEST(ConfigReference, DocsConfigMdIsWhatTheCodeSays) {
   const std::string committed = iic::test::read_file(std::string(IIC_SOURCE_DIR) + "/docs/config.md");
-  const std::string cmd = std::string(IIC_BINARY) + " config --reference";
-  FILE* p = popen(cmd.c_str(), "r");
-  ASSERT_NE(p, nullptr);
-  std::string generated;
-  char buf[4096];
-  while (fgets(buf, sizeof buf, p)) generated += buf;
-  ASSERT_EQ(pclose(p), 0) << cmd;
-  EXPECT_EQ(generated, committed) << "docs/config.md is out of date: build/bin/iic config --reference > docs/config.md";
+  const auto generated = iic::test::run_iic("config --reference");
+  ASSERT_EQ(generated.code, 0) << generated.out;
+  EXPECT_EQ(generated.out, committed) << "docs/config.md is out of date: build/bin/iic config --reference > docs/config.md";
 }

@@ -10,9 +10,27 @@
 #include <string>
 #include <vector>
 
+#include <sys/wait.h>
+
 #include <opencv2/core.hpp>
 
 namespace iic::test {
+
+struct CommandResult {
+  int code;         // exit status (-1: did not exit normally)
+  std::string out;  // stdout and stderr together
+};
+
+// Runs `iic ARGS` (the binary under test), stderr folded into the output.
+inline CommandResult run_iic(const std::string& args) {
+  const std::string cmd = std::string(IIC_BINARY) + " " + args + " 2>&1";
+  FILE* p = popen(cmd.c_str(), "r");
+  std::string out;
+  char buf[4096];
+  while (p && fgets(buf, sizeof buf, p)) out += buf;
+  const int st = p ? pclose(p) : -1;
+  return {WIFEXITED(st) ? WEXITSTATUS(st) : -1, out};
+}
 
 // A fresh folder under the system temp dir, removed at scope exit.
 class TempDir {
