@@ -28,6 +28,7 @@ find_package(cxxopts REQUIRED)
 find_package(yaml-cpp REQUIRED)
 find_package(nlohmann_json REQUIRED)
 find_package(Threads REQUIRED)
+find_package(TIFF REQUIRED)  # libtiff: camera stacks page by page, BigTIFF (io/tiff_stack.h)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(FFTW REQUIRED IMPORTED_TARGET fftw3 fftw3f)
 

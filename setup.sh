@@ -18,6 +18,9 @@ PACKAGES=(
   cmake g++ ninja-build pkg-config
   libtorch-dev libopencv-dev libfftw3-dev libeigen3-dev libcxxopts-dev
   libgtest-dev libyaml-cpp-dev nlohmann-json3-dev
+  # libtiff's headers (the library itself comes with OpenCV): camera stacks
+  # read page by page, and BigTIFF past 4 GB (io/tiff_stack.h).
+  libtiff-dev
   # oneDNN's headers: LibTorch already runs on this library (libdnnl2);
   # the U-Net calls it directly for its convolutions (net/onednn_conv.h).
   libdnnl-dev

@@ -1,7 +1,6 @@
 add_library(iic_batch
   collect.cpp
   manifest.cpp
-  natural_sort.cpp
   runner.cpp
   shard.cpp
 )

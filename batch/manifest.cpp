@@ -3,7 +3,7 @@
 #include <filesystem>
 #include <map>
 
-#include "batch/natural_sort.h"
+#include "io/natural_sort.h"
 #include "io/config.h"
 #include "io/error.h"
 

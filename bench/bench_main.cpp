@@ -1,6 +1,9 @@
 // iic_bench: speed of the hot paths, medians over repeats (these machines
 // are noisy; compare only figures from one run). Usage:
-//   iic_bench frontend [--frames 20] [--rows 3000 --cols 4000 --subimage 449]
+//   iic_bench frontend [--frames 20] [--rows 3000 --cols 4000 --subimage 449] [--type f64|u16]
+//   iic_bench write-frames --out PATH [--frames 8] [--rows 3000 --cols 4000] [--folder]
+//     (16-bit frames of 12-bit uniform noise, seeded by frame: one TIFF stack,
+//     BigTIFF past 4 GB, or a folder of single-page TIFFs; bench/frontend_disk.py)
 //   iic_bench hio [--size 64] [--iters 300]
 //   iic_bench dip [--size 64] [--iters 200] [--kernels both|iic|torch] [--pairs 2]
 //     (both: the two U-Net kernel sets alternately, side by side)
@@ -9,10 +12,12 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <filesystem>
 #include <string>
 #include <thread>
 #include <vector>
 
+#include "io/tiff_stack.h"
 #include "physics/autocorr.h"
 #include "physics/fftw_plan.h"
 #include "physics/frontend.h"
@@ -46,7 +51,8 @@ int frontend(int argc, char** argv) {
   const int rows = arg(argc, argv, "--rows", 3000), cols = arg(argc, argv, "--cols", 4000);
   const int S = arg(argc, argv, "--subimage", 449), frames = arg(argc, argv, "--frames", 20);
   const int threads = arg(argc, argv, "--threads", 0);
-  cv::Mat frame(rows, cols, CV_64F);
+  const std::string type = arg_string(argc, argv, "--type", "f64");
+  cv::Mat frame(rows, cols, type == "u16" ? CV_16U : CV_64F);
   cv::randu(frame, 0, 4095);
   FrontEndOptions o;
   o.subimage = S;
@@ -60,8 +66,39 @@ int frontend(int argc, char** argv) {
     t.push_back(std::chrono::duration<double>(clk::now() - a).count());
   }
   const double m = median(t);
-  std::printf("frontend %dx%d S=%d (%d sub-images/frame), threads=%d: median %.4f s/frame = %.2f frames/s\n", cols, rows, S,
-              (rows / S) * (cols / S), threads ? threads : int(std::thread::hardware_concurrency()), m, 1.0 / m);
+  std::printf("frontend %dx%d %s S=%d (%d sub-images/frame), threads=%d: median %.4f s/frame = %.2f frames/s\n", cols, rows,
+              type.c_str(), S, (rows / S) * (cols / S), threads ? threads : int(std::thread::hardware_concurrency()), m, 1.0 / m);
+  return 0;
+}
+
+cv::Mat noise_frame(int rows, int cols, size_t k) {
+  cv::Mat f(rows, cols, CV_16U);
+  cv::RNG rng(1000 + k);
+  rng.fill(f, cv::RNG::UNIFORM, 0, 4096);
+  return f;
+}
+
+int write_frames(int argc, char** argv) {
+  const int rows = arg(argc, argv, "--rows", 3000), cols = arg(argc, argv, "--cols", 4000);
+  const int frames = arg(argc, argv, "--frames", 8);
+  const std::string out = arg_string(argc, argv, "--out", "");
+  bool folder = false;
+  for (int i = 2; i < argc; ++i) folder = folder || !std::strcmp(argv[i], "--folder");
+  if (out.empty() || frames < 1) {
+    std::fprintf(stderr, "usage: iic_bench write-frames --out PATH [--frames 8] [--rows R --cols C] [--folder]\n");
+    return 2;
+  }
+  if (folder) {
+    std::filesystem::create_directories(out);
+    for (int k = 0; k < frames; ++k) {
+      char name[32];
+      std::snprintf(name, sizeof name, "/frame%d.tif", k);
+      write_tiff_pages(out + name, 1, [&](size_t) { return noise_frame(rows, cols, size_t(k)); });
+    }
+  } else {
+    write_tiff_pages(out, size_t(frames), [&](size_t k) { return noise_frame(rows, cols, k); });
+  }
+  std::printf("wrote %d frames of %d x %d, 16-bit, to %s\n", frames, cols, rows, out.c_str());
   return 0;
 }
 
@@ -119,8 +156,9 @@ int dip(int argc, char** argv) {
 int main(int argc, char** argv) {
   const std::string what = argc > 1 ? argv[1] : "";
   if (what == "frontend") return frontend(argc, argv);
+  if (what == "write-frames") return write_frames(argc, argv);
   if (what == "hio") return hio(argc, argv);
   if (what == "dip") return dip(argc, argv);
-  std::fprintf(stderr, "usage: iic_bench frontend|hio|dip [--size N] [--iters K] [--frames F] [--threads T]\n");
+  std::fprintf(stderr, "usage: iic_bench frontend|write-frames|hio|dip [--size N] [--iters K] [--frames F] [--threads T]\n");
   return 2;
 }

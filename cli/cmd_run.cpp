@@ -70,7 +70,10 @@ void frames_stages(const Config& cfg, RunState& st) {
   FrontEndOptions fo;
   fo.subimage = int(fe_cfg.get_int("subimage", simulation ? simulation->sim.subimage : 449));
   fo.fft_plan = fe_cfg.get_string("fft_plan", fo.fft_plan);
-  if (in.has("dark")) fo.dark = read_image(in.get_string("dark", ""));
+  std::optional<cv::Rect> roi;
+  if (in.has("roi")) roi = parse_roi(in.get_string("roi", ""));
+  // A dark stack (or folder) is averaged; one dark frame is its own mean.
+  if (in.has("dark")) fo.dark = mean_frame(FrameSource({in.get_string("dark", "")}, roi));
   FrontEnd fe(fo);
   if (sim) {
     const SimulationSetup& s = *simulation;
@@ -87,10 +90,10 @@ void frames_stages(const Config& cfg, RunState& st) {
     st.summary()["seed"] = s.sim.seed;
   } else {
     st.stages.push_back({"simulate", false, "the scene gives measured frames"});
-    std::optional<cv::Rect> roi;
-    if (in.has("roi")) roi = parse_roi(in.get_string("roi", ""));
     FrameSource src(in.get_strings("frames", {}), roi);
-    fe.add_frames(src.size(), [&](size_t i) { return read_finite_frame(src, i); }, [&](size_t i) { return src.name(i); });
+    fe.add_frames(
+        src.size(), [&](size_t i, cv::Mat& buffer) { return read_finite_frame(src, i, buffer); },
+        [&](size_t i) { return src.name(i); });
   }
   FrontEndResult res = fe.finish();
   // No crop by default: conditioning finds the support, and it needs lags

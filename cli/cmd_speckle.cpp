@@ -1,4 +1,5 @@
 // Subcommands of the speckle front end: simulate, autocorr, condition.
+#include <chrono>
 #include <iostream>
 
 #include "cli/commands.h"
@@ -52,7 +53,7 @@ int cmd_autocorr(int argc, char** argv) {
   add_common_options(o, false);
   o.add_options()("frames", "images, multi-page TIFF stacks or folders (repeatable)", cxxopts::value<std::vector<std::string>>())(
       "subimage", "sub-image size S", cxxopts::value<int>()->default_value("449"))(
-      "dark", "dark frame to subtract", cxxopts::value<std::string>())(
+      "dark", "dark frame, or a dark stack or folder (averaged), to subtract", cxxopts::value<std::string>())(
       "crop", "keep the central CROP x CROP lags (e.g. 127 for a 64 x 64 object)", cxxopts::value<int>()->default_value("0"))(
       "roi", "x,y,w,h of each frame to use", cxxopts::value<std::string>())(
       "fft-plan", "patient (measured once per machine, cached) or estimate",
@@ -66,15 +67,20 @@ int cmd_autocorr(int argc, char** argv) {
   fo.subimage = r["subimage"].as<int>();
   fo.fft_plan = r["fft-plan"].as<std::string>();
   if (r.count("threads")) fo.threads = r["threads"].as<int>();
-  if (r.count("dark")) fo.dark = read_image(r["dark"].as<std::string>(), roi_option(r));
+  // A dark stack (or folder) is averaged; one dark frame is its own mean.
+  if (r.count("dark")) fo.dark = mean_frame(FrameSource({r["dark"].as<std::string>()}, roi_option(r)));
   const int crop = r["crop"].as<int>();
   if (crop < 0 || crop > fo.subimage) throw InputError("--crop: must be in 0.." + std::to_string(fo.subimage));
   FrameSource src(r["frames"].as<std::vector<std::string>>(), roi_option(r));
   RunRecord rec("autocorr", argc, argv);
   rec.open(r["out"].as<std::string>());
-  FrontEnd fe(fo);
-  fe.add_frames(src.size(), [&](size_t i) { return read_finite_frame(src, i); }, [&](size_t i) { return src.name(i); });
+  FrontEnd fe(fo);  // plans the transform (from the wisdom file once measured)
+  const auto t0 = std::chrono::steady_clock::now();
+  fe.add_frames(
+      src.size(), [&](size_t i, cv::Mat& buffer) { return read_finite_frame(src, i, buffer); },
+      [&](size_t i) { return src.name(i); });
   FrontEndResult res = fe.finish();
+  const double frames_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   if (crop > 0) {
     res.autocorr = crop_center(res.autocorr, crop, crop);
     res.power_spectrum = crop_center(res.power_spectrum, crop, crop);
@@ -91,6 +97,9 @@ int cmd_autocorr(int argc, char** argv) {
   rec.summary()["subimage"] = fo.subimage;
   rec.summary()["tiles_per_frame"] = {res.tiles_x, res.tiles_y};
   rec.summary()["crop"] = crop;
+  // Reading, decoding and transforming the frames (not planning or writing).
+  rec.summary()["frames_seconds"] = frames_seconds;
+  rec.summary()["frames_per_second"] = frames_seconds > 0 ? double(res.frames) / frames_seconds : 0.0;
   rec.finish(Config());
   std::cout << "front end: " << res.frames << " frames, " << res.subimages << " sub-images of " << fo.subimage << " px -> "
             << rec.path("autocorr.tiff") << "\n";

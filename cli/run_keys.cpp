@@ -16,7 +16,7 @@ const SectionDoc& input_section() {
       {{"autocorr", "path", "", "an autocorrelation image (TIFF, PNG, ...): the front end is skipped"},
        {"roi", "string", "", "x,y,w,h: the part of `autocorr` (or of every frame) to use"},
        {"frames", "list of paths", "", "camera frames (multi-page TIFFs, images or folders of them): the front end runs"},
-       {"dark", "path", "", "a dark frame subtracted from every frame"},
+       {"dark", "path", "", "a dark frame, or a dark stack or folder (averaged), subtracted from every frame (cropped to `roi`)"},
        {"truth", "path", "", "a known object: the reconstructions are registered to it and scored"}}};
   return s;
 }

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <mutex>
 #include <set>
 
 #include <opencv2/imgcodecs.hpp>
@@ -10,26 +11,58 @@
 
 #include "io/atomic_file.h"
 #include "io/error.h"
+#include "io/natural_sort.h"
 #include "io/roi.h"
+#include "io/tiff_stack.h"
 
 namespace iic {
 namespace fs = std::filesystem;
 
 namespace {
 
-cv::Mat to_double_grey(const cv::Mat& raw, const std::string& what) {
+// One channel in the file's own depth (a colour image converted to grey).
+cv::Mat to_grey(const cv::Mat& raw, const std::string& what) {
   const int depth = raw.depth();
-  if (depth != CV_8U && depth != CV_16U && depth != CV_32F && depth != CV_64F)
-    throw InputError(what + ": unsupported pixel type (expected 8-bit or 16-bit unsigned, or 32/64-bit float; got OpenCV depth " +
+  if (depth != CV_8U && depth != CV_16U && depth != CV_16S && depth != CV_32F && depth != CV_64F)
+    throw InputError(what + ": unsupported pixel type (expected 8-bit or 16-bit integer, or 32/64-bit float; got OpenCV depth " +
                      std::to_string(depth) + ")");
   cv::Mat grey = raw;
   if (raw.channels() == 3) cv::cvtColor(raw, grey, cv::COLOR_BGR2GRAY);
   else if (raw.channels() == 4) cv::cvtColor(raw, grey, cv::COLOR_BGRA2GRAY);
   else if (raw.channels() != 1)
     throw InputError(what + ": expected 1, 3 or 4 channels, got " + std::to_string(raw.channels()));
+  return grey;
+}
+
+cv::Mat to_double(const cv::Mat& m) {
   cv::Mat out;
-  grey.convertTo(out, CV_64F);
+  m.convertTo(out, CV_64F);
   return out;
+}
+
+cv::Mat decode_with_opencv(const std::string& path) {
+  cv::Mat raw;
+  try {
+    raw = cv::imread(path, cv::IMREAD_UNCHANGED);
+  } catch (const cv::Exception& e) {
+    throw InputError(path + ": cannot decode image (corrupt or truncated?): " + e.msg);
+  }
+  if (raw.empty()) throw InputError(path + ": cannot decode image (corrupt, truncated or not an image)");
+  return to_grey(raw, path);
+}
+
+// A page of a TIFF that libtiff cannot hand over as one sample per pixel
+// (colour, packed bits): OpenCV decodes it, re-walking the file.
+cv::Mat decode_page_with_opencv(const std::string& file, int page, const std::string& what) {
+  std::vector<cv::Mat> pages;
+  bool ok = false;
+  try {
+    ok = cv::imreadmulti(file, pages, page, 1, cv::IMREAD_UNCHANGED);
+  } catch (const cv::Exception& ex) {
+    throw InputError(what + ": cannot decode page: " + ex.msg);
+  }
+  if (!ok || pages.empty() || pages[0].empty()) throw InputError(what + ": cannot decode page (corrupt or truncated?)");
+  return to_grey(pages[0], what);
 }
 
 void require_readable_file(const std::string& path) {
@@ -56,52 +89,57 @@ bool is_tiff(const std::string& path) {
 
 cv::Mat read_image(const std::string& path, const std::optional<cv::Rect>& roi) {
   require_readable_file(path);
-  cv::Mat raw;
-  try {
-    raw = cv::imread(path, cv::IMREAD_UNCHANGED);
-  } catch (const cv::Exception& e) {
-    throw InputError(path + ": cannot decode image (corrupt or truncated?): " + e.msg);
-  }
-  if (raw.empty()) throw InputError(path + ": cannot decode image (corrupt, truncated or not an image)");
-  return crop_to_roi(to_double_grey(raw, path), roi, path);
+  return to_double(roi_view(decode_with_opencv(path), roi, path));
 }
 
-void require_finite(const cv::Mat& m, const std::string& what) {
+namespace {
+template <typename T>
+void require_finite_as(const cv::Mat& m, const std::string& what) {
   for (int r = 0; r < m.rows; ++r) {
-    const double* p = m.ptr<double>(r);
+    const T* p = m.ptr<T>(r);
     for (int c = 0; c < m.cols; ++c)
       if (!std::isfinite(p[c]))
         throw InputError(what + ": pixel (x=" + std::to_string(c) + ", y=" + std::to_string(r) +
                          ") is " + (std::isnan(p[c]) ? "NaN" : "Inf") + "; expected finite values");
   }
 }
+}  // namespace
+
+void require_finite(const cv::Mat& m, const std::string& what) {
+  if (m.depth() == CV_64F) require_finite_as<double>(m, what);
+  else if (m.depth() == CV_32F) require_finite_as<float>(m, what);
+}
 
 FrameSource::FrameSource(const std::vector<std::string>& paths, std::optional<cv::Rect> roi) : roi_(roi) {
   if (paths.empty()) throw InputError("no frames given (expected image files, TIFF stacks or folders)");
   for (const auto& p : paths) {
     std::error_code ec;
-    if (fs::is_directory(p, ec)) {
-      std::vector<std::string> files;
-      for (const auto& e : fs::directory_iterator(p))
-        if (e.is_regular_file() && has_image_extension(e.path())) files.push_back(e.path().string());
-      if (files.empty()) throw InputError(p + ": folder holds no image files (.tif, .tiff, .png, ...)");
-      std::sort(files.begin(), files.end());
-      for (const auto& f : files) entries_.push_back({f, -1});
+    if (!fs::is_directory(p, ec)) {
+      add_file(p);
       continue;
     }
-    require_readable_file(p);
-    size_t pages = 1;
-    if (is_tiff(p)) {
-      try {
-        pages = cv::imcount(p, cv::IMREAD_UNCHANGED);
-      } catch (const cv::Exception& e) {
-        throw InputError(p + ": cannot read TIFF (corrupt or truncated?): " + e.msg);
-      }
-      if (pages == 0) throw InputError(p + ": cannot read TIFF (corrupt or truncated?)");
-    }
-    if (pages == 1) entries_.push_back({p, -1});
-    else for (size_t k = 0; k < pages; ++k) entries_.push_back({p, static_cast<int>(k)});
+    std::vector<std::string> files;
+    for (const auto& e : fs::directory_iterator(p))
+      if (e.is_regular_file() && has_image_extension(e.path())) files.push_back(e.path().string());
+    if (files.empty()) throw InputError(p + ": folder holds no image files (.tif, .tiff, .png, ...)");
+    std::sort(files.begin(), files.end(), natural_less);  // frame2 before frame10
+    for (const auto& f : files) add_file(f);
   }
+}
+
+FrameSource::~FrameSource() = default;
+
+void FrameSource::add_file(const std::string& path) {
+  require_readable_file(path);
+  if (!is_tiff(path)) {
+    entries_.push_back({path, -1, false});
+    return;
+  }
+  // Counting the pages walks the file's directories: a truncated stack is
+  // reported here, before any frame is processed.
+  TiffStack stack(path);
+  const bool multi = stack.pages() > 1;
+  for (size_t k = 0; k < stack.pages(); ++k) entries_.push_back({path, multi ? int(k) : -1, stack.streamable()});
 }
 
 std::string FrameSource::name(size_t i) const {
@@ -110,23 +148,47 @@ std::string FrameSource::name(size_t i) const {
 }
 
 cv::Mat FrameSource::read(size_t i) const {
+  cv::Mat buffer;
+  return to_double(read_native(i, buffer));
+}
+
+cv::Mat FrameSource::read_native(size_t i, cv::Mat& buffer) const {
   const Entry& e = entries_.at(i);
-  if (e.page < 0) return read_image(e.file, roi_);
-  std::vector<cv::Mat> pages;
-  bool ok = false;
-  try {
-    ok = cv::imreadmulti(e.file, pages, e.page, 1, cv::IMREAD_UNCHANGED);
-  } catch (const cv::Exception& ex) {
-    throw InputError(name(i) + ": cannot decode page: " + ex.msg);
+  const std::string what = name(i);
+  if (!e.streamable) {
+    buffer = e.page < 0 ? decode_with_opencv(e.file) : decode_page_with_opencv(e.file, e.page, what);
+    return roi_view(buffer, roi_, what);
   }
-  if (!ok || pages.empty() || pages[0].empty()) throw InputError(name(i) + ": cannot decode page (corrupt or truncated?)");
-  return crop_to_roi(to_double_grey(pages[0], name(i)), roi_, name(i));
+  std::lock_guard<std::mutex> lock(open_mutex_);
+  // One open stack, kept while its pages are read in order.
+  if (!open_ || open_->path() != e.file) open_ = std::make_unique<TiffStack>(e.file);
+  open_->read(size_t(std::max(e.page, 0)), buffer);
+  return roi_view(buffer, roi_, what);
 }
 
 cv::Mat read_finite_frame(const FrameSource& src, size_t i) {
   cv::Mat f = src.read(i);
   require_finite(f, src.name(i));
   return f;
+}
+
+cv::Mat read_finite_frame(const FrameSource& src, size_t i, cv::Mat& buffer) {
+  cv::Mat f = src.read_native(i, buffer);
+  require_finite(f, src.name(i));
+  return f;
+}
+
+cv::Mat mean_frame(const FrameSource& src) {
+  cv::Mat sum, buffer;
+  for (size_t i = 0; i < src.size(); ++i) {
+    const cv::Mat f = read_finite_frame(src, i, buffer);
+    if (sum.empty()) sum = cv::Mat::zeros(f.size(), CV_64F);
+    else if (f.size() != sum.size())
+      throw InputError(src.name(i) + ": " + std::to_string(f.cols) + " x " + std::to_string(f.rows) +
+                       " px differs from the first frame's " + std::to_string(sum.cols) + " x " + std::to_string(sum.rows));
+    cv::accumulate(f, sum);
+  }
+  return sum / double(src.size());
 }
 
 void write_tiff_f32(const std::string& path, const cv::Mat& m) {
@@ -138,18 +200,10 @@ void write_tiff_f32(const std::string& path, const cv::Mat& m) {
 }
 
 void write_tiff_stack(const std::string& path, const std::vector<cv::Mat>& pages, bool as_u16) {
-  std::vector<cv::Mat> conv(pages.size());
-  for (size_t k = 0; k < pages.size(); ++k) {
-    if (as_u16) {
-      cv::Mat r;
-      pages[k].convertTo(r, CV_16U);  // saturating, rounding
-      conv[k] = r;
-    } else {
-      pages[k].convertTo(conv[k], CV_32F);
-    }
-  }
-  write_atomically(path, [&](const std::string& tmp) {
-    if (!cv::imwritemulti(tmp, conv)) throw RunError("could not write " + path);
+  write_tiff_pages(path, pages.size(), [&](size_t k) {
+    cv::Mat page;
+    pages[k].convertTo(page, as_u16 ? CV_16U : CV_32F);  // saturating, rounding
+    return page;
   });
 }
 

@@ -2,6 +2,8 @@
 // Reading measurements and writing results. Every array in iic is a
 // single-channel cv::Mat of doubles (CV_64FC1); this is where files become
 // such arrays and back.
+#include <memory>
+#include <mutex>
 #include <optional>
 #include <string>
 #include <vector>
@@ -10,43 +12,65 @@
 
 namespace iic {
 
+class TiffStack;
+
 // Reads one image (8/16-bit integer or 32/64-bit float; PNG, TIFF, ...) as
 // CV_64FC1 with its raw values (no rescaling), cropped to `roi` if given. A
 // colour image is converted to grey. Multi-page files give their first page.
 // Throws InputError naming the file for missing, corrupt or unsupported files.
 cv::Mat read_image(const std::string& path, const std::optional<cv::Rect>& roi = std::nullopt);
 
-// Throws InputError if `m` holds NaN or Inf, naming `what` and the first bad pixel.
+// Throws InputError if a float `m` holds NaN or Inf, naming `what` and the
+// first bad pixel (integer images are finite by construction).
 void require_finite(const cv::Mat& m, const std::string& what);
 
-// Streams frames from a list of paths: single images, multi-page TIFF stacks
-// and folders of images (sorted by name). Only one frame is in memory at a time.
+// Streams frames from a list of paths: single images, multi-page TIFF and
+// BigTIFF stacks (through libtiff, page by page: io/tiff_stack.h) and folders
+// of images (in natural order: frame2 before frame10). Only the frame being
+// read is in memory, in a buffer the caller reuses.
 class FrameSource {
  public:
+  // Counts every stack's pages (without decoding them); a truncated stack
+  // throws InputError here, naming the file and the page.
   explicit FrameSource(const std::vector<std::string>& paths,
                        std::optional<cv::Rect> roi = std::nullopt);
-  // Total number of frames (pages are counted without decoding them).
+  ~FrameSource();
   size_t size() const { return entries_.size(); }
-  // Reads frame i as CV_64FC1; `name` is "file" or "file[page]".
+  // Frame i as CV_64FC1 (a fresh image); `name` is "file" or "file[page]".
   cv::Mat read(size_t i) const;
+  // Frame i in the file's own pixel type (CV_8U, CV_16U, CV_16S, CV_32F or
+  // CV_64F, one channel), decoded into `buffer` (reused when its size and
+  // type match: a TIFF stack read in order allocates nothing per frame); the
+  // result is a view of the ROI inside it. Reads may come from another
+  // thread than the constructor's, one at a time per buffer.
+  cv::Mat read_native(size_t i, cv::Mat& buffer) const;
   std::string name(size_t i) const;
 
  private:
   struct Entry {
     std::string file;
-    int page;  // -1: single-page file
+    int page;         // -1: single-page file
+    bool streamable;  // a TIFF libtiff decodes directly (else OpenCV)
   };
+  void add_file(const std::string& path);
   std::vector<Entry> entries_;
   std::optional<cv::Rect> roi_;
+  mutable std::unique_ptr<TiffStack> open_;  // the stack being read
+  mutable std::mutex open_mutex_;
 };
 
-// Frame i of `src`, checked with require_finite (InputError naming it).
+// Frame i of `src`, checked with require_finite (InputError naming it):
+// as CV_64FC1, or in its own type into `buffer` (FrameSource::read_native).
 cv::Mat read_finite_frame(const FrameSource& src, size_t i);
+cv::Mat read_finite_frame(const FrameSource& src, size_t i, cv::Mat& buffer);
+
+// The mean of every frame of `src` (a dark stack), CV_64FC1.
+cv::Mat mean_frame(const FrameSource& src);
 
 // Float32 TIFF (one page), readable by ImageJ/Fiji, MATLAB, tifffile and PIL.
 void write_tiff_f32(const std::string& path, const cv::Mat& m);
-// Multi-page TIFF; 16-bit unsigned if `as_u16` (values are rounded and
-// clipped to 0..65535), float32 otherwise.
+// Multi-page TIFF (BigTIFF past 4 GB); 16-bit unsigned if `as_u16` (values
+// are rounded and clipped to 0..65535), float32 otherwise.
 void write_tiff_stack(const std::string& path, const std::vector<cv::Mat>& pages, bool as_u16);
 
 enum class Contrast { kLinear, kSqrt, kLog };

@@ -1,5 +1,5 @@
 #pragma once
-// One self-overwriting progress line on stderr (iteration, loss, it/s, ETA),
+// One self-overwriting progress line on stderr (done/total, loss, rate, ETA),
 // shown only when stderr is a terminal and not silenced by --quiet, so CI logs
 // and redirected output stay clean.
 #include <chrono>
@@ -11,13 +11,16 @@ void set_progress_quiet(bool quiet);
 
 class Progress {
  public:
-  Progress(std::string label, long total);
+  // `unit` names what is counted in the rate ("it/s", "frames/s").
+  Progress(std::string label, long total, std::string unit = "it");
   ~Progress();
   void update(long done, double loss);
+  void update(long done);  // without a loss
   void finish();
 
  private:
-  std::string label_;
+  void show(long done, const double* loss);
+  std::string label_, unit_;
   long total_;
   bool enabled_;
   bool open_ = false;

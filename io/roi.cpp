@@ -26,7 +26,7 @@ cv::Rect parse_roi(const std::string& text) {
   return {v[0], v[1], v[2], v[3]};
 }
 
-cv::Mat crop_to_roi(const cv::Mat& img, const std::optional<cv::Rect>& roi, const std::string& what) {
+cv::Mat roi_view(const cv::Mat& img, const std::optional<cv::Rect>& roi, const std::string& what) {
   if (!roi) return img;
   const cv::Rect r = *roi;
   if (r.x + r.width > img.cols || r.y + r.height > img.rows) {
@@ -35,7 +35,11 @@ cv::Mat crop_to_roi(const cv::Mat& img, const std::optional<cv::Rect>& roi, cons
       << " lies outside the " << img.cols << " x " << img.rows << " image";
     throw InputError(m.str());
   }
-  return img(r).clone();
+  return img(r);
+}
+
+cv::Mat crop_to_roi(const cv::Mat& img, const std::optional<cv::Rect>& roi, const std::string& what) {
+  return roi ? roi_view(img, roi, what).clone() : img;
 }
 
 }  // namespace iic

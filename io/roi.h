@@ -9,8 +9,11 @@ namespace iic {
 // Parses "x,y,w,h" (pixels, x = column of the left edge). Throws InputError.
 cv::Rect parse_roi(const std::string& text);
 
-// Crops `img` to `roi`, checking that it lies inside; `what` names the source
-// in the error message.
+// Crops `img` to `roi` (a copy), checking that it lies inside; `what` names
+// the source in the error message.
 cv::Mat crop_to_roi(const cv::Mat& img, const std::optional<cv::Rect>& roi, const std::string& what);
+
+// The same check, but a view into `img` (no copy).
+cv::Mat roi_view(const cv::Mat& img, const std::optional<cv::Rect>& roi, const std::string& what);
 
 }  // namespace iic

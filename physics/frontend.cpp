@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "io/error.h"
+#include "io/progress.h"
 #include "physics/fftw_plan.h"
 
 namespace iic {
@@ -70,39 +71,69 @@ long FrontEnd::subimages() const {
   return n;
 }
 
-void FrontEnd::add_frame(const cv::Mat& frame_in, const std::string& what) {
+namespace {
+
+// Tile (r0, c0) of `frame`, less `dark` (empty: none), into the real
+// (part 0) or imaginary (part 1) half of `pair`: the conversion to double
+// happens here, one tile at a time, so no whole-frame double copy exists.
+template <typename T>
+void load_tile(const cv::Mat& frame, const cv::Mat& dark, int r0, int c0, int S, fftw_complex* pair, int part) {
+  for (int r = 0; r < S; ++r) {
+    const T* src = frame.ptr<T>(r0 + r) + c0;
+    fftw_complex* dst = pair + size_t(r) * S;
+    if (dark.empty()) {
+      for (int q = 0; q < S; ++q) dst[q][part] = double(src[q]);
+    } else {
+      const double* d = dark.ptr<double>(r0 + r) + c0;
+      for (int q = 0; q < S; ++q) dst[q][part] = double(src[q]) - d[q];
+    }
+  }
+}
+
+using TileLoader = void (*)(const cv::Mat&, const cv::Mat&, int, int, int, fftw_complex*, int);
+
+TileLoader tile_loader(int depth, const std::string& what) {
+  switch (depth) {
+    case CV_8U: return load_tile<uint8_t>;
+    case CV_16U: return load_tile<uint16_t>;
+    case CV_16S: return load_tile<int16_t>;
+    case CV_32F: return load_tile<float>;
+    case CV_64F: return load_tile<double>;
+    default:
+      throw InputError(what + ": unsupported pixel type (expected 8/16-bit integer or 32/64-bit float, one channel)");
+  }
+}
+
+}  // namespace
+
+void FrontEnd::add_frame(const cv::Mat& frame, const std::string& what) {
   Impl& m = *impl_;
-  CV_Assert(frame_in.type() == CV_64FC1);
+  if (frame.channels() != 1) throw InputError(what + ": expected one channel, got " + std::to_string(frame.channels()));
+  const TileLoader load_tile_of = tile_loader(frame.depth(), what);
   const int S = m.S;
-  if (frame_in.rows < S || frame_in.cols < S)
-    throw InputError(what + ": " + std::to_string(frame_in.cols) + " x " + std::to_string(frame_in.rows) +
+  if (frame.rows < S || frame.cols < S)
+    throw InputError(what + ": " + std::to_string(frame.cols) + " x " + std::to_string(frame.rows) +
                      " px is smaller than one " + std::to_string(S) + " x " + std::to_string(S) + " sub-image");
-  if (m.frame_rows >= 0 && (frame_in.rows != m.frame_rows || frame_in.cols != m.frame_cols))
-    throw InputError(what + ": " + std::to_string(frame_in.cols) + " x " + std::to_string(frame_in.rows) +
+  if (m.frame_rows >= 0 && (frame.rows != m.frame_rows || frame.cols != m.frame_cols))
+    throw InputError(what + ": " + std::to_string(frame.cols) + " x " + std::to_string(frame.rows) +
                      " px differs from the first frame's " + std::to_string(m.frame_cols) + " x " +
                      std::to_string(m.frame_rows) + " px; all frames must have one size");
-  m.frame_rows = frame_in.rows, m.frame_cols = frame_in.cols;
-  cv::Mat frame = frame_in;
+  m.frame_rows = frame.rows, m.frame_cols = frame.cols;
+  cv::Mat dark;
   if (m.opt.dark) {
-    if (m.opt.dark->size() != frame_in.size())
+    if (m.opt.dark->size() != frame.size())
       throw InputError("dark frame: " + std::to_string(m.opt.dark->cols) + " x " + std::to_string(m.opt.dark->rows) +
-                       " px does not match " + what + " (" + std::to_string(frame_in.cols) + " x " +
-                       std::to_string(frame_in.rows) + ")");
-    frame = frame_in - *m.opt.dark;
+                       " px does not match " + what + " (" + std::to_string(frame.cols) + " x " +
+                       std::to_string(frame.rows) + ")");
+    CV_Assert(m.opt.dark->type() == CV_64FC1);
+    dark = *m.opt.dark;
   }
   const int tx = frame.cols / S, ty = frame.rows / S, ntiles = tx * ty;
   const int nw = std::min<int>(int(m.workers.size()), ntiles);
   auto work = [&](int wi) {
     Worker& w = *m.workers[wi];
     // This worker's tiles are wi, wi + nw, wi + 2 nw, ...: two per transform.
-    auto load = [&](int k, int part) {
-      const int r0 = (k / tx) * S, c0 = (k % tx) * S;
-      for (int r = 0; r < S; ++r) {
-        const double* src = frame.ptr<double>(r0 + r) + c0;
-        fftw_complex* dst = &w.pair[size_t(r) * S];
-        for (int q = 0; q < S; ++q) dst[q][part] = src[q];
-      }
-    };
+    auto load = [&](int k, int part) { load_tile_of(frame, dark, (k / tx) * S, (k % tx) * S, S, w.pair.data(), part); };
     for (int k = wi; k < ntiles; k += 2 * nw) {
       load(k, 0);
       const bool second = k + nw < ntiles;
@@ -119,15 +150,19 @@ void FrontEnd::add_frame(const cv::Mat& frame_in, const std::string& what) {
   ++m.frames;
 }
 
-void FrontEnd::add_frames(size_t count, const std::function<cv::Mat(size_t)>& read,
-                          const std::function<std::string(size_t)>& name) {
+void FrontEnd::add_frames(size_t count, const FrameReader& read, const std::function<std::string(size_t)>& name) {
   if (count == 0) return;
-  // One frame ahead: memory stays at two frames whatever the count.
-  std::future<cv::Mat> next = std::async(std::launch::async, read, size_t(0));
+  // Two buffers, one being decoded while the other is transformed: memory
+  // stays at two frames whatever the count, and a reader that reuses its
+  // buffer (FrameSource::read_native) allocates nothing per frame.
+  cv::Mat buffers[2];
+  Progress progress("front end", long(count), "frames");
+  std::future<cv::Mat> next = std::async(std::launch::async, read, size_t(0), std::ref(buffers[0]));
   for (size_t i = 0; i < count; ++i) {
     const cv::Mat frame = next.get();
-    if (i + 1 < count) next = std::async(std::launch::async, read, i + 1);
+    if (i + 1 < count) next = std::async(std::launch::async, read, i + 1, std::ref(buffers[(i + 1) % 2]));
     add_frame(frame, name(i));
+    progress.update(long(i + 1));
   }
 }
 

@@ -40,16 +40,19 @@ class FrontEnd {
   FrontEnd(const FrontEnd&) = delete;
   FrontEnd& operator=(const FrontEnd&) = delete;
 
-  // `frame`: CV_64FC1. The first frame fixes the size; a later frame of
-  // another size, or one smaller than one sub-image, throws InputError
-  // naming `what`.
+  // `frame`: one channel of CV_8U, CV_16U, CV_16S, CV_32F or CV_64F (a view
+  // is fine: the frame is read tile by tile and converted to double there).
+  // The first frame fixes the size; a later frame of another size, or one
+  // smaller than one sub-image, throws InputError naming `what`.
   void add_frame(const cv::Mat& frame, const std::string& what = "frame");
+  // Reads frame i into (or as a view of) the buffer it is given, and returns it.
+  using FrameReader = std::function<cv::Mat(size_t i, cv::Mat& buffer)>;
   // Frames 0..count-1 from `read`, in order, each named by `name`; frame
-  // i + 1 is read (decoded, converted) on another thread while frame i is
-  // transformed, so reading overlaps the transforms. Same result as calling
-  // add_frame on each in turn; an exception from `read` propagates.
-  void add_frames(size_t count, const std::function<cv::Mat(size_t)>& read,
-                  const std::function<std::string(size_t)>& name);
+  // i + 1 is read (decoded) on another thread, into the other of two
+  // buffers, while frame i is transformed, so reading overlaps the
+  // transforms. Same result as calling add_frame on each in turn; an
+  // exception from `read` propagates.
+  void add_frames(size_t count, const FrameReader& read, const std::function<std::string(size_t)>& name);
   FrontEndResult finish() const;
   long subimages() const;
 

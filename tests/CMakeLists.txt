@@ -27,6 +27,8 @@ endfunction()
 iic_test(test_io fast test_io.cpp)
 iic_test(test_imaging_operator fast test_imaging_operator.cpp)
 iic_test(test_speckle fast test_speckle.cpp)
+iic_test(test_tiff fast test_tiff.cpp)
+target_link_libraries(test_tiff PRIVATE TIFF::TIFF)  # an independent writer for tiled pages
 iic_test(test_condition fast test_condition.cpp)
 iic_test(test_recon fast test_recon.cpp)
 iic_test(test_torch fast test_torch.cpp)

@@ -16,7 +16,7 @@
 #include <nlohmann/json.hpp>
 
 #include "batch/manifest.h"
-#include "batch/natural_sort.h"
+#include "io/natural_sort.h"
 #include "batch/shard.h"
 #include "io/error.h"
 #include "io/image_io.h"

@@ -331,6 +331,20 @@ TEST(StiffInputs, CorruptFilesEmptyFolderMixedSizesWrongDepth) {
   EXPECT_NE(s.out.find("smaller than one"), std::string::npos) << s.out;
 }
 
+TEST(StiffInputs, ATruncatedStackExitsTwoNamingThePageAndWritesNothing) {
+  TempDir d;
+  std::vector<cv::Mat> pages;
+  for (int k = 0; k < 4; ++k) pages.push_back(iic::test::random_image(40, 40, 10 + k, 0, 4000));
+  write_tiff_stack(d / "stack.tif", pages, true);
+  const std::string whole = iic::test::read_file(d / "stack.tif");
+  iic::test::write_file(d / "cut.tif", whole.substr(0, whole.size() * 5 / 8));  // inside page 2
+  const Result r = iic_cmd("autocorr --frames " + (d / "cut.tif") + " --subimage 20 --out " + (d / "o"));
+  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_NE(r.out.find(d / "cut.tif"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("page 2"), std::string::npos) << r.out;
+  EXPECT_FALSE(fs::exists(d / "o")) << "nothing may be written for a stack that cannot be read";
+}
+
 TEST(StiffPhysics, InvalidScenesExitTwoNamingTheField) {
   TempDir d;
   const std::string cfg = scene_file(d, kScene);

@@ -205,7 +205,7 @@ TEST(FrontEnd, ReadingAheadGivesTheSameResultAndPassesErrorsOn) {
   fo.subimage = 15;
   FrontEnd one_by_one(fo), ahead(fo);
   for (const auto& f : frames) one_by_one.add_frame(f);
-  ahead.add_frames(frames.size(), [&](size_t i) { return frames[i]; }, [](size_t i) { return std::to_string(i); });
+  ahead.add_frames(frames.size(), [&](size_t i, cv::Mat&) { return frames[i]; }, [](size_t i) { return std::to_string(i); });
   const FrontEndResult a = one_by_one.finish(), b = ahead.finish();
   EXPECT_EQ(b.frames, 5);
   EXPECT_EQ(b.subimages, 30);
@@ -214,7 +214,7 @@ TEST(FrontEnd, ReadingAheadGivesTheSameResultAndPassesErrorsOn) {
   FrontEnd failing(fo);
   EXPECT_THROW(failing.add_frames(
                    3,
-                   [&](size_t i) -> cv::Mat {
+                   [&](size_t i, cv::Mat&) -> cv::Mat {
                      if (i == 2) throw InputError("frame 2: corrupt");
                      return frames[i];
                    },

@@ -1,4 +1,4 @@
-#include "batch/natural_sort.h"
+#include "io/natural_sort.h"
 
 #include <glob.h>
 

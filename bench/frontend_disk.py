@@ -1,0 +1,112 @@
+#!/usr/bin/env python3
+"""The front end from files on disk against the same build in memory, and numpy.
+
+Writes the frames once (16-bit, 3000 x 4000, 12-bit noise: a camera's), then,
+side by side in one run and repeated (medians), per sub-image size:
+  in memory   iic_bench frontend (double frames, and 16-bit frames)
+  from disk   iic autocorr on a multi-page TIFF and on a folder of TIFFs
+              (frames/s from its summary.json: reading + decoding + transforms)
+  numpy       bench/frontend_numpy.py --from FOLDER (PIL reads, rfft2)
+and the peak RSS of iic autocorr on 8 frames and on a 200-frame BigTIFF
+(over 4 GB). Needs /usr/bin/python3 with numpy and PIL (Debian's
+python3-numpy, python3-pil) for the numpy column.
+
+usage: bench/frontend_disk.py WORKDIR [--repeats 3] [--sizes 448 449]
+       [--large 200] [--iic build/bin/iic] [--bench build/bin/iic_bench]
+       (WORKDIR needs about 5.5 GB; the frames are kept for reruns)
+"""
+import argparse
+import json
+import os
+import re
+import statistics
+import subprocess
+import sys
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+
+
+def run(cmd, **kw):
+    """Runs cmd; returns (stdout, peak RSS of the child in MB, seconds)."""
+    t0 = time.perf_counter()
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, **kw)
+    out = p.stdout.read()
+    _, status, usage = os.wait4(p.pid, 0)
+    p.returncode = os.waitstatus_to_exitcode(status)
+    if p.returncode != 0:
+        sys.exit(f"failed ({p.returncode}): {' '.join(cmd)}\n{out}")
+    return out, usage.ru_maxrss / 1024.0, time.perf_counter() - t0
+
+
+def rate_from(out):
+    m = re.search(r"= ([0-9.]+) frames/s", out)
+    if not m:
+        sys.exit(f"no rate in: {out}")
+    return float(m.group(1))
+
+
+def autocorr(a, frames, S, out):
+    _, rss, _ = run([a.iic, "autocorr", "--quiet", "--frames", frames, "--subimage", str(S), "--out", out])
+    with open(os.path.join(out, "summary.json")) as f:
+        return json.load(f)["frames_per_second"], rss
+
+
+def write_frames(a, path, frames, folder=False):
+    if os.path.exists(path):
+        return
+    cmd = [a.bench, "write-frames", "--out", path, "--frames", str(frames)] + (["--folder"] if folder else [])
+    print(run(cmd)[0].strip(), flush=True)
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("workdir")
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--sizes", type=int, nargs="+", default=[448, 449])
+    p.add_argument("--frames", type=int, default=8)
+    p.add_argument("--large", type=int, default=200, help="frames of the BigTIFF for the memory row (0: skip)")
+    p.add_argument("--iic", default=os.path.join(ROOT, "build/bin/iic"))
+    p.add_argument("--bench", default=os.path.join(ROOT, "build/bin/iic_bench"))
+    a = p.parse_args()
+    os.makedirs(a.workdir, exist_ok=True)
+    w = lambda *n: os.path.join(a.workdir, *n)
+    write_frames(a, w("stack.tif"), a.frames)
+    write_frames(a, w("folder"), a.frames, folder=True)
+    if a.large:
+        write_frames(a, w("large.tif"), a.large)
+
+    rows = []
+    for S in a.sizes:
+        autocorr(a, w("stack.tif"), S, w("out"))  # the first run measures the FFTW plan (wisdom)
+        r = {k: [] for k in ("mem64", "mem16", "stack", "folder", "numpy")}
+        rss = []
+        for _ in range(a.repeats):
+            r["mem64"].append(rate_from(run([a.bench, "frontend", "--frames", str(a.frames), "--subimage", str(S)])[0]))
+            r["mem16"].append(rate_from(run([a.bench, "frontend", "--frames", str(a.frames), "--subimage", str(S), "--type", "u16"])[0]))
+            fps, m = autocorr(a, w("stack.tif"), S, w("out"))
+            r["stack"].append(fps)
+            rss.append(m)
+            r["folder"].append(autocorr(a, w("folder"), S, w("out"))[0])
+            r["numpy"].append(rate_from(run(["/usr/bin/python3", os.path.join(HERE, "frontend_numpy.py"), "--from", w("folder"), "--subimage", str(S)])[0]))
+        med = {k: statistics.median(v) for k, v in r.items()}
+        rows.append((S, med, statistics.median(rss)))
+        print(f"S={S}: " + ", ".join(f"{k} {v:.2f}" for k, v in med.items()) + " frames/s", flush=True)
+
+    print("\n| S | in memory, double frames | in memory, 16-bit frames | from a TIFF stack | from a folder of TIFFs | numpy rfft2 from the folder | stack / in memory (16-bit) | stack / numpy |")
+    print("|---|---|---|---|---|---|---|---|")
+    for S, m, _ in rows:
+        print(f"| {S} | {m['mem64']:.2f} | {m['mem16']:.2f} | {m['stack']:.2f} | {m['folder']:.2f} | {m['numpy']:.2f} | "
+              f"{m['stack'] / m['mem16']:.2f} | {m['stack'] / m['numpy']:.1f}x |")
+    print("\nframes/s, medians of", a.repeats, "runs; 3000 x 4000 16-bit frames,", a.frames, "per run")
+    if a.large:
+        S = a.sizes[-1]
+        fps, big_rss = autocorr(a, w("large.tif"), S, w("out"))
+        size_gb = os.path.getsize(w("large.tif")) / 1e9
+        print(f"\npeak RSS of iic autocorr, S={S}: {a.frames} frames {rows[-1][2]:.0f} MB; "
+              f"{a.large} frames (BigTIFF, {size_gb:.1f} GB) {big_rss:.0f} MB at {fps:.2f} frames/s")
+
+
+if __name__ == "__main__":
+    main()

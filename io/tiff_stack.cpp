@@ -1,0 +1,215 @@
+#include "io/tiff_stack.h"
+
+#include <cstdarg>
+#include <cstdio>
+#include <memory>
+
+#include <tiffio.h>
+
+#include "io/atomic_file.h"
+#include "io/error.h"
+
+namespace iic {
+
+namespace {
+
+// libtiff reports through handlers; a per-handle one (not the process-wide
+// handler, which OpenCV's own TIFF codec replaces) keeps the last message
+// for the exception that follows. Warnings (unknown tags, ...) are dropped.
+int keep_error(TIFF*, void* user_data, const char* module, const char* fmt, va_list ap) {
+  char msg[512];
+  std::vsnprintf(msg, sizeof msg, fmt, ap);
+  auto* last = static_cast<std::string*>(user_data);
+  *last = module && *module ? std::string(module) + ": " + msg : std::string(msg);
+  return 1;
+}
+int drop_warning(TIFF*, void*, const char*, const char*, va_list) { return 1; }
+
+TIFF* open_tiff(const std::string& path, const char* mode, std::string* last_error) {
+  TIFFOpenOptions* o = TIFFOpenOptionsAlloc();
+  TIFFOpenOptionsSetErrorHandlerExtR(o, keep_error, last_error);
+  TIFFOpenOptionsSetWarningHandlerExtR(o, drop_warning, nullptr);
+  TIFF* t = TIFFOpenExt(path.c_str(), mode, o);
+  TIFFOpenOptionsFree(o);
+  return t;
+}
+
+// OpenCV type of the current page's samples, or -1 if read() cannot decode it.
+int page_type(TIFF* t) {
+  uint16_t spp = 1, bits = 1, format = SAMPLEFORMAT_UINT;
+  TIFFGetFieldDefaulted(t, TIFFTAG_SAMPLESPERPIXEL, &spp);
+  TIFFGetFieldDefaulted(t, TIFFTAG_BITSPERSAMPLE, &bits);
+  TIFFGetFieldDefaulted(t, TIFFTAG_SAMPLEFORMAT, &format);
+  if (spp != 1) return -1;
+  if (format == SAMPLEFORMAT_UINT && bits == 8) return CV_8U;
+  if (format == SAMPLEFORMAT_UINT && bits == 16) return CV_16U;
+  if (format == SAMPLEFORMAT_INT && bits == 16) return CV_16S;
+  if (format == SAMPLEFORMAT_IEEEFP && bits == 32) return CV_32F;
+  if (format == SAMPLEFORMAT_IEEEFP && bits == 64) return CV_64F;
+  return -1;
+}
+
+std::string describe_layout(TIFF* t) {
+  uint16_t spp = 1, bits = 1, format = SAMPLEFORMAT_UINT;
+  TIFFGetFieldDefaulted(t, TIFFTAG_SAMPLESPERPIXEL, &spp);
+  TIFFGetFieldDefaulted(t, TIFFTAG_BITSPERSAMPLE, &bits);
+  TIFFGetFieldDefaulted(t, TIFFTAG_SAMPLEFORMAT, &format);
+  const char* kind = format == SAMPLEFORMAT_IEEEFP ? "float" : format == SAMPLEFORMAT_INT ? "signed" : "unsigned";
+  return std::to_string(spp) + " sample(s) of " + std::to_string(bits) + "-bit " + kind;
+}
+
+}  // namespace
+
+TiffStack::TiffStack(const std::string& path) : path_(path) {
+  tif_ = open_tiff(path, "r", &last_error_);
+  if (!tif_) throw InputError(path + ": cannot open as TIFF (corrupt or truncated?)" + (last_error_.empty() ? "" : ": " + last_error_));
+  // Walk the directory chain once: a truncated file fails here, on the page
+  // whose directory is missing, before any frame is processed.
+  pages_ = 1;
+  streamable_ = page_type(tif_) >= 0;
+  for (;;) {
+    last_error_.clear();
+    if (!TIFFReadDirectory(tif_)) {
+      if (!last_error_.empty())
+        throw InputError(path + " page " + std::to_string(pages_) + ": cannot read its directory (truncated?): " + last_error_);
+      break;
+    }
+    if (page_type(tif_) < 0) streamable_ = false;
+    ++pages_;
+  }
+  current_ = pages_ - 1;
+}
+
+TiffStack::~TiffStack() {
+  if (tif_) TIFFClose(tif_);
+}
+
+void TiffStack::select(size_t page) {
+  if (page == current_) return;
+  last_error_.clear();
+  const bool ok = page == current_ + 1 ? TIFFReadDirectory(tif_) : TIFFSetDirectory(tif_, tdir_t(page));
+  if (!ok) throw InputError(path_ + " page " + std::to_string(page) + ": cannot read its directory: " + last_error_);
+  current_ = page;
+}
+
+void TiffStack::read(size_t page, cv::Mat& out) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  const std::string where = path_ + " page " + std::to_string(page);
+  if (page >= pages_) throw InputError(where + ": the file has " + std::to_string(pages_) + " pages");
+  select(page);
+  const int type = page_type(tif_);
+  if (type < 0) throw InputError(where + ": " + describe_layout(tif_) + "; expected one sample of 8/16-bit integer or 32/64-bit float");
+  uint32_t w = 0, h = 0;
+  TIFFGetField(tif_, TIFFTAG_IMAGEWIDTH, &w);
+  TIFFGetField(tif_, TIFFTAG_IMAGELENGTH, &h);
+  uint16_t planar = PLANARCONFIG_CONTIG;
+  TIFFGetFieldDefaulted(tif_, TIFFTAG_PLANARCONFIG, &planar);
+  if (w == 0 || h == 0 || w > (1u << 20) || h > (1u << 20))
+    throw InputError(where + ": image size " + std::to_string(w) + " x " + std::to_string(h) + " is out of range");
+  out.create(int(h), int(w), type);
+  if (TIFFIsTiled(tif_)) read_tiles(where, out);
+  else read_strips(where, out);
+}
+
+// Strips are whole rows: each decodes straight into its rows of `out`.
+void TiffStack::read_strips(const std::string& where, cv::Mat& out) {
+  const size_t row_bytes = out.cols * out.elemSize();
+  if (size_t(TIFFScanlineSize64(tif_)) != row_bytes) throw InputError(where + ": unexpected scanline size");
+  uint32_t rows_per_strip = 0;
+  TIFFGetFieldDefaulted(tif_, TIFFTAG_ROWSPERSTRIP, &rows_per_strip);
+  rows_per_strip = std::min<uint32_t>(std::max<uint32_t>(rows_per_strip, 1), uint32_t(out.rows));
+  const uint32_t strips = TIFFNumberOfStrips(tif_);
+  for (uint32_t s = 0; s < strips; ++s) {
+    const int r0 = int(s * rows_per_strip);
+    if (r0 >= out.rows) break;
+    const int n = std::min<int>(int(rows_per_strip), out.rows - r0);
+    last_error_.clear();
+    const tmsize_t want = tmsize_t(n * row_bytes);
+    const tmsize_t got = TIFFReadEncodedStrip(tif_, s, out.ptr(r0), want);
+    if (got != want)
+      throw InputError(where + ": cannot decode rows " + std::to_string(r0) + "-" + std::to_string(r0 + n - 1) +
+                       " (truncated or corrupt?)" + (last_error_.empty() ? "" : ": " + last_error_));
+  }
+}
+
+// Tiles may overhang the image; each is decoded into a scratch tile and its
+// inside part copied.
+void TiffStack::read_tiles(const std::string& where, cv::Mat& out) {
+  uint32_t tw = 0, th = 0;
+  TIFFGetField(tif_, TIFFTAG_TILEWIDTH, &tw);
+  TIFFGetField(tif_, TIFFTAG_TILELENGTH, &th);
+  if (tw == 0 || th == 0) throw InputError(where + ": tiled page without a tile size");
+  tile_.create(int(th), int(tw), out.type());
+  const tmsize_t tile_bytes = tmsize_t(tile_.total() * tile_.elemSize());
+  for (uint32_t y = 0; y < uint32_t(out.rows); y += th)
+    for (uint32_t x = 0; x < uint32_t(out.cols); x += tw) {
+      last_error_.clear();
+      if (TIFFReadEncodedTile(tif_, TIFFComputeTile(tif_, x, y, 0, 0), tile_.data, tile_bytes) < 0)
+        throw InputError(where + ": cannot decode the tile at (x=" + std::to_string(x) + ", y=" + std::to_string(y) +
+                         ") (truncated or corrupt?)" + (last_error_.empty() ? "" : ": " + last_error_));
+      const cv::Rect inside(int(x), int(y), std::min<int>(int(tw), out.cols - int(x)), std::min<int>(int(th), out.rows - int(y)));
+      tile_(cv::Rect(0, 0, inside.width, inside.height)).copyTo(out(inside));
+    }
+}
+
+TiffWriter::TiffWriter(const std::string& path, bool big) : path_(path) {
+  tif_ = open_tiff(path, big ? "w8" : "w", &last_error_);
+  if (!tif_) throw RunError("could not create " + path + (last_error_.empty() ? "" : ": " + last_error_));
+}
+
+TiffWriter::~TiffWriter() {
+  if (tif_) TIFFClose(tif_);
+}
+
+void TiffWriter::write(const cv::Mat& page) {
+  CV_Assert(tif_ && page.channels() == 1);
+  uint16_t bits = 0, format = SAMPLEFORMAT_UINT;
+  switch (page.depth()) {
+    case CV_8U: bits = 8; break;
+    case CV_16U: bits = 16; break;
+    case CV_16S: bits = 16, format = SAMPLEFORMAT_INT; break;
+    case CV_32F: bits = 32, format = SAMPLEFORMAT_IEEEFP; break;
+    case CV_64F: bits = 64, format = SAMPLEFORMAT_IEEEFP; break;
+    default: throw RunError("TIFF writer: unsupported pixel type");
+  }
+  TIFFSetField(tif_, TIFFTAG_IMAGEWIDTH, uint32_t(page.cols));
+  TIFFSetField(tif_, TIFFTAG_IMAGELENGTH, uint32_t(page.rows));
+  TIFFSetField(tif_, TIFFTAG_SAMPLESPERPIXEL, uint16_t(1));
+  TIFFSetField(tif_, TIFFTAG_BITSPERSAMPLE, bits);
+  TIFFSetField(tif_, TIFFTAG_SAMPLEFORMAT, format);
+  TIFFSetField(tif_, TIFFTAG_PHOTOMETRIC, uint16_t(PHOTOMETRIC_MINISBLACK));
+  TIFFSetField(tif_, TIFFTAG_PLANARCONFIG, uint16_t(PLANARCONFIG_CONTIG));
+  TIFFSetField(tif_, TIFFTAG_COMPRESSION, uint16_t(COMPRESSION_NONE));
+  TIFFSetField(tif_, TIFFTAG_ROWSPERSTRIP, uint32_t(page.rows));
+  TIFFSetField(tif_, TIFFTAG_SUBFILETYPE, uint32_t(FILETYPE_PAGE));
+  const cv::Mat c = page.isContinuous() ? page : page.clone();
+  last_error_.clear();
+  const tmsize_t bytes = tmsize_t(c.total() * c.elemSize());
+  if (TIFFWriteEncodedStrip(tif_, 0, const_cast<uchar*>(c.data), bytes) != bytes || !TIFFWriteDirectory(tif_))
+    throw RunError("could not write a page to " + path_ + (last_error_.empty() ? "" : ": " + last_error_));
+}
+
+void TiffWriter::close() {
+  if (!tif_) return;
+  TIFF* t = tif_;
+  tif_ = nullptr;
+  last_error_.clear();
+  TIFFClose(t);
+  if (!last_error_.empty()) throw RunError("could not complete " + path_ + ": " + last_error_);
+}
+
+void write_tiff_pages(const std::string& path, size_t count, const std::function<cv::Mat(size_t)>& page, bool big) {
+  write_atomically(path, [&](const std::string& tmp) {
+    std::unique_ptr<TiffWriter> w;
+    for (size_t k = 0; k < count; ++k) {
+      const cv::Mat p = page(k);
+      // Classic TIFF's 32-bit offsets: past about 4 GB of pixels a BigTIFF is needed.
+      if (!w) w = std::make_unique<TiffWriter>(tmp, big || double(p.total() * p.elemSize()) * count > 3.9e9);
+      w->write(p);
+    }
+    if (!w) throw RunError("could not write " + path + ": no pages");
+    w->close();
+  });
+}
+
+}  // namespace iic
