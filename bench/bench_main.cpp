@@ -4,6 +4,7 @@
 //   iic_bench write-frames --out PATH [--frames 8] [--rows 3000 --cols 4000] [--folder]
 //     (16-bit frames of 12-bit uniform noise, seeded by frame: one TIFF stack,
 //     BigTIFF past 4 GB, or a folder of single-page TIFFs; bench/frontend_disk.py)
+//   iic_bench read-frames PATH   (decoding alone: every frame into a reused buffer)
 //   iic_bench hio [--size 64] [--iters 300]
 //   iic_bench dip [--size 64] [--iters 200] [--kernels both|iic|torch] [--pairs 2]
 //     (both: the two U-Net kernel sets alternately, side by side)
@@ -17,6 +18,7 @@
 #include <thread>
 #include <vector>
 
+#include "io/image_io.h"
 #include "io/tiff_stack.h"
 #include "physics/autocorr.h"
 #include "physics/fftw_plan.h"
@@ -52,8 +54,15 @@ int frontend(int argc, char** argv) {
   const int S = arg(argc, argv, "--subimage", 449), frames = arg(argc, argv, "--frames", 20);
   const int threads = arg(argc, argv, "--threads", 0);
   const std::string type = arg_string(argc, argv, "--type", "f64");
-  cv::Mat frame(rows, cols, type == "u16" ? CV_16U : CV_64F);
-  cv::randu(frame, 0, 4095);
+  // --distinct K: K different frames in turn, so that a frame is not still
+  // in the cache from the last transform (as frames from a camera are not).
+  const int distinct = std::max(1, arg(argc, argv, "--distinct", 1));
+  std::vector<cv::Mat> pool(distinct);
+  for (auto& f : pool) {
+    f.create(rows, cols, type == "u16" ? CV_16U : CV_64F);
+    cv::randu(f, 0, 4095);
+  }
+  const cv::Mat& frame = pool[0];
   FrontEndOptions o;
   o.subimage = S;
   o.threads = threads;
@@ -62,12 +71,12 @@ int frontend(int argc, char** argv) {
   std::vector<double> t;
   for (int k = 0; k < frames; ++k) {
     const auto a = clk::now();
-    fe.add_frame(frame);
+    fe.add_frame(pool[size_t(k) % pool.size()]);
     t.push_back(std::chrono::duration<double>(clk::now() - a).count());
   }
   const double m = median(t);
-  std::printf("frontend %dx%d %s S=%d (%d sub-images/frame), threads=%d: median %.4f s/frame = %.2f frames/s\n", cols, rows,
-              type.c_str(), S, (rows / S) * (cols / S), threads ? threads : int(std::thread::hardware_concurrency()), m, 1.0 / m);
+  std::printf("frontend %dx%d %s x%d S=%d (%d sub-images/frame), threads=%d: median %.4f s/frame = %.2f frames/s\n", cols,
+              rows, type.c_str(), distinct, S, (rows / S) * (cols / S), threads ? threads : int(std::thread::hardware_concurrency()), m, 1.0 / m);
   return 0;
 }
 
@@ -76,6 +85,21 @@ cv::Mat noise_frame(int rows, int cols, size_t k) {
   cv::RNG rng(1000 + k);
   rng.fill(f, cv::RNG::UNIFORM, 0, 4096);
   return f;
+}
+
+int read_frames(int argc, char** argv) {
+  if (argc < 3) {
+    std::fprintf(stderr, "usage: iic_bench read-frames PATH\n");
+    return 2;
+  }
+  const FrameSource src({argv[2]});
+  cv::Mat buffer;
+  const auto a = clk::now();
+  double sum = 0;  // touch a pixel per frame so nothing is optimised away
+  for (size_t i = 0; i < src.size(); ++i) sum += double(src.read_native(i, buffer).at<uint16_t>(0, 0));
+  const double s = std::chrono::duration<double>(clk::now() - a).count();
+  std::printf("read %zu frames in %.3f s = %.2f frames/s (checksum %.0f)\n", src.size(), s, src.size() / s, sum);
+  return 0;
 }
 
 int write_frames(int argc, char** argv) {
@@ -157,8 +181,9 @@ int main(int argc, char** argv) {
   const std::string what = argc > 1 ? argv[1] : "";
   if (what == "frontend") return frontend(argc, argv);
   if (what == "write-frames") return write_frames(argc, argv);
+  if (what == "read-frames") return read_frames(argc, argv);
   if (what == "hio") return hio(argc, argv);
   if (what == "dip") return dip(argc, argv);
-  std::fprintf(stderr, "usage: iic_bench frontend|write-frames|hio|dip [--size N] [--iters K] [--frames F] [--threads T]\n");
+  std::fprintf(stderr, "usage: iic_bench frontend|write-frames|read-frames|hio|dip [--size N] [--iters K] [--frames F] [--threads T]\n");
   return 2;
 }

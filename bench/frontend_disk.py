@@ -69,6 +69,7 @@ def main():
     p.add_argument("--large", type=int, default=200, help="frames of the BigTIFF for the memory row (0: skip)")
     p.add_argument("--iic", default=os.path.join(ROOT, "build/bin/iic"))
     p.add_argument("--bench", default=os.path.join(ROOT, "build/bin/iic_bench"))
+    p.add_argument("--baseline-bench", help="another build's iic_bench: its in-memory rate beside this build's")
     a = p.parse_args()
     os.makedirs(a.workdir, exist_ok=True)
     w = lambda *n: os.path.join(a.workdir, *n)
@@ -80,11 +81,16 @@ def main():
     rows = []
     for S in a.sizes:
         autocorr(a, w("stack.tif"), S, w("out"))  # the first run measures the FFTW plan (wisdom)
-        r = {k: [] for k in ("mem64", "mem16", "stack", "folder", "numpy")}
+        r = {k: [] for k in ("mem64", "mem16", "mem16x4", "stack", "folder", "numpy")}
+        if a.baseline_bench:
+            r["baseline64"] = []
         rss = []
         for _ in range(a.repeats):
+            if a.baseline_bench:
+                r["baseline64"].append(rate_from(run([a.baseline_bench, "frontend", "--frames", str(a.frames), "--subimage", str(S)])[0]))
             r["mem64"].append(rate_from(run([a.bench, "frontend", "--frames", str(a.frames), "--subimage", str(S)])[0]))
             r["mem16"].append(rate_from(run([a.bench, "frontend", "--frames", str(a.frames), "--subimage", str(S), "--type", "u16"])[0]))
+            r["mem16x4"].append(rate_from(run([a.bench, "frontend", "--frames", str(a.frames), "--subimage", str(S), "--type", "u16", "--distinct", "4"])[0]))
             fps, m = autocorr(a, w("stack.tif"), S, w("out"))
             r["stack"].append(fps)
             rss.append(m)
@@ -94,18 +100,31 @@ def main():
         rows.append((S, med, statistics.median(rss)))
         print(f"S={S}: " + ", ".join(f"{k} {v:.2f}" for k, v in med.items()) + " frames/s", flush=True)
 
-    print("\n| S | in memory, double frames | in memory, 16-bit frames | from a TIFF stack | from a folder of TIFFs | numpy rfft2 from the folder | stack / in memory (16-bit) | stack / numpy |")
-    print("|---|---|---|---|---|---|---|---|")
-    for S, m, _ in rows:
-        print(f"| {S} | {m['mem64']:.2f} | {m['mem16']:.2f} | {m['stack']:.2f} | {m['folder']:.2f} | {m['numpy']:.2f} | "
-              f"{m['stack'] / m['mem16']:.2f} | {m['stack'] / m['numpy']:.1f}x |")
-    print("\nframes/s, medians of", a.repeats, "runs; 3000 x 4000 16-bit frames,", a.frames, "per run")
+    large = {}
     if a.large:
-        S = a.sizes[-1]
-        fps, big_rss = autocorr(a, w("large.tif"), S, w("out"))
+        for S in a.sizes:
+            large[S] = autocorr(a, w("large.tif"), S, w("out"))
+        decode = rate_from(run([a.bench, "read-frames", w("large.tif")])[0])
+    print("\n| S | in memory, double frames | in memory, 16-bit frames | in memory, 4 distinct 16-bit frames | from a TIFF stack | from a folder of TIFFs |"
+          + (f" from a {a.large}-frame BigTIFF |" if a.large else "")
+          + " numpy rfft2 from the folder | stack / in memory (16-bit) |"
+          + (" BigTIFF / in memory (16-bit, 4 distinct) |" if a.large else "") + " stack / numpy |")
+    print("|---" * (9 + 2 * bool(a.large)) + "|")
+    for S, m, _ in rows:
+        big = f" {large[S][0]:.2f} |" if a.large else ""
+        big_ratio = f" {large[S][0] / m['mem16']:.2f} ({large[S][0] / m['mem16x4']:.2f}) |" if a.large else ""
+        print(f"| {S} | {m['mem64']:.2f} | {m['mem16']:.2f} | {m['mem16x4']:.2f} | {m['stack']:.2f} | {m['folder']:.2f} |{big} {m['numpy']:.2f} | "
+              f"{m['stack'] / m['mem16']:.2f} |{big_ratio} {m['stack'] / m['numpy']:.1f}x |")
+    print(f"\nframes/s: medians of {a.repeats} runs of {a.frames} frames (3000 x 4000, 16-bit) for the in-memory, stack, "
+          "folder and numpy columns; the BigTIFF column is one run of the whole stack")
+    if a.baseline_bench:
+        print("in memory, double frames, baseline build: " + ", ".join(f"S={S} {m['baseline64']:.2f}" for S, m, _ in rows))
+    if a.large:
         size_gb = os.path.getsize(w("large.tif")) / 1e9
-        print(f"\npeak RSS of iic autocorr, S={S}: {a.frames} frames {rows[-1][2]:.0f} MB; "
-              f"{a.large} frames (BigTIFF, {size_gb:.1f} GB) {big_rss:.0f} MB at {fps:.2f} frames/s")
+        print(f"decoding alone (iic_bench read-frames, the BigTIFF): {decode:.1f} frames/s")
+        for S, m, rss8 in rows:
+            print(f"peak RSS of iic autocorr, S={S}: {a.frames} frames {rss8:.0f} MB; "
+                  f"{a.large} frames (BigTIFF, {size_gb:.1f} GB) {large[S][1]:.0f} MB")
 
 
 if __name__ == "__main__":

@@ -79,8 +79,10 @@ int cmd_autocorr(int argc, char** argv) {
   fe.add_frames(
       src.size(), [&](size_t i, cv::Mat& buffer) { return read_finite_frame(src, i, buffer); },
       [&](size_t i) { return src.name(i); });
+  const auto t1 = std::chrono::steady_clock::now();
   FrontEndResult res = fe.finish();
-  const double frames_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const double frames_seconds = std::chrono::duration<double>(t1 - t0).count();
+  const double finish_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
   if (crop > 0) {
     res.autocorr = crop_center(res.autocorr, crop, crop);
     res.power_spectrum = crop_center(res.power_spectrum, crop, crop);
@@ -97,8 +99,10 @@ int cmd_autocorr(int argc, char** argv) {
   rec.summary()["subimage"] = fo.subimage;
   rec.summary()["tiles_per_frame"] = {res.tiles_x, res.tiles_y};
   rec.summary()["crop"] = crop;
-  // Reading, decoding and transforming the frames (not planning or writing).
+  // Reading, decoding and transforming the frames (not planning, the final
+  // estimates or writing), and the estimates from the sums.
   rec.summary()["frames_seconds"] = frames_seconds;
+  rec.summary()["estimate_seconds"] = finish_seconds;
   rec.summary()["frames_per_second"] = frames_seconds > 0 ? double(res.frames) / frames_seconds : 0.0;
   rec.finish(Config());
   std::cout << "front end: " << res.frames << " frames, " << res.subimages << " sub-images of " << fo.subimage << " px -> "

@@ -61,7 +61,12 @@ std::string describe_layout(TIFF* t) {
 }  // namespace
 
 TiffStack::TiffStack(const std::string& path) : path_(path) {
-  tif_ = open_tiff(path, "r", &last_error_);
+  // "m": no memory mapping. libtiff maps a whole file for reading by
+  // default, and every page touched stays in the resident set (a 4.8 GB
+  // stack measured 4.8 GB of RSS); read() into the reused buffer does not.
+  // "c": no strip chopping, so an uncompressed page is one read() straight
+  // into the buffer rather than one per row (bench/frontend_disk.py).
+  tif_ = open_tiff(path, "rmc", &last_error_);
   if (!tif_) throw InputError(path + ": cannot open as TIFF (corrupt or truncated?)" + (last_error_.empty() ? "" : ": " + last_error_));
   // Walk the directory chain once: a truncated file fails here, on the page
   // whose directory is missing, before any frame is processed.
