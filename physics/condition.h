@@ -39,8 +39,8 @@ struct ConditionOptions {
   int min_latent = 8;            // never crop below a (2*min_latent-1) autocorrelation
   // Last: the power spectrum less this many of its noise sigmas, clipped at
   // 0 (floor_power_spectrum): noise-only frequencies go to zero. 0: off, the
-  // default: measured, it costs DIP 0.07-0.12 registered error on noisy
-  // simulated glyphs (README); HIO floors its own magnitudes (hio.noise_floor).
+  // default: each solver floors its own input (hio.noise_floor on its
+  // magnitudes, dip.spectrum_floor on its target; docs/conditioning.md).
   double spectrum_floor = 0.0;
 
   static const std::vector<std::string>& keys();  // the `condition:` keys, from reference()

@@ -127,6 +127,7 @@ std::vector<KeyDoc> DipOptions::describe(const DipOptions& d) {
       {"holdout", "number", default_text(d.holdout), "fraction of the measured lags held out of the loss to choose the result and stop (0: lowest loss)"},
       {"average", "number", default_text(d.average), "in (0, 1): the result is a moving average of the outputs with this factor (0: the output itself)"},
       {"tv", "number", default_text(d.tv), "weight of a total-variation prior, relative to the latent's mass (0: none)"},
+      {"spectrum_floor", "number", default_text(d.spectrum_floor), "the target's power spectrum less this many noise sigmas, clipped at 0 (0: off)"},
   };
 }
 
@@ -165,6 +166,7 @@ DipOptions dip_options_from_config(const ConfigSection& s) {
   o.holdout = s.get_double("holdout", o.holdout);
   o.average = s.get_double("average", o.average);
   o.tv = s.get_double("tv", o.tv);
+  o.spectrum_floor = s.get_double("spectrum_floor", o.spectrum_floor);
   o.patience = int(s.get_int("patience", o.patience));
   o.tolerance = s.get_double("tolerance", o.tolerance);
   o.divergence_factor = s.get_double("divergence_factor", o.divergence_factor);
@@ -200,6 +202,7 @@ void DipOptions::validate(int M) const {
   if (!(holdout >= 0 && holdout <= 0.5)) bad("holdout", "must be a fraction in [0, 0.5]");
   if (!(average >= 0 && average < 1)) bad("average", "must be a factor in [0, 1) (0: no averaging)");
   if (!(tv >= 0) || !std::isfinite(tv)) bad("tv", "must be a finite weight >= 0 (0: none)");
+  if (!(spectrum_floor >= 0 && spectrum_floor <= 100)) bad("spectrum_floor", "noise sigmas in [0, 100] (0: off)");
   if (!(divergence_factor > 1)) bad("divergence_factor", "must be > 1");
   if (threads < 0) bad("threads", "must be >= 0");
   if (polish_iterations < 0) bad("polish_iterations", "must be >= 0 (0: no polish)");
@@ -333,6 +336,7 @@ DipProblem make_dip_problem(const cv::Mat& ac_in, const DipOptions& opt, const c
   DipProblem p;
   const int N = p.N = opt.size > 0 ? opt.size : (ac_in.rows + 1) / 2;
   p.ac = crop_center(ac_in, 2 * N - 1, 2 * N - 1);
+  if (opt.spectrum_floor > 0) p.ac = floor_power_spectrum(p.ac, opt.spectrum_floor).autocorr;
   p.w = mask.empty() ? cv::Mat() : crop_center(mask, 2 * N - 1, 2 * N - 1);
   double acmax;
   cv::minMaxLoc(p.ac, nullptr, &acmax);

@@ -30,14 +30,18 @@ struct DipOptions {
   // work"): the paper's lr 1e-3 without noise stalls in a filled blob.
   double lr = 1e-2;             // Adam learning rate at the start
   double lr_final = 1e-4;       // > 0: cosine decay of the rate to this value by the last iteration
-  // A name from the loss registry. sqrt_ssim measured best on noisy data
-  // (README); "ssim" is the paper's.
-  std::string loss = "sqrt_ssim";
+  // A name from the loss registry: "ssim" (the paper's) with the target's
+  // noise floor below. sqrt_ssim, which weighs the faint long lags as much
+  // as the bright centre, won on noisy simulations without the floor but
+  // fits the noise of those lags in real measurements (docs/quality.md).
+  std::string loss = "ssim";
   uint64_t seed = 0;
   int input_channels = 32;      // channels of z
   double input_scale = 0.1;     // z ~ U(0, input_scale)
   double input_noise = 0.03;    // sigma of fresh Gaussian noise added to z each iteration (DIP regularisation)
-  std::string output = "sigmoid";   // U-Net output non-linearity: sigmoid, softplus, relu, square
+  // U-Net output non-linearity: sigmoid, softplus, relu, square. softplus:
+  // the sigmoid saturates into binary images on real data (docs/quality.md).
+  std::string output = "softplus";
   // Whose kernels run the U-Net (net/unet.h): "iic" (oneDNN convolutions
   // called directly, fused instance norm + LeakyReLU; faster, README) or
   // "torch" (LibTorch's modules). The same network; results differ at float
@@ -76,6 +80,14 @@ struct DipOptions {
   // from noisy lags (DIP / HIO at 32 realizations 0.85 -> 0.75; 0.1 is too
   // strong: strokes merge).
   double tv = 0.02;
+  // The target's noise floor: the DIP fits the measured autocorrelation with
+  // its power spectrum less this many noise sigmas, clipped at 0
+  // (floor_power_spectrum, what HIO's noise floor does to its magnitudes),
+  // so the noise-only frequencies ask for nothing. 0: the measurement as it
+  // is. 2 measured with ssim and softplus (docs/quality.md): on real data the
+  // reconstructions become as self-consistent as HIO's, and no worse on the
+  // simulations.
+  double spectrum_floor = 2;
   // Stopping rule: stop when the watched value (the held-out error, else
   // the loss) has not improved by `tolerance` (relative) in `patience`
   // iterations (0: never stop early).

@@ -522,6 +522,25 @@ TEST(Dip, HoldoutKeepsTheIterateWithTheLowestHeldOutErrorAndPatienceStopsTheRun)
   EXPECT_THROW(solve_dip(noisy, o), InputError);
 }
 
+TEST(Dip, TheSpectrumFloorFitsTheFlooredMeasurement) {
+  // dip.spectrum_floor = k is the DIP run on floor_power_spectrum(A, k): the
+  // same target, so the same run bit for bit; and on noisy data the floor
+  // changes the target (noise-only frequencies zeroed), hence the run.
+  const cv::Mat t = render_glyph("latin-F", 16);
+  const cv::Mat noisy = test::with_noise_of_peak(autocorrelation(t), 0.03, 5);
+  DipOptions floored;
+  floored.iterations = 20, floored.threads = 1, floored.polish_iterations = 0, floored.spectrum_floor = 2;
+  DipOptions plain = floored;
+  plain.spectrum_floor = 0;
+  const FlooredSpectrum f = floor_power_spectrum(noisy, 2);
+  ASSERT_GT(f.zeroed_fraction, 0.1);
+  const DipSummary a = solve_dip(noisy, floored), b = solve_dip(f.autocorr, plain), c = solve_dip(noisy, plain);
+  EXPECT_EQ(cv::norm(a.best - b.best, cv::NORM_INF), 0.0);
+  EXPECT_GT(cv::norm(a.best - c.best, cv::NORM_INF), 0.0);
+  floored.spectrum_floor = -1;
+  EXPECT_THROW(solve_dip(noisy, floored), InputError);
+}
+
 TEST(Dip, SupportBoxKeepsTheLatentInsideIt) {
   const cv::Mat t = render_glyph("latin-F", 16);
   DipOptions o;

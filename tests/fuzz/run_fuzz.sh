@@ -19,9 +19,11 @@ if ! clang++ -fsanitize=fuzzer "$probe" -o "$work/probe" 2>"$work/probe.log"; th
 fi
 case $target in
   fuzz_config) printf 'scene:\n  t: [-0.78, 0, 0.86]\n  wavelength: 532e-9\n' > "$work/corpus_$target/seed.yaml" ;;
-  fuzz_image) cp "$src/docs/sim_frame0.png" "$work/corpus_$target/seed.png" 2>/dev/null || true ;;
+  fuzz_image) cp "$src/docs/sim_frame0.png" "$work/corpus_$target/seed.png" 2>/dev/null || true
+              cp "$src/tests/fuzz/seed_stack.tif" "$work/corpus_$target/" ;;  # 3 pages, 16-bit
 esac
-clang++ -std=c++17 -O1 -g -fsanitize=fuzzer,address,undefined -I"$src" $(pkg-config --cflags opencv4 yaml-cpp) \
+clang++ -std=c++17 -O1 -g -fsanitize=fuzzer,address,undefined -I"$src" $(pkg-config --cflags opencv4 yaml-cpp libtiff-4) \
   "$src/tests/fuzz/$target.cpp" "$src/io/config.cpp" "$src/io/image_io.cpp" "$src/io/roi.cpp" "$src/io/atomic_file.cpp" \
-  -o "$work/$target" $(pkg-config --libs yaml-cpp) -lopencv_core -lopencv_imgcodecs -lopencv_imgproc
+  "$src/io/natural_sort.cpp" "$src/io/tiff_stack.cpp" \
+  -o "$work/$target" $(pkg-config --libs yaml-cpp libtiff-4) -lopencv_core -lopencv_imgcodecs -lopencv_imgproc
 ASAN_OPTIONS=detect_leaks=0 "$work/$target" -runs="$runs" -max_len=4096 -seed=1 "$work/corpus_$target"
