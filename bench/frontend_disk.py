@@ -102,9 +102,12 @@ def main():
 
     large = {}
     if a.large:
+        # Read it all once first: the runs above may have pushed part of the
+        # 4.8 GB out of the page cache, and every column is timed warm.
+        run([a.bench, "read-frames", w("large.tif")])
+        decode = rate_from(run([a.bench, "read-frames", w("large.tif")])[0])
         for S in a.sizes:
             large[S] = autocorr(a, w("large.tif"), S, w("out"))
-        decode = rate_from(run([a.bench, "read-frames", w("large.tif")])[0])
     print("\n| S | in memory, double frames | in memory, 16-bit frames | in memory, 4 distinct 16-bit frames | from a TIFF stack | from a folder of TIFFs |"
           + (f" from a {a.large}-frame BigTIFF |" if a.large else "")
           + " numpy rfft2 from the folder | stack / in memory (16-bit) |"
