@@ -1,5 +1,6 @@
 #include "io/tiff_stack.h"
 
+#include <algorithm>
 #include <cstdarg>
 #include <cstdio>
 #include <memory>
@@ -68,15 +69,24 @@ TiffStack::TiffStack(const std::string& path) : path_(path) {
   // into the buffer rather than one per row (bench/frontend_disk.py).
   tif_ = open_tiff(path, "rmc", &last_error_);
   if (!tif_) throw InputError(path + ": cannot open as TIFF (corrupt or truncated?)" + (last_error_.empty() ? "" : ": " + last_error_));
-  // Walk the directory chain once: a truncated file fails here, on the page
-  // whose directory is missing, before any frame is processed.
+  try {
+    count_pages();
+  } catch (...) {
+    TIFFClose(tif_);  // a constructor that throws runs no destructor
+    throw;
+  }
+}
+
+// Walks the directory chain once: a truncated file fails here, on the page
+// whose directory is missing, before any frame is processed.
+void TiffStack::count_pages() {
   pages_ = 1;
   streamable_ = page_type(tif_) >= 0;
   for (;;) {
     last_error_.clear();
     if (!TIFFReadDirectory(tif_)) {
       if (!last_error_.empty())
-        throw InputError(path + " page " + std::to_string(pages_) + ": cannot read its directory (truncated?): " + last_error_);
+        throw InputError(path_ + " page " + std::to_string(pages_) + ": cannot read its directory (truncated?): " + last_error_);
       break;
     }
     if (page_type(tif_) < 0) streamable_ = false;

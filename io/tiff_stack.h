@@ -40,6 +40,7 @@ class TiffStack {
   void read(size_t page, cv::Mat& out);
 
  private:
+  void count_pages();
   void select(size_t page);  // makes `page` libtiff's current directory
   void read_strips(const std::string& where, cv::Mat& out);
   void read_tiles(const std::string& where, cv::Mat& out);
