@@ -136,10 +136,11 @@ void FrameSource::add_file(const std::string& path) {
     return;
   }
   // Counting the pages walks the file's directories: a truncated stack is
-  // reported here, before any frame is processed.
-  TiffStack stack(path);
-  const bool multi = stack.pages() > 1;
-  for (size_t k = 0; k < stack.pages(); ++k) entries_.push_back({path, multi ? int(k) : -1, stack.streamable()});
+  // reported here, before any frame is processed. The last stack opened stays
+  // open, so a single stack is not walked again when its frames are read.
+  open_ = std::make_unique<TiffStack>(path);
+  const bool multi = open_->pages() > 1;
+  for (size_t k = 0; k < open_->pages(); ++k) entries_.push_back({path, multi ? int(k) : -1, open_->streamable()});
 }
 
 std::string FrameSource::name(size_t i) const {

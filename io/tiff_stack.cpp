@@ -35,29 +35,38 @@ TIFF* open_tiff(const std::string& path, const char* mode, std::string* last_err
   return t;
 }
 
+struct SampleLayout {
+  uint16_t spp = 1, bits = 1, format = SAMPLEFORMAT_UINT;
+};
+
+SampleLayout sample_layout(TIFF* t) {
+  SampleLayout l;
+  TIFFGetFieldDefaulted(t, TIFFTAG_SAMPLESPERPIXEL, &l.spp);
+  TIFFGetFieldDefaulted(t, TIFFTAG_BITSPERSAMPLE, &l.bits);
+  TIFFGetFieldDefaulted(t, TIFFTAG_SAMPLEFORMAT, &l.format);
+  return l;
+}
+
 // OpenCV type of the current page's samples, or -1 if read() cannot decode it.
 int page_type(TIFF* t) {
-  uint16_t spp = 1, bits = 1, format = SAMPLEFORMAT_UINT;
-  TIFFGetFieldDefaulted(t, TIFFTAG_SAMPLESPERPIXEL, &spp);
-  TIFFGetFieldDefaulted(t, TIFFTAG_BITSPERSAMPLE, &bits);
-  TIFFGetFieldDefaulted(t, TIFFTAG_SAMPLEFORMAT, &format);
-  if (spp != 1) return -1;
-  if (format == SAMPLEFORMAT_UINT && bits == 8) return CV_8U;
-  if (format == SAMPLEFORMAT_UINT && bits == 16) return CV_16U;
-  if (format == SAMPLEFORMAT_INT && bits == 16) return CV_16S;
-  if (format == SAMPLEFORMAT_IEEEFP && bits == 32) return CV_32F;
-  if (format == SAMPLEFORMAT_IEEEFP && bits == 64) return CV_64F;
+  const SampleLayout l = sample_layout(t);
+  if (l.spp != 1) return -1;
+  if (l.format == SAMPLEFORMAT_UINT && l.bits == 8) return CV_8U;
+  if (l.format == SAMPLEFORMAT_UINT && l.bits == 16) return CV_16U;
+  if (l.format == SAMPLEFORMAT_INT && l.bits == 16) return CV_16S;
+  if (l.format == SAMPLEFORMAT_IEEEFP && l.bits == 32) return CV_32F;
+  if (l.format == SAMPLEFORMAT_IEEEFP && l.bits == 64) return CV_64F;
   return -1;
 }
 
 std::string describe_layout(TIFF* t) {
-  uint16_t spp = 1, bits = 1, format = SAMPLEFORMAT_UINT;
-  TIFFGetFieldDefaulted(t, TIFFTAG_SAMPLESPERPIXEL, &spp);
-  TIFFGetFieldDefaulted(t, TIFFTAG_BITSPERSAMPLE, &bits);
-  TIFFGetFieldDefaulted(t, TIFFTAG_SAMPLEFORMAT, &format);
-  const char* kind = format == SAMPLEFORMAT_IEEEFP ? "float" : format == SAMPLEFORMAT_INT ? "signed" : "unsigned";
-  return std::to_string(spp) + " sample(s) of " + std::to_string(bits) + "-bit " + kind;
+  const SampleLayout l = sample_layout(t);
+  const char* kind = l.format == SAMPLEFORMAT_IEEEFP ? "float" : l.format == SAMPLEFORMAT_INT ? "signed" : "unsigned";
+  return std::to_string(l.spp) + " sample(s) of " + std::to_string(l.bits) + "-bit " + kind;
 }
+
+// ": <libtiff's message>", or nothing if it gave none.
+std::string detail(const std::string& last_error) { return last_error.empty() ? "" : ": " + last_error; }
 
 }  // namespace
 
@@ -68,7 +77,7 @@ TiffStack::TiffStack(const std::string& path) : path_(path) {
   // "c": no strip chopping, so an uncompressed page is one read() straight
   // into the buffer rather than one per row (bench/frontend_disk.py).
   tif_ = open_tiff(path, "rmc", &last_error_);
-  if (!tif_) throw InputError(path + ": cannot open as TIFF (corrupt or truncated?)" + (last_error_.empty() ? "" : ": " + last_error_));
+  if (!tif_) throw InputError(path + ": cannot open as TIFF (corrupt or truncated?)" + detail(last_error_));
   try {
     count_pages();
   } catch (...) {
@@ -143,7 +152,7 @@ void TiffStack::read_strips(const std::string& where, cv::Mat& out) {
     const tmsize_t got = TIFFReadEncodedStrip(tif_, s, out.ptr(r0), want);
     if (got != want)
       throw InputError(where + ": cannot decode rows " + std::to_string(r0) + "-" + std::to_string(r0 + n - 1) +
-                       " (truncated or corrupt?)" + (last_error_.empty() ? "" : ": " + last_error_));
+                       " (truncated or corrupt?)" + detail(last_error_));
   }
 }
 
@@ -161,7 +170,7 @@ void TiffStack::read_tiles(const std::string& where, cv::Mat& out) {
       last_error_.clear();
       if (TIFFReadEncodedTile(tif_, TIFFComputeTile(tif_, x, y, 0, 0), tile_.data, tile_bytes) < 0)
         throw InputError(where + ": cannot decode the tile at (x=" + std::to_string(x) + ", y=" + std::to_string(y) +
-                         ") (truncated or corrupt?)" + (last_error_.empty() ? "" : ": " + last_error_));
+                         ") (truncated or corrupt?)" + detail(last_error_));
       const cv::Rect inside(int(x), int(y), std::min<int>(int(tw), out.cols - int(x)), std::min<int>(int(th), out.rows - int(y)));
       tile_(cv::Rect(0, 0, inside.width, inside.height)).copyTo(out(inside));
     }
@@ -169,7 +178,7 @@ void TiffStack::read_tiles(const std::string& where, cv::Mat& out) {
 
 TiffWriter::TiffWriter(const std::string& path, bool big) : path_(path) {
   tif_ = open_tiff(path, big ? "w8" : "w", &last_error_);
-  if (!tif_) throw RunError("could not create " + path + (last_error_.empty() ? "" : ": " + last_error_));
+  if (!tif_) throw RunError("could not create " + path + detail(last_error_));
 }
 
 TiffWriter::~TiffWriter() {
@@ -201,7 +210,7 @@ void TiffWriter::write(const cv::Mat& page) {
   last_error_.clear();
   const tmsize_t bytes = tmsize_t(c.total() * c.elemSize());
   if (TIFFWriteEncodedStrip(tif_, 0, const_cast<uchar*>(c.data), bytes) != bytes || !TIFFWriteDirectory(tif_))
-    throw RunError("could not write a page to " + path_ + (last_error_.empty() ? "" : ": " + last_error_));
+    throw RunError("could not write a page to " + path_ + detail(last_error_));
 }
 
 void TiffWriter::close() {
