@@ -113,6 +113,42 @@ FlooredSpectrum floor_power_spectrum(const cv::Mat& a, double k) {
   return out;
 }
 
+BandLimited band_limit_to_spectrum(const cv::Mat& image, const cv::Mat& a, double k) {
+  CV_Assert(a.type() == CV_64FC1 && a.rows == a.cols && a.rows % 2 == 1 && k >= 0);
+  CV_Assert(image.type() == CV_64FC1 && image.rows <= a.rows && image.cols <= a.cols);
+  const int M = a.rows, P = next_fast_size(2 * M), Ph = P / 2 + 1;
+  FftPlan2D fwd(FftPlan2D::Kind::kR2C, P, P), inv(FftPlan2D::Kind::kC2R, P, P);
+  RealBuffer buf(size_t(P) * P);
+  ComplexBuffer spec(size_t(P) * Ph);
+  std::vector<double> S;
+  autocorr_power_spectrum(a, fwd, buf, spec, S);
+  BandLimited out;
+  out.sigma = power_spectrum_noise_sigma(S.data(), S.size());
+  if (out.sigma == 0) {  // exact data: nothing to remove
+    out.image = image.clone();
+    return out;
+  }
+  const double floor = k * out.sigma;
+  // The image at the grid's origin: a zero-phase filter keeps it in place;
+  // P >= 2M leaves room for the filter's tails on both sides.
+  for (size_t i = 0; i < buf.size(); ++i) buf[i] = 0.0;
+  for (int r = 0; r < image.rows; ++r)
+    for (int q = 0; q < image.cols; ++q) buf[size_t(r) * P + size_t(q)] = image.at<double>(r, q);
+  fwd.r2c(buf.data(), spec.data());
+  for (size_t i = 0; i < S.size(); ++i) {
+    const double w = S[i] > 0 ? std::sqrt(std::max(0.0, S[i] - floor) / S[i]) : 0.0;
+    spec[i][0] *= w, spec[i][1] *= w;
+  }
+  inv.c2r(spec.data(), buf.data());
+  const double norm = 1.0 / (double(P) * P);
+  out.image.create(image.size(), CV_64F);
+  for (int r = 0; r < image.rows; ++r)
+    for (int q = 0; q < image.cols; ++q) out.image.at<double>(r, q) = std::max(0.0, buf[size_t(r) * P + size_t(q)] * norm);
+  const double before = image.dot(image);
+  out.removed_fraction = before > 0 ? std::max(0.0, 1.0 - out.image.dot(out.image) / before) : 0.0;
+  return out;
+}
+
 cv::Mat rotate180(const cv::Mat& a) {
   cv::Mat out;
   cv::flip(a, out, -1);

@@ -48,6 +48,21 @@ struct FlooredSpectrum {
 };
 FlooredSpectrum floor_power_spectrum(const cv::Mat& autocorr, double k);
 
+// An image restricted to the band its measured autocorrelation carries:
+// each Fourier component of `image` (R x C, on the same P x P grid as
+// floor_power_spectrum) scaled by sqrt(max(0, S - k sigma) / S), the ratio of
+// the floored to the measured Fourier magnitude (0 where S <= 0), then
+// clipped at 0. What the data cannot see (frequencies at or below the noise
+// floor) is removed; what they see clearly passes nearly unchanged. The
+// filter is real and even: nothing moves. For an exact autocorrelation
+// (sigma 0) the image is returned as it is, but for bins with S <= 0.
+struct BandLimited {
+  cv::Mat image;
+  double sigma = 0;            // the power spectrum's noise level
+  double removed_fraction = 0; // of the image's energy (sum of squares)
+};
+BandLimited band_limit_to_spectrum(const cv::Mat& image, const cv::Mat& autocorr, double k);
+
 // Rotation by 180 degrees (the autocorrelation's "twin").
 cv::Mat rotate180(const cv::Mat& a);
 

@@ -208,27 +208,37 @@ void zero_lag_step(Conditioned& out, const ConditionOptions& opt) {
                       "); filled with " + fmt(nmax) + " and masked");
 }
 
-void lines_step(Conditioned& out, const ConditionOptions& opt) {
+// Masks the band of rows c - w .. c + w (columns when `rows` is false),
+// filled by linear interpolation between the rows just outside it.
+void mask_centre_band(Conditioned& out, int w, bool rows) {
   cv::Mat& a = out.autocorr;
+  const int n = a.rows, c = n / 2, lo = c - w - 1, hi = c + w + 1;
+  auto at = [&](cv::Mat& m, int line, int q) -> double& { return rows ? m.at<double>(line, q) : m.at<double>(q, line); };
+  for (int line = c - w; line <= c + w; ++line) {
+    const double f = double(line - lo) / double(hi - lo);
+    for (int q = 0; q < n; ++q) {
+      at(a, line, q) = (1 - f) * at(a, lo, q) + f * at(a, hi, q);
+      at(out.mask, line, q) = 0;
+    }
+  }
+}
+
+void lines_step(Conditioned& out, const ConditionOptions& opt) {
+  const cv::Mat& a = out.autocorr;
   ConditionReport& rep = out.report;
-  const int n = a.rows, c = n / 2;
+  const int w = std::clamp(opt.line_halfwidth, 0, a.rows / 2 - 2);
+  const std::string band = w > 0 ? " and " + std::to_string(w) + " on each side of it" : std::string();
   rep.row_z = centre_line_z(a, true);
   rep.col_z = centre_line_z(a, false);
   if (rep.row_z > opt.line_sigma) {
     rep.row_masked = true;
-    for (int q = 0; q < n; ++q) {
-      a.at<double>(c, q) = 0.5 * (a.at<double>(c - 1, q) + a.at<double>(c + 1, q));
-      out.mask.at<double>(c, q) = 0;
-    }
-    rep.steps.push_back("masked the centre row (z = " + fmt(rep.row_z) + "), filled from its neighbours");
+    mask_centre_band(out, w, true);
+    rep.steps.push_back("masked the centre row" + band + " (z = " + fmt(rep.row_z) + "), filled from its neighbours");
   }
   if (rep.col_z > opt.line_sigma) {
     rep.col_masked = true;
-    for (int q = 0; q < n; ++q) {
-      a.at<double>(q, c) = 0.5 * (a.at<double>(q, c - 1) + a.at<double>(q, c + 1));
-      out.mask.at<double>(q, c) = 0;
-    }
-    rep.steps.push_back("masked the centre column (z = " + fmt(rep.col_z) + "), filled from its neighbours");
+    mask_centre_band(out, w, false);
+    rep.steps.push_back("masked the centre column" + band + " (z = " + fmt(rep.col_z) + "), filled from its neighbours");
   }
 }
 
@@ -315,6 +325,7 @@ std::vector<KeyDoc> ConditionOptions::describe(const ConditionOptions& d) {
       {"spike_factor", "number", default_text(d.spike_factor), "centre above factor x its neighbours (or below 1/factor): a spike (a hole)"},
       {"lines", "bool", default_text(d.lines), "mask a fixed-pattern bright centre row or column"},
       {"line_sigma", "number", default_text(d.line_sigma), "robust z-score above which a centre line is an artifact"},
+      {"line_halfwidth", "int", default_text(d.line_halfwidth), "lags masked on each side of a detected centre line, besides it"},
       {"support", "bool", default_text(d.support), "estimate the support and crop to 2N-1 (sets the latent size)"},
       {"support_sigma", "number", default_text(d.support_sigma), "support threshold, in noise sigmas"},
       {"support_peak_sigma", "number", default_text(d.support_peak_sigma), "an isolated region counts when its peak exceeds this many sigmas (>= support_sigma)"},
@@ -345,6 +356,7 @@ ConditionOptions condition_options_from_config(const ConfigSection& s) {
   o.spike_factor = s.get_double("spike_factor", o.spike_factor);
   o.lines = s.get_bool("lines", o.lines);
   o.line_sigma = s.get_double("line_sigma", o.line_sigma);
+  o.line_halfwidth = int(s.get_int("line_halfwidth", o.line_halfwidth));
   o.support = s.get_bool("support", o.support);
   o.support_sigma = s.get_double("support_sigma", o.support_sigma);
   o.support_peak_sigma = s.get_double("support_peak_sigma", o.support_peak_sigma);
@@ -358,6 +370,7 @@ ConditionOptions condition_options_from_config(const ConfigSection& s) {
   if (o.spike_factor <= 1) s.fail("spike_factor", "a number > 1");
   if (!(o.support_peak_sigma >= o.support_sigma)) s.fail("support_peak_sigma", "a number >= support_sigma");
   if (o.support_margin < 0) s.fail("support_margin", "an integer >= 0");
+  if (o.line_halfwidth < 0 || o.line_halfwidth > 16) s.fail("line_halfwidth", "an integer in [0, 16]");
   if (o.min_latent < 2) s.fail("min_latent", "an integer >= 2");
   return o;
 }

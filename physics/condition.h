@@ -27,6 +27,10 @@ struct ConditionOptions {
   double spike_factor = 1.5;     // centre > factor * max(neighbours): spike; < neighbours' min / factor: hole
   bool lines = true;             // detect a bright centre row/column and mask it
   double line_sigma = 5.0;       // robust z-score above which a centre line is an artifact
+  // Lags masked on each side of a detected centre line, besides the line
+  // itself: a camera's row noise blurred by its pixel crosstalk raises the
+  // neighbouring rows too. The band is filled from the rows beyond it.
+  int line_halfwidth = 0;
   bool support = true;           // estimate the support and crop to 2N-1
   double support_sigma = 3.0;    // threshold over the noise level
   // A region above the threshold apart from the centre's counts when its

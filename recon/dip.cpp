@@ -112,6 +112,7 @@ std::vector<KeyDoc> DipOptions::describe(const DipOptions& d) {
       {"normalize", "string", default_text(d.normalize), "how the prediction is scaled onto the measurement: peak, peak_unmasked, sum or fit"},
       {"restarts", "int", default_text(d.restarts), "> 1: that many short trials from different seeds; the lowest loss continues"},
       {"restart_iterations", "int", default_text(d.restart_iterations), "length of each restart trial"},
+      {"ensemble", "int", default_text(d.ensemble), "> 1: that many independent runs (seeds seed, seed + 1, ...), registered and averaged"},
       {"init", "string", default_text(d.init), "random, or hio: first fit the output to an HIO reconstruction"},
       {"warm_iterations", "int", default_text(d.warm_iterations), "iterations of that fit (init: hio)"},
       {"threads", "int", default_text(d.threads), "LibTorch threads (0: as the process set them; `--threads`)"},
@@ -128,6 +129,7 @@ std::vector<KeyDoc> DipOptions::describe(const DipOptions& d) {
       {"average", "number", default_text(d.average), "in (0, 1): the result is a moving average of the outputs with this factor (0: the output itself)"},
       {"tv", "number", default_text(d.tv), "weight of a total-variation prior, relative to the latent's mass (0: none)"},
       {"spectrum_floor", "number", default_text(d.spectrum_floor), "the target's power spectrum less this many noise sigmas, clipped at 0 (0: off)"},
+      {"band_limit", "number", default_text(d.band_limit), "the result keeps only the band above this many noise sigmas of the measured power spectrum (0: off)"},
   };
 }
 
@@ -158,6 +160,7 @@ DipOptions dip_options_from_config(const ConfigSection& s) {
   o.normalize = s.get_string("normalize", o.normalize);
   o.restarts = int(s.get_int("restarts", o.restarts));
   o.restart_iterations = int(s.get_int("restart_iterations", o.restart_iterations));
+  o.ensemble = int(s.get_int("ensemble", o.ensemble));
   o.init = s.get_string("init", o.init);
   o.warm_iterations = int(s.get_int("warm_iterations", o.warm_iterations));
   o.threads = int(s.get_int("threads", o.threads));
@@ -167,6 +170,7 @@ DipOptions dip_options_from_config(const ConfigSection& s) {
   o.average = s.get_double("average", o.average);
   o.tv = s.get_double("tv", o.tv);
   o.spectrum_floor = s.get_double("spectrum_floor", o.spectrum_floor);
+  o.band_limit = s.get_double("band_limit", o.band_limit);
   o.patience = int(s.get_int("patience", o.patience));
   o.tolerance = s.get_double("tolerance", o.tolerance);
   o.divergence_factor = s.get_double("divergence_factor", o.divergence_factor);
@@ -196,6 +200,7 @@ void DipOptions::validate(int M) const {
     bad("normalize", "expected fit, peak, peak_unmasked or sum, got '" + normalize + "'");
   if (restarts < 1) bad("restarts", "must be >= 1");
   if (restart_iterations < 1) bad("restart_iterations", "must be >= 1");
+  if (ensemble < 1 || ensemble > 64) bad("ensemble", "must be in [1, 64] (1: a single run)");
   if (init != "random" && init != "hio") bad("init", "expected random or hio, got '" + init + "'");
   if (warm_iterations < 0) bad("warm_iterations", "must be >= 0");
   if (patience < 0) bad("patience", "must be >= 0");
@@ -203,6 +208,7 @@ void DipOptions::validate(int M) const {
   if (!(average >= 0 && average < 1)) bad("average", "must be a factor in [0, 1) (0: no averaging)");
   if (!(tv >= 0) || !std::isfinite(tv)) bad("tv", "must be a finite weight >= 0 (0: none)");
   if (!(spectrum_floor >= 0 && spectrum_floor <= 100)) bad("spectrum_floor", "noise sigmas in [0, 100] (0: off)");
+  if (!(band_limit >= 0 && band_limit <= 100)) bad("band_limit", "noise sigmas in [0, 100] (0: off)");
   if (!(divergence_factor > 1)) bad("divergence_factor", "must be > 1");
   if (threads < 0) bad("threads", "must be >= 0");
   if (polish_iterations < 0) bad("polish_iterations", "must be >= 0 (0: no polish)");
@@ -218,6 +224,9 @@ std::string DipSummary::brief_report() const {
     << seconds << " s";
   if (holdout_lags > 0) s << " (chosen by " << holdout_lags << " held-out lags: error " << best_holdout_error << ")";
   if (warm_seconds > 0) s << " (" << warm_seconds << " s warm start)";
+  if (ensemble_members > 1)
+    s << " over an ensemble of " << ensemble_members << " runs (spread " << ensemble_spread << ")";
+  if (band_limited) s << "; band limit removed " << 100 * band_removed_fraction << " % of its energy";
   if (polish_ran)
     s << "; HIO polish: Fourier error " << polish_fourier_before << " -> " << polish_fourier_after
       << (polished ? ", kept" : ", not kept (data not consistent enough)");
@@ -308,7 +317,8 @@ namespace {
 // The measurement as the loss sees it, on the latent's 2N-1 grid.
 struct DipProblem {
   int N = 0;
-  cv::Mat ac, w;          // measured autocorrelation and mask (empty: all measured)
+  cv::Mat ac, w;          // the autocorrelation fitted (floored with spectrum_floor) and mask (empty: all measured)
+  cv::Mat ac_measured;    // the same before the floor: the band limit's reference
   // The support box, centred in the latent (the whole latent when not set).
   int box_r = 0, box_c = 0, box_r0 = 0, box_c0 = 0;
   cv::Mat box_mask;       // CV_8U, 255 inside (for the polish); empty: the whole latent
@@ -335,7 +345,7 @@ torch::Tensor normalized_target(const cv::Mat& ac, const cv::Mat& w, double acma
 DipProblem make_dip_problem(const cv::Mat& ac_in, const DipOptions& opt, const cv::Mat& mask) {
   DipProblem p;
   const int N = p.N = opt.size > 0 ? opt.size : (ac_in.rows + 1) / 2;
-  p.ac = crop_center(ac_in, 2 * N - 1, 2 * N - 1);
+  p.ac = p.ac_measured = crop_center(ac_in, 2 * N - 1, 2 * N - 1);
   if (opt.spectrum_floor > 0) p.ac = floor_power_spectrum(p.ac, opt.spectrum_floor).autocorr;
   p.w = mask.empty() ? cv::Mat() : crop_center(mask, 2 * N - 1, 2 * N - 1);
   double acmax;
@@ -360,6 +370,23 @@ DipProblem make_dip_problem(const cv::Mat& ac_in, const DipOptions& opt, const c
   return p;
 }
 
+// The band limit (DipOptions::band_limit), kept only if something of the
+// result is left (a result entirely out of band stays as it is).
+void restrict_to_measured_band(const DipProblem& p, const DipOptions& opt, DipSummary& sum) {
+  const BandLimited b = band_limit_to_spectrum(sum.best, p.ac_measured, opt.band_limit);
+  if (b.sigma == 0 || !(cv::norm(b.image, cv::NORM_INF) > 0)) return;
+  sum.best = b.image;
+  sum.band_limited = true;
+  sum.band_removed_fraction = b.removed_fraction;
+}
+
+// After the iterations: the band limit, then the polish (not after an interrupt).
+void finish_result(const DipProblem& p, const DipOptions& opt, DipSummary& sum) {
+  if (opt.band_limit > 0) restrict_to_measured_band(p, opt, sum);
+  if (opt.polish_iterations > 0 && !sum.interrupted && sum.best_iter >= 0 && !interrupted())
+    polish(p.ac, p.w, opt, p.N, p.box_mask, sum);
+}
+
 // One run of the self-supervised reconstruction: the restarts, the warm
 // start, the iterations with their result and stopping rules, the polish.
 class DipRun {
@@ -370,7 +397,8 @@ class DipRun {
     sum_.holdout_lags = p.n_held;
   }
 
-  DipSummary solve() {
+  // `finish`: the band limit and the polish (an ensemble finishes its average instead).
+  DipSummary solve(bool finish = true) {
     choose_trial();
     if (opt_.init == "hio") warm_start_from_hio();
     Progress progress("dip", opt_.iterations);
@@ -378,8 +406,7 @@ class DipRun {
       if (!iteration(it, progress)) break;
     progress.finish();
     if (sum_.best.empty()) untrained_result();
-    if (opt_.polish_iterations > 0 && !sum_.interrupted && sum_.best_iter >= 0 && !interrupted())
-      polish(p_.ac, p_.w, opt_, p_.N, p_.box_mask, sum_);
+    if (finish) finish_result(p_, opt_, sum_);
     if (!std::isfinite(best_loss_)) best_loss_ = 1.0;
     sum_.best_loss = best_loss_;
     sum_.seconds = elapsed();
@@ -572,6 +599,58 @@ class DipRun {
   int above_ = 0;
 };
 
+// The members' images registered onto `reference` (shift, twin, scale) and averaged.
+cv::Mat registered_mean(const std::vector<cv::Mat>& members, const cv::Mat& reference) {
+  cv::Mat sum = cv::Mat::zeros(reference.size(), CV_64F);
+  for (const auto& m : members) sum += register_to_truth(m, reference).aligned;
+  return sum / double(members.size());
+}
+
+// DipOptions::ensemble: the members one after another (an interrupt keeps
+// the members so far), their registered average, then the finishing steps
+// on it. Records and seconds are the members' in sequence.
+DipSummary solve_ensemble(const DipProblem& p, const DipOptions& opt, const cv::Mat& truth) {
+  DipSummary sum;
+  std::vector<cv::Mat> members;
+  double seconds = 0;
+  long iter_offset = 0;
+  for (int k = 0; k < opt.ensemble; ++k) {
+    DipOptions member = opt;
+    member.seed = opt.seed + uint64_t(k);  // the held-out lags stay those of opt.seed (in p)
+    DipSummary s = DipRun(p, member, truth).solve(false);
+    for (auto r : s.records) {
+      r.iter += iter_offset, r.seconds += seconds;
+      sum.records.push_back(r);
+    }
+    iter_offset += long(s.records.size()), seconds += s.seconds;
+    if (k == 0) {  // the first member's figures stand for the loss and the held-out error
+      sum.best = s.best, sum.best_iter = s.best_iter, sum.best_loss = s.best_loss;
+      sum.best_holdout_error = s.best_holdout_error, sum.holdout_lags = s.holdout_lags;
+    }
+    sum.termination = s.termination, sum.interrupted = s.interrupted, sum.diverged = sum.diverged || s.diverged;
+    double peak = 0;
+    cv::minMaxLoc(s.best, nullptr, &peak);
+    if (peak > 0) members.push_back(s.best);
+    if (s.interrupted) break;
+  }
+  if (members.size() > 1) {
+    // Twice: onto the first member, then onto that average, so no member's
+    // own position and twin decide.
+    cv::Mat mean = registered_mean(members, members.front());
+    mean = registered_mean(members, mean);
+    std::vector<double> spread;
+    for (const auto& m : members) spread.push_back(register_to_truth(m, mean).error);
+    std::nth_element(spread.begin(), spread.begin() + spread.size() / 2, spread.end());
+    sum.ensemble_spread = spread[spread.size() / 2];
+    sum.best = mean;
+  }
+  sum.ensemble_members = int(members.size());
+  const auto t0 = std::chrono::steady_clock::now();
+  finish_result(p, opt, sum);
+  sum.seconds = seconds + std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return sum;
+}
+
 }  // namespace
 
 DipSummary solve_dip(const cv::Mat& ac_in, const DipOptions& opt, const cv::Mat& mask, const cv::Mat& truth) {
@@ -581,7 +660,8 @@ DipSummary solve_dip(const cv::Mat& ac_in, const DipOptions& opt, const cv::Mat&
   set_torch_threads(opt.threads);
   keep_freed_memory_for_reuse();
   const DipProblem problem = make_dip_problem(ac_in, opt, mask);
-  return DipRun(problem, opt, truth).solve();
+  if (opt.ensemble <= 1) return DipRun(problem, opt, truth).solve();
+  return solve_ensemble(problem, opt, truth);
 }
 
 }  // namespace iic

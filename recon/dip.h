@@ -53,6 +53,13 @@ struct DipOptions {
   // others measured no better (README).
   std::string normalize = "peak";
   int restarts = 1;             // > 1: that many short trials with different seeds, the best continues
+  // Ensemble: > 1 runs that many independent reconstructions (network and
+  // input seeds seed, seed + 1, ...; the held-out lags of `seed` for all, so
+  // none is trained on them), registers each to the first (shift and the
+  // 180-degree twin) and averages them: what one seed's network invents
+  // averages out, what the data fix does not. Costs that many runs; the
+  // members' disagreement is reported (ensemble_spread). 1: a single run.
+  int ensemble = 1;
   int restart_iterations = 200; // length of each trial
   std::string init = "random";  // "random", or "hio": first fit the net's output to an HIO reconstruction
   int warm_iterations = 300;    // iterations of that fit
@@ -88,6 +95,16 @@ struct DipOptions {
   // reconstructions become as self-consistent as HIO's, and no worse on the
   // simulations.
   double spectrum_floor = 2;
+  // The result restricted to the measured band (band_limit_to_spectrum):
+  // its Fourier components scaled by the ratio of the floored (this many
+  // noise sigmas) to the measured magnitude, so what the data cannot see
+  // (noise-only frequencies, where the network's prior alone decides, and
+  // decides differently from one estimate to the next) is removed. Exact
+  // data: nothing changes. 0: off, the default: at 2 the real estimates'
+  // reconstructions became more self-consistent (0.644 -> 0.595), but the
+  // simulated binary objects blurred (32 realizations 0.311 -> 0.378;
+  // docs/quality.md). For objects known to be smooth.
+  double band_limit = 0;
   // Stopping rule: stop when the watched value (the held-out error, else
   // the loss) has not improved by `tolerance` (relative) in `patience`
   // iterations (0: never stop early).
@@ -128,6 +145,14 @@ struct DipSummary {
   // latent before and after it, its time (included in `seconds`).
   bool polish_ran = false, polished = false;
   double polish_fourier_before = 0, polish_fourier_after = 0, polish_seconds = 0;
+  // The band limit: whether it changed the result, and the fraction of the
+  // result's energy it removed.
+  bool band_limited = false;
+  double band_removed_fraction = 0;
+  // The ensemble (DipOptions::ensemble): members run, and the median
+  // registered error of each member against their average (0: they agree).
+  int ensemble_members = 1;
+  double ensemble_spread = 0;
   bool interrupted = false, diverged = false;
   std::string termination;
   std::string brief_report() const;

@@ -276,6 +276,10 @@ MethodOutcome run_dip_method(const ReconstructOutcome& out, const DipOptions& di
   if (s.holdout_lags > 0)
     m.details["holdout"] = {{"lags", s.holdout_lags}, {"best_error", s.best_holdout_error}, {"best_iteration", s.best_iter}};
   m.details["termination"] = s.termination;
+  if (d.ensemble > 1)
+    m.details["ensemble"] = {{"members", s.ensemble_members}, {"seeds", {d.seed, d.seed + uint64_t(d.ensemble) - 1}},
+                             {"spread", s.ensemble_spread}};
+  m.details["band_limit"] = {{"sigmas", d.band_limit}, {"applied", s.band_limited}, {"removed_energy_fraction", s.band_removed_fraction}};
   if (s.polish_ran)
     m.details["polish"] = {{"kept", s.polished},
                            {"fourier_error_before", s.polish_fourier_before},

@@ -55,6 +55,32 @@ TEST(Condition, RecoversCleanAutocorrelationFromOffsetNoiseHoleAndLine) {
   EXPECT_EQ(out.mask.at<double>(3, c), 1.0);
 }
 
+TEST(Condition, AWideLineIsMaskedWithItsNeighboursAndFilledBetweenTheRowsBeyond) {
+  const int N = 32;
+  const cv::Mat clean = clean_autocorr("latin-F", N);
+  const int n = clean.rows, c = n / 2;
+  cv::Mat measured = clean.clone();
+  measured.row(c) += 0.3;  // row noise, blurred onto the rows beside it
+  measured.row(c - 1) += 0.15;
+  measured.row(c + 1) += 0.15;
+  ConditionOptions opt;
+  opt.support = false;
+  opt.line_halfwidth = 1;
+  const Conditioned out = condition_autocorr(measured, opt);
+  ASSERT_TRUE(out.report.row_masked);
+  EXPECT_FALSE(out.report.col_masked);
+  EXPECT_NE(out.report.steps.back().find("and 1 on each side"), std::string::npos) << out.report.steps.back();
+  for (int q = 0; q < n; ++q) {
+    for (int r : {c - 1, c, c + 1}) EXPECT_EQ(out.mask.at<double>(r, q), 0.0) << r << "," << q;
+    EXPECT_EQ(out.mask.at<double>(c - 2, q), 1.0);
+    EXPECT_EQ(out.mask.at<double>(c + 2, q), 1.0);
+    // Linear between the rows beyond the band: the middle is their mean.
+    const double lo = out.autocorr.at<double>(c - 2, q), hi = out.autocorr.at<double>(c + 2, q);
+    EXPECT_NEAR(out.autocorr.at<double>(c, q), 0.5 * (lo + hi), 1e-12);
+    EXPECT_NEAR(out.autocorr.at<double>(c - 1, q), 0.75 * lo + 0.25 * hi, 1e-12);
+  }
+}
+
 TEST(Condition, SpectrumFloorIsReportedAndOffOnExactData) {
   const cv::Mat clean = clean_autocorr("latin-F", 32);
   ConditionOptions opt;

@@ -6,6 +6,7 @@
 #include <filesystem>
 
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "io/error.h"
 #include "io/image_io.h"
@@ -83,6 +84,39 @@ TEST(Autocorr, SpectrumFloorLeavesExactDataAloneAndRemovesNoise) {
   std::printf("error to the clean autocorrelation: %.4g before, %.4g after the floor\n", before, after);
   EXPECT_LT(after, 0.75 * before);  // measured 0.64 (0.4 for a 64 px glyph)
   EXPECT_LT(iic::test::max_abs_diff(f.autocorr, rotate180(f.autocorr)), 1e-12 * cv::norm(clean, cv::NORM_INF));
+}
+
+TEST(Autocorr, BandLimitLeavesExactDataAloneAndRemovesWhatTheNoiseHides) {
+  // A smooth object (a blurred glyph, in a margin): its band stands well
+  // above a 2 % noise floor, the pixel noise added to it does not.
+  cv::Mat object = cv::Mat::zeros(32, 32, CV_64F);
+  render_glyph("latin-F", 20).copyTo(object(cv::Rect(6, 6, 20, 20)));
+  cv::GaussianBlur(object, object, cv::Size(0, 0), 1.5);
+  const cv::Mat clean = autocorrelation(object);
+  const cv::Mat pixel_noise = iic::test::gaussian_noise(object.rows, 0.1, 5);
+  const cv::Mat noisy_image = object + pixel_noise;
+  // Exact data carry every frequency: nothing is removed.
+  const BandLimited exact = band_limit_to_spectrum(noisy_image, clean, 2.0);
+  EXPECT_EQ(exact.sigma, 0.0);
+  EXPECT_EQ(iic::test::max_abs_diff(exact.image, noisy_image), 0.0);
+  // Noisy data: the image's noise-only frequencies go, so a noisy copy of
+  // the object comes closer to it, and the object itself stays in place.
+  const cv::Mat measured = iic::test::with_noise_of_peak(clean, 0.02, 9);
+  const BandLimited b = band_limit_to_spectrum(noisy_image, measured, 2.0);
+  EXPECT_GT(b.sigma, 0.0);
+  EXPECT_GT(b.removed_fraction, 0.0);
+  const double before = cv::norm(noisy_image - object), after = cv::norm(b.image - object);
+  std::printf("distance to the object: %.4g before, %.4g after the band limit\n", before, after);
+  EXPECT_LT(after, 0.8 * before);
+  double lo;
+  cv::minMaxLoc(b.image, &lo);
+  EXPECT_GE(lo, 0.0);
+  const BandLimited o = band_limit_to_spectrum(object, measured, 2.0);
+  const cv::Moments m0 = cv::moments(object), m1 = cv::moments(o.image);
+  EXPECT_NEAR(m1.m10 / m1.m00, m0.m10 / m0.m00, 0.1);
+  EXPECT_NEAR(m1.m01 / m1.m00, m0.m01 / m0.m00, 0.1);
+  // A higher floor removes more.
+  EXPECT_GT(band_limit_to_spectrum(noisy_image, measured, 6.0).removed_fraction, b.removed_fraction);
 }
 
 TEST(Autocorr, CrossCorrelationLagConvention) {

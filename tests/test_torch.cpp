@@ -541,6 +541,55 @@ TEST(Dip, TheSpectrumFloorFitsTheFlooredMeasurement) {
   EXPECT_THROW(solve_dip(noisy, floored), InputError);
 }
 
+TEST(Dip, AnEnsembleIsTheRegisteredMeanOfItsMembers) {
+  // dip.ensemble = 2 without held-out lags is the runs of seeds s and s + 1,
+  // each registered onto the first, averaged, then registered again onto
+  // that mean and averaged (an independent re-computation from two single
+  // runs); its spread is the members' median error against the mean.
+  const cv::Mat noisy = test::with_noise_of_peak(autocorrelation(render_glyph("latin-F", 16)), 0.03, 5);
+  DipOptions one;
+  one.iterations = 25, one.threads = 1, one.polish_iterations = 0, one.holdout = 0, one.patience = 0, one.seed = 3;
+  DipOptions two = one;
+  two.ensemble = 2;
+  const DipSummary e = solve_dip(noisy, two);
+  const DipSummary a = solve_dip(noisy, one);
+  one.seed = 4;
+  const DipSummary b = solve_dip(noisy, one);
+  ASSERT_GT(cv::norm(a.best - b.best, cv::NORM_INF), 0.0);  // two different members
+  auto mean_onto = [&](const cv::Mat& ref) {
+    return (register_to_truth(a.best, ref).aligned + register_to_truth(b.best, ref).aligned) / 2.0;
+  };
+  const cv::Mat expected = mean_onto(mean_onto(a.best));
+  EXPECT_EQ(e.ensemble_members, 2);
+  EXPECT_LT(cv::norm(e.best - expected, cv::NORM_INF), 1e-12 * cv::norm(expected, cv::NORM_INF));
+  const double ea = register_to_truth(a.best, expected).error, eb = register_to_truth(b.best, expected).error;
+  EXPECT_NEAR(e.ensemble_spread, std::max(ea, eb), 1e-9);  // the upper median of two
+  EXPECT_GT(e.ensemble_spread, 0.0);
+  EXPECT_EQ(e.records.size(), a.records.size() + b.records.size());
+  EXPECT_NE(e.brief_report().find("ensemble of 2 runs"), std::string::npos) << e.brief_report();
+  two.ensemble = 0;
+  EXPECT_THROW(solve_dip(noisy, two), InputError);
+}
+
+TEST(Dip, TheBandLimitFiltersTheResultByTheMeasuredSpectrum) {
+  // dip.band_limit = k: the result is band_limit_to_spectrum of the
+  // unlimited run's result against the measurement (not the floored target).
+  const cv::Mat noisy = test::with_noise_of_peak(autocorrelation(render_glyph("latin-F", 16)), 0.03, 5);
+  DipOptions plain;
+  plain.iterations = 20, plain.threads = 1, plain.polish_iterations = 0;
+  DipOptions limited = plain;
+  limited.band_limit = 2;
+  const DipSummary a = solve_dip(noisy, plain), b = solve_dip(noisy, limited);
+  const BandLimited expected = band_limit_to_spectrum(a.best, noisy, 2);
+  ASSERT_GT(expected.removed_fraction, 0.0);
+  EXPECT_TRUE(b.band_limited);
+  EXPECT_DOUBLE_EQ(b.band_removed_fraction, expected.removed_fraction);
+  EXPECT_EQ(cv::norm(b.best - expected.image, cv::NORM_INF), 0.0);
+  EXPECT_FALSE(solve_dip(autocorrelation(render_glyph("latin-F", 16)), limited).band_limited);  // exact data
+  limited.band_limit = -1;
+  EXPECT_THROW(solve_dip(noisy, limited), InputError);
+}
+
 TEST(Dip, SupportBoxKeepsTheLatentInsideIt) {
   const cv::Mat t = render_glyph("latin-F", 16);
   DipOptions o;
