@@ -54,8 +54,9 @@ FlooredSpectrum floor_power_spectrum(const cv::Mat& autocorr, double k);
 // the floored to the measured Fourier magnitude (0 where S <= 0), then
 // clipped at 0. What the data cannot see (frequencies at or below the noise
 // floor) is removed; what they see clearly passes nearly unchanged. The
-// filter is real and even: nothing moves. For an exact autocorrelation
-// (sigma 0) the image is returned as it is, but for bins with S <= 0.
+// filter is real and even: nothing moves. k = 0 removes only the bins of
+// negative measured power (noise alone). For an exact autocorrelation
+// (sigma 0) the image is returned as it is.
 struct BandLimited {
   cv::Mat image;
   double sigma = 0;            // the power spectrum's noise level

@@ -129,7 +129,7 @@ std::vector<KeyDoc> DipOptions::describe(const DipOptions& d) {
       {"average", "number", default_text(d.average), "in (0, 1): the result is a moving average of the outputs with this factor (0: the output itself)"},
       {"tv", "number", default_text(d.tv), "weight of a total-variation prior, relative to the latent's mass (0: none)"},
       {"spectrum_floor", "number", default_text(d.spectrum_floor), "the target's power spectrum less this many noise sigmas, clipped at 0 (0: off)"},
-      {"band_limit", "number", default_text(d.band_limit), "the result keeps only the band above this many noise sigmas of the measured power spectrum (0: off)"},
+      {"band_limit", "number", default_text(d.band_limit), "the result keeps the frequencies whose measured power exceeds this many noise sigmas (0: those with positive power; negative: off)"},
   };
 }
 
@@ -208,7 +208,7 @@ void DipOptions::validate(int M) const {
   if (!(average >= 0 && average < 1)) bad("average", "must be a factor in [0, 1) (0: no averaging)");
   if (!(tv >= 0) || !std::isfinite(tv)) bad("tv", "must be a finite weight >= 0 (0: none)");
   if (!(spectrum_floor >= 0 && spectrum_floor <= 100)) bad("spectrum_floor", "noise sigmas in [0, 100] (0: off)");
-  if (!(band_limit >= 0 && band_limit <= 100)) bad("band_limit", "noise sigmas in [0, 100] (0: off)");
+  if (!(band_limit <= 100) || !std::isfinite(band_limit)) bad("band_limit", "noise sigmas <= 100 (negative: off)");
   if (!(divergence_factor > 1)) bad("divergence_factor", "must be > 1");
   if (threads < 0) bad("threads", "must be >= 0");
   if (polish_iterations < 0) bad("polish_iterations", "must be >= 0 (0: no polish)");
@@ -382,7 +382,7 @@ void restrict_to_measured_band(const DipProblem& p, const DipOptions& opt, DipSu
 
 // After the iterations: the band limit, then the polish (not after an interrupt).
 void finish_result(const DipProblem& p, const DipOptions& opt, DipSummary& sum) {
-  if (opt.band_limit > 0) restrict_to_measured_band(p, opt, sum);
+  if (opt.band_limit >= 0) restrict_to_measured_band(p, opt, sum);
   if (opt.polish_iterations > 0 && !sum.interrupted && sum.best_iter >= 0 && !interrupted())
     polish(p.ac, p.w, opt, p.N, p.box_mask, sum);
 }

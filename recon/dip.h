@@ -58,8 +58,11 @@ struct DipOptions {
   // none is trained on them), registers each to the first (shift and the
   // 180-degree twin) and averages them: what one seed's network invents
   // averages out, what the data fix does not. Costs that many runs; the
-  // members' disagreement is reported (ensemble_spread). 1: a single run.
-  int ensemble = 1;
+  // members' disagreement is reported (ensemble_spread). 2 measured
+  // (docs/quality.md): the real estimates' reconstructions as
+  // self-consistent as HIO's (with the band limit), the simulations as
+  // accurate as one run. 1: a single run, half the time.
+  int ensemble = 2;
   int restart_iterations = 200; // length of each trial
   std::string init = "random";  // "random", or "hio": first fit the net's output to an HIO reconstruction
   int warm_iterations = 300;    // iterations of that fit
@@ -96,14 +99,14 @@ struct DipOptions {
   // simulations.
   double spectrum_floor = 2;
   // The result restricted to the measured band (band_limit_to_spectrum):
-  // its Fourier components scaled by the ratio of the floored (this many
-  // noise sigmas) to the measured magnitude, so what the data cannot see
-  // (noise-only frequencies, where the network's prior alone decides, and
-  // decides differently from one estimate to the next) is removed. Exact
-  // data: nothing changes. 0: off, the default: at 2 the real estimates'
-  // reconstructions became more self-consistent (0.644 -> 0.595), but the
-  // simulated binary objects blurred (32 realizations 0.311 -> 0.378;
-  // docs/quality.md). For objects known to be smooth.
+  // its Fourier components scaled by sqrt(max(0, S - k sigma) / S), S the
+  // measured power spectrum, so what the data cannot see (where the network's
+  // prior alone decides, and decides differently from one estimate to the
+  // next) is removed. Exact data: nothing changes. 0, the default, removes
+  // only the frequencies whose measured power is negative (noise alone):
+  // measured no worse on the simulations and more self-consistent on the
+  // real estimates; 1-2 help the real estimates more but blur the simulated
+  // binary objects (docs/quality.md). Negative: off.
   double band_limit = 0;
   // Stopping rule: stop when the watched value (the held-out error, else
   // the loss) has not improved by `tolerance` (relative) in `patience`

@@ -115,8 +115,11 @@ TEST(Autocorr, BandLimitLeavesExactDataAloneAndRemovesWhatTheNoiseHides) {
   const cv::Moments m0 = cv::moments(object), m1 = cv::moments(o.image);
   EXPECT_NEAR(m1.m10 / m1.m00, m0.m10 / m0.m00, 0.1);
   EXPECT_NEAR(m1.m01 / m1.m00, m0.m01 / m0.m00, 0.1);
-  // A higher floor removes more.
+  // A higher floor removes more; 0 removes only the bins of negative power.
   EXPECT_GT(band_limit_to_spectrum(noisy_image, measured, 6.0).removed_fraction, b.removed_fraction);
+  const double at_zero = band_limit_to_spectrum(noisy_image, measured, 0.0).removed_fraction;
+  EXPECT_GT(at_zero, 0.0);
+  EXPECT_LT(at_zero, b.removed_fraction);
 }
 
 TEST(Autocorr, CrossCorrelationLagConvention) {

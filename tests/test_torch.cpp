@@ -424,6 +424,7 @@ TEST(Dip, SameSeedSameResultAndLossDecreases) {
   DipOptions o;
   o.iterations = 25, o.seed = 3, o.lr = 1e-2, o.threads = 2;
   o.holdout = 0;  // the result is then the lowest-loss iterate, which must beat the first
+  o.ensemble = 1;  // one run's records (the ensemble's are the members' in sequence)
   // Two threads as well: oneDNN's weight-gradient reductions must not depend on timing.
   const DipSummary two = solve_dip(ac, o, cv::Mat(), t), two_again = solve_dip(ac, o, cv::Mat(), t);
   EXPECT_EQ(cv::norm(two.best - two_again.best), 0.0);
@@ -441,6 +442,7 @@ TEST(Dip, PolishRecoversACleanGlyphAndIsKeptOnlyWhenItExplainsTheData) {
   DipOptions o;
   o.iterations = 200, o.threads = 1;
   o.holdout = 0;  // the polish from the lowest-loss iterate, as measured below
+  o.ensemble = 1;  // from one run's (the ensemble polishes its average the same way)
   // DIP and the HIO after it are chaotic: three seeds, judged by the
   // median. Seeds 0-11 measured: kept on all 12; error after the polish
   // below 0.003 on 11, 0.149 on one (seed 4); DIP alone 0.31-0.70.
@@ -507,6 +509,7 @@ TEST(Dip, HoldoutKeepsTheIterateWithTheLowestHeldOutErrorAndPatienceStopsTheRun)
   const cv::Mat noisy = test::with_noise_of_peak(ac, 0.03, 4);
   DipOptions o;
   o.iterations = 1500, o.threads = 1, o.holdout = 0.1, o.patience = 40, o.polish_iterations = 0;
+  o.ensemble = 1, o.band_limit = -1;  // one run's iterate as it was chosen
   const DipSummary s = solve_dip(noisy, o, cv::Mat(), t);
   EXPECT_GT(s.holdout_lags, 0);
   EXPECT_LT(s.records.size(), 1500u) << s.termination;
@@ -530,6 +533,7 @@ TEST(Dip, TheSpectrumFloorFitsTheFlooredMeasurement) {
   const cv::Mat noisy = test::with_noise_of_peak(autocorrelation(t), 0.03, 5);
   DipOptions floored;
   floored.iterations = 20, floored.threads = 1, floored.polish_iterations = 0, floored.spectrum_floor = 2;
+  floored.ensemble = 1, floored.band_limit = -1;  // the band limit would see the floored input as measured
   DipOptions plain = floored;
   plain.spectrum_floor = 0;
   const FlooredSpectrum f = floor_power_spectrum(noisy, 2);
@@ -549,6 +553,7 @@ TEST(Dip, AnEnsembleIsTheRegisteredMeanOfItsMembers) {
   const cv::Mat noisy = test::with_noise_of_peak(autocorrelation(render_glyph("latin-F", 16)), 0.03, 5);
   DipOptions one;
   one.iterations = 25, one.threads = 1, one.polish_iterations = 0, one.holdout = 0, one.patience = 0, one.seed = 3;
+  one.band_limit = -1, one.ensemble = 1;  // single runs, their images as they are
   DipOptions two = one;
   two.ensemble = 2;
   const DipSummary e = solve_dip(noisy, two);
@@ -576,17 +581,20 @@ TEST(Dip, TheBandLimitFiltersTheResultByTheMeasuredSpectrum) {
   // unlimited run's result against the measurement (not the floored target).
   const cv::Mat noisy = test::with_noise_of_peak(autocorrelation(render_glyph("latin-F", 16)), 0.03, 5);
   DipOptions plain;
-  plain.iterations = 20, plain.threads = 1, plain.polish_iterations = 0;
+  plain.iterations = 20, plain.threads = 1, plain.polish_iterations = 0, plain.band_limit = -1;
   DipOptions limited = plain;
-  limited.band_limit = 2;
-  const DipSummary a = solve_dip(noisy, plain), b = solve_dip(noisy, limited);
-  const BandLimited expected = band_limit_to_spectrum(a.best, noisy, 2);
-  ASSERT_GT(expected.removed_fraction, 0.0);
-  EXPECT_TRUE(b.band_limited);
-  EXPECT_DOUBLE_EQ(b.band_removed_fraction, expected.removed_fraction);
-  EXPECT_EQ(cv::norm(b.best - expected.image, cv::NORM_INF), 0.0);
+  const DipSummary a = solve_dip(noisy, plain);
+  for (double k : {0.0, 2.0}) {  // 0: only the bins of negative measured power
+    limited.band_limit = k;
+    const DipSummary b = solve_dip(noisy, limited);
+    const BandLimited expected = band_limit_to_spectrum(a.best, noisy, k);
+    ASSERT_GT(expected.removed_fraction, 0.0) << k;
+    EXPECT_TRUE(b.band_limited);
+    EXPECT_DOUBLE_EQ(b.band_removed_fraction, expected.removed_fraction);
+    EXPECT_EQ(cv::norm(b.best - expected.image, cv::NORM_INF), 0.0) << k;
+  }
   EXPECT_FALSE(solve_dip(autocorrelation(render_glyph("latin-F", 16)), limited).band_limited);  // exact data
-  limited.band_limit = -1;
+  limited.band_limit = 101;
   EXPECT_THROW(solve_dip(noisy, limited), InputError);
 }
 
