@@ -84,16 +84,39 @@ void autocorr_power_spectrum(const cv::Mat& ac, const FftPlan2D& fwd, RealBuffer
   for (size_t i = 0; i < S.size(); ++i) S[i] = spec[i][0];
 }
 
-FlooredSpectrum floor_power_spectrum(const cv::Mat& a, double k) {
-  CV_Assert(a.type() == CV_64FC1 && a.rows == a.cols && a.rows % 2 == 1 && k >= 0);
-  const int M = a.rows, c = M / 2, P = next_fast_size(2 * M), Ph = P / 2 + 1;
-  FftPlan2D fwd(FftPlan2D::Kind::kR2C, P, P), inv(FftPlan2D::Kind::kC2R, P, P);
-  RealBuffer buf(size_t(P) * P);
-  ComplexBuffer spec(size_t(P) * Ph);
+namespace {
+
+// The power spectrum of a centred, odd-sized M x M autocorrelation on a
+// P >= 2M grid (nothing wraps) and its noise level, with the plans and
+// buffers to go on transforming on that grid.
+struct MeasuredSpectrum {
+  const int M, P;
+  FftPlan2D fwd, inv;
+  RealBuffer buf;
+  ComplexBuffer spec;
   std::vector<double> S;
-  autocorr_power_spectrum(a, fwd, buf, spec, S);
+  double sigma = 0;
+
+  explicit MeasuredSpectrum(const cv::Mat& a)
+      : M(a.rows), P(next_fast_size(2 * a.rows)), fwd(FftPlan2D::Kind::kR2C, P, P), inv(FftPlan2D::Kind::kC2R, P, P),
+        buf(size_t(P) * P), spec(size_t(P) * (P / 2 + 1)) {
+    CV_Assert(a.type() == CV_64FC1 && a.rows == a.cols && a.rows % 2 == 1);
+    autocorr_power_spectrum(a, fwd, buf, spec, S);
+    sigma = power_spectrum_noise_sigma(S.data(), S.size());
+  }
+};
+
+}  // namespace
+
+FlooredSpectrum floor_power_spectrum(const cv::Mat& a, double k) {
+  CV_Assert(k >= 0);
+  MeasuredSpectrum m(a);
+  const int M = m.M, c = M / 2, P = m.P;
+  std::vector<double>& S = m.S;
+  ComplexBuffer& spec = m.spec;
+  RealBuffer& buf = m.buf;
   FlooredSpectrum out;
-  out.sigma = power_spectrum_noise_sigma(S.data(), S.size());
+  out.sigma = m.sigma;
   out.floor = k * out.sigma;
   size_t zeroed = 0;
   for (size_t i = 0; i < S.size(); ++i) {
@@ -104,7 +127,7 @@ FlooredSpectrum floor_power_spectrum(const cv::Mat& a, double k) {
     spec[i][0] = v, spec[i][1] = 0.0;
   }
   out.zeroed_fraction = double(zeroed) / double(S.size());
-  inv.c2r(spec.data(), buf.data());
+  m.inv.c2r(spec.data(), buf.data());
   const double norm = 1.0 / (double(P) * P);
   out.autocorr.create(M, M, CV_64F);
   for (int r = 0; r < M; ++r)
@@ -114,16 +137,14 @@ FlooredSpectrum floor_power_spectrum(const cv::Mat& a, double k) {
 }
 
 BandLimited band_limit_to_spectrum(const cv::Mat& image, const cv::Mat& a, double k) {
-  CV_Assert(a.type() == CV_64FC1 && a.rows == a.cols && a.rows % 2 == 1 && k >= 0);
-  CV_Assert(image.type() == CV_64FC1 && image.rows <= a.rows && image.cols <= a.cols);
-  const int M = a.rows, P = next_fast_size(2 * M), Ph = P / 2 + 1;
-  FftPlan2D fwd(FftPlan2D::Kind::kR2C, P, P), inv(FftPlan2D::Kind::kC2R, P, P);
-  RealBuffer buf(size_t(P) * P);
-  ComplexBuffer spec(size_t(P) * Ph);
-  std::vector<double> S;
-  autocorr_power_spectrum(a, fwd, buf, spec, S);
+  CV_Assert(k >= 0 && image.type() == CV_64FC1 && image.rows <= a.rows && image.cols <= a.cols);
+  MeasuredSpectrum m(a);
+  const int P = m.P;
+  const std::vector<double>& S = m.S;
+  ComplexBuffer& spec = m.spec;
+  RealBuffer& buf = m.buf;
   BandLimited out;
-  out.sigma = power_spectrum_noise_sigma(S.data(), S.size());
+  out.sigma = m.sigma;
   if (out.sigma == 0) {  // exact data: nothing to remove
     out.image = image.clone();
     return out;
@@ -134,12 +155,12 @@ BandLimited band_limit_to_spectrum(const cv::Mat& image, const cv::Mat& a, doubl
   for (size_t i = 0; i < buf.size(); ++i) buf[i] = 0.0;
   for (int r = 0; r < image.rows; ++r)
     for (int q = 0; q < image.cols; ++q) buf[size_t(r) * P + size_t(q)] = image.at<double>(r, q);
-  fwd.r2c(buf.data(), spec.data());
+  m.fwd.r2c(buf.data(), spec.data());
   for (size_t i = 0; i < S.size(); ++i) {
     const double w = S[i] > 0 ? std::sqrt(std::max(0.0, S[i] - floor) / S[i]) : 0.0;
     spec[i][0] *= w, spec[i][1] *= w;
   }
-  inv.c2r(spec.data(), buf.data());
+  m.inv.c2r(spec.data(), buf.data());
   const double norm = 1.0 / (double(P) * P);
   out.image.create(image.size(), CV_64F);
   for (int r = 0; r < image.rows; ++r)
