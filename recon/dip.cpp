@@ -6,6 +6,8 @@
 #include <cmath>
 #include <sstream>
 
+#include <opencv2/imgproc.hpp>
+
 #include "io/config.h"
 #include "io/error.h"
 #include "io/heap_reuse.h"
@@ -229,7 +231,8 @@ std::string DipSummary::brief_report() const {
   if (band_limited) s << "; band limit removed " << 100 * band_removed_fraction << " % of its energy";
   if (polish_ran)
     s << "; HIO polish: Fourier error " << polish_fourier_before << " -> " << polish_fourier_after
-      << (polished ? ", kept" : ", not kept (data not consistent enough)");
+      << (polished ? ", kept (from " + polish_start + ")" : ", not kept (data not consistent enough)") << " after "
+      << polish_attempts << (polish_attempts == 1 ? " attempt" : " attempts");
   s << "; " << termination;
   return s.str();
 }
@@ -280,14 +283,9 @@ Trial make_trial(const DipOptions& o, int N, uint64_t seed) {
   return t;
 }
 
-// The polish (see DipOptions::polish_iterations); keeps sum.best's peak.
-// `box`: the latent's support box (CV_8U, empty: all of it); the polish's
-// support is the latent's grown bright pixels within it.
-void polish(const cv::Mat& ac, const cv::Mat& w, const DipOptions& opt, int N, const cv::Mat& box, DipSummary& sum) {
-  double peak = 0;
-  cv::minMaxLoc(sum.best, nullptr, &peak);
-  if (!(peak > 0)) return;
-  const auto t0 = std::chrono::steady_clock::now();
+// One polish attempt: HIO then error reduction from `start` on `support`.
+HioSummary polish_attempt(const cv::Mat& ac, const cv::Mat& w, const DipOptions& opt, int N, const cv::Mat& start,
+                          const cv::Mat& support) {
   HioOptions ho = opt.hio;
   ho.size = N, ho.iterations = opt.polish_iterations, ho.starts = 1, ho.threads = 1, ho.seed = opt.seed;
   ho.support = "box", ho.support_rows = 0, ho.support_cols = 0, ho.shrinkwrap = false;
@@ -295,18 +293,91 @@ void polish(const cv::Mat& ac, const cv::Mat& w, const DipOptions& opt, int N, c
   // magnitudes themselves, so no noise floor (it is ~0 where it is kept).
   ho.noise_floor = 0;
   ho.trace_every = std::max(1, ho.iterations + ho.er_iterations);  // only the Fourier error is needed
-  cv::Mat support = support_from_image(sum.best);
+  return solve_hio(ac, ho, w, cv::Mat(), start, support);
+}
+
+cv::Mat bright_support(const cv::Mat& start, const cv::Mat& box) {
+  cv::Mat support = support_from_image(start);
   if (!box.empty()) support &= box;
-  const HioSummary hs = solve_hio(ac, ho, w, cv::Mat(), sum.best, support);
-  sum.polish_ran = true;
-  sum.polish_fourier_before = hs.records.empty() ? 1.0 : hs.records.front().loss;
-  sum.polish_fourier_after = hs.fourier_error;
-  double hmax = 0;
-  cv::minMaxLoc(hs.best, nullptr, &hmax);
-  if (!hs.interrupted && hmax > 0 && hs.fourier_error < opt.polish_tolerance) {
-    sum.best = hs.best * (peak / hmax);
-    sum.polished = true;
+  return support;
+}
+
+// `m` (rows x cols) centred in a zero (or `fill`) matrix of rows + 2 pad x cols + 2 pad.
+cv::Mat pad_centred(const cv::Mat& m, int pad, double fill = 0) {
+  cv::Mat out;
+  cv::copyMakeBorder(m, out, pad, pad, pad, pad, cv::BORDER_CONSTANT, cv::Scalar(fill));
+  return out;
+}
+
+// The N x N window of `image` that holds the most of its energy.
+cv::Mat brightest_window(const cv::Mat& image, int N) {
+  cv::Mat sq = image.mul(image), integral;
+  cv::integral(sq, integral, CV_64F);
+  double best = -1;
+  cv::Point at;
+  for (int r = 0; r + N <= image.rows; ++r)
+    for (int c = 0; c + N <= image.cols; ++c) {
+      const double e = integral.at<double>(r + N, c + N) - integral.at<double>(r, c + N) -
+                       integral.at<double>(r + N, c) + integral.at<double>(r, c);
+      if (e > best) best = e, at = {c, r};
+    }
+  return image(cv::Rect(at.x, at.y, N, N)).clone();
+}
+
+// The polish on the start's locator set, on a latent grown by N/4 each
+// side: the lags beyond the measured ones are zero (the object fits in N),
+// and the start sits in the middle, so a part it lacks can be found even
+// where the start's own placement in the N x N grid leaves no room for it
+// (a glint at the far corner of an off-centre letter). The result is the
+// brightest N x N window of the polished image.
+HioSummary polish_on_locator_set(const cv::Mat& ac, const cv::Mat& w, const DipOptions& opt, int N, const cv::Mat& box,
+                                 const cv::Mat& start) {
+  const int pad = std::max(1, N / 4), Np = N + 2 * pad;
+  const cv::Mat ac_p = pad_centred(ac, 2 * pad), w_p = w.empty() ? w : pad_centred(w, 2 * pad, 1.0);
+  const cv::Mat start_p = pad_centred(start, pad);
+  cv::Mat support = locator_support(ac_p, start_p);
+  if (!box.empty()) support &= pad_centred(box, pad, 255);
+  HioSummary hs = polish_attempt(ac_p, w_p, opt, Np, start_p, support);
+  hs.best = brightest_window(hs.best, N);
+  return hs;
+}
+
+// The polish (see DipOptions::polish_iterations); keeps sum.best's peak.
+// From each of `starts` in turn (the result, then an ensemble's members:
+// an average of two basins can be in neither), first on the start's grown
+// bright pixels, then on its locator set (where a part the start lacks can
+// be), all within `box` (CV_8U, empty: the whole latent). The first
+// attempt within the tolerance is kept; noisy data keep none, at a few
+// hundredths of a second an attempt.
+void polish(const cv::Mat& ac, const cv::Mat& w, const DipOptions& opt, int N, const cv::Mat& box,
+            const std::vector<cv::Mat>& starts, DipSummary& sum) {
+  double peak = 0;
+  cv::minMaxLoc(sum.best, nullptr, &peak);
+  if (!(peak > 0)) return;
+  const auto t0 = std::chrono::steady_clock::now();
+  sum.polish_fourier_after = 1e300;
+  for (size_t k = 0; k < starts.size() && !sum.polished && !interrupted(); ++k) {
+    double start_peak = 0;
+    cv::minMaxLoc(starts[k], nullptr, &start_peak);
+    if (!(start_peak > 0)) continue;
+    for (const bool locator : {false, true}) {
+      const HioSummary hs = locator ? polish_on_locator_set(ac, w, opt, N, box, starts[k])
+                                    : polish_attempt(ac, w, opt, N, starts[k], bright_support(starts[k], box));
+      if (!sum.polish_ran) sum.polish_fourier_before = hs.records.empty() ? 1.0 : hs.records.front().loss;
+      sum.polish_ran = true, ++sum.polish_attempts;
+      sum.polish_fourier_after = std::min(sum.polish_fourier_after, hs.fourier_error);
+      double hmax = 0;
+      cv::minMaxLoc(hs.best, nullptr, &hmax);
+      if (!hs.interrupted && hmax > 0 && hs.fourier_error < opt.polish_tolerance) {
+        sum.best = hs.best * (peak / hmax);
+        sum.polished = true, sum.polish_fourier_after = hs.fourier_error;
+        sum.polish_start = (k == 0 ? std::string("the result") : "ensemble member " + std::to_string(k)) +
+                           (locator ? ", on its locator set" : ", on its bright pixels");
+        break;
+      }
+    }
   }
+  if (!sum.polish_ran) sum.polish_fourier_after = 0;
   sum.polish_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
@@ -380,11 +451,16 @@ void restrict_to_measured_band(const DipProblem& p, const DipOptions& opt, DipSu
   sum.band_removed_fraction = b.removed_fraction;
 }
 
-// After the iterations: the band limit, then the polish (not after an interrupt).
-void finish_result(const DipProblem& p, const DipOptions& opt, DipSummary& sum) {
+// After the iterations: the band limit, then the polish (not after an
+// interrupt) from the result and then from `members` (an ensemble's).
+void finish_result(const DipProblem& p, const DipOptions& opt, DipSummary& sum,
+                   const std::vector<cv::Mat>& members = {}) {
   if (opt.band_limit >= 0) restrict_to_measured_band(p, opt, sum);
-  if (opt.polish_iterations > 0 && !sum.interrupted && sum.best_iter >= 0 && !interrupted())
-    polish(p.ac, p.w, opt, p.N, p.box_mask, sum);
+  if (opt.polish_iterations > 0 && !sum.interrupted && sum.best_iter >= 0 && !interrupted()) {
+    std::vector<cv::Mat> starts = {sum.best};
+    starts.insert(starts.end(), members.begin(), members.end());
+    polish(p.ac, p.w, opt, p.N, p.box_mask, starts, sum);
+  }
 }
 
 // One run of the self-supervised reconstruction: the restarts, the warm
@@ -646,7 +722,7 @@ DipSummary solve_ensemble(const DipProblem& p, const DipOptions& opt, const cv::
   }
   sum.ensemble_members = int(members.size());
   const auto t0 = std::chrono::steady_clock::now();
-  finish_result(p, opt, sum);
+  finish_result(p, opt, sum, members.size() > 1 ? members : std::vector<cv::Mat>{});
   sum.seconds = seconds + std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return sum;
 }

@@ -116,8 +116,9 @@ struct DipOptions {
   double divergence_factor = 50;  // loss > factor * best loss (or non-finite): diverged, stop with the best
   int checkpoint_every = 0;     // > 0: call `checkpoint` with the best so far every so many iterations
   std::function<void(const cv::Mat& best, long iter)> checkpoint;
-  // Polish: HIO then error reduction from the best latent, on the support
-  // of its bright pixels; the polished image replaces it only if it explains
+  // Polish: HIO then error reduction from the best latent (then from each
+  // ensemble member), on the support of its bright pixels and then on its
+  // locator set; the polished image replaces it only if it explains
   // the measured Fourier magnitudes to `polish_tolerance` (relative error),
   // which only nearly noise-free data allow: there DIP finds the basin and
   // HIO the exact solution (clean glyphs 0.06-0.25 -> < 0.001), while on
@@ -146,7 +147,11 @@ struct DipSummary {
   double warm_seconds = 0;       // HIO + fit, included in `seconds`
   // The polish: whether it ran and was kept, the Fourier errors of the
   // latent before and after it, its time (included in `seconds`).
+  // Attempts: from which start and on which support (polish_start names
+  // the kept one); fourier_after is the kept attempt's, else the lowest.
   bool polish_ran = false, polished = false;
+  int polish_attempts = 0;
+  std::string polish_start;
   double polish_fourier_before = 0, polish_fourier_after = 0, polish_seconds = 0;
   // The band limit: whether it changed the result, and the fraction of the
   // result's energy it removed.

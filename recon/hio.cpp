@@ -166,6 +166,29 @@ cv::Mat support_from_image(const cv::Mat& image, double fraction, int grow) {
   return on;
 }
 
+cv::Mat locator_support(const cv::Mat& autocorr, const cv::Mat& image, double ac_fraction, double core_fraction) {
+  const int N = image.rows;
+  if (image.cols != N || autocorr.rows != 2 * N - 1 || autocorr.cols != 2 * N - 1)
+    throw InputError("locator_support: expected an N x N image and a (2N-1) x (2N-1) autocorrelation");
+  double ac_peak = 0, image_peak = 0;
+  cv::minMaxLoc(autocorr, nullptr, &ac_peak);
+  cv::minMaxLoc(image, nullptr, &image_peak);
+  cv::Mat lags = autocorr > ac_fraction * ac_peak;
+  cv::dilate(lags, lags, cv::getStructuringElement(cv::MORPH_RECT, cv::Size(3, 3)));
+  cv::Mat on(N, N, CV_8U, cv::Scalar(255));
+  if (!(image_peak > 0)) return on;
+  for (int yr = 0; yr < N; ++yr)
+    for (int yc = 0; yc < N; ++yc) {
+      if (!(image.at<double>(yr, yc) > core_fraction * image_peak)) continue;
+      for (int r = 0; r < N; ++r) {
+        const uchar* lag_row = lags.ptr<uchar>(r - yr + N - 1) + (N - 1 - yc);
+        uchar* out = on.ptr<uchar>(r);
+        for (int c = 0; c < N; ++c) out[c] &= lag_row[c];
+      }
+    }
+  return on;
+}
+
 namespace {
 
 // Masked lags start from their unmasked neighbours (nearest along the row

@@ -84,4 +84,15 @@ HioSummary solve_hio(const cv::Mat& autocorr, const HioOptions& opt, const cv::M
 // grown by `grow` pixels (strokes have soft edges). CV_8U, 255 = support.
 cv::Mat support_from_image(const cv::Mat& image, double fraction = 0.05, int grow = 2);
 
+// The locator set (Fienup and Crimmins): every point x of an object that
+// contains the points y has x - y among its autocorrelation's lags, so the
+// object lies within the intersection over y of the autocorrelation's
+// support shifted by y. `autocorr`: centred (2N-1) x (2N-1), its support
+// the lags above `ac_fraction` of its peak, grown by one lag (soft edges);
+// the y: `image`'s (N x N) pixels above `core_fraction` of its peak. Where
+// an estimate lacks part of the object (a glint far from a letter), this is
+// where the missing part can be. CV_8U, 255 = support.
+cv::Mat locator_support(const cv::Mat& autocorr, const cv::Mat& image, double ac_fraction = 0.002,
+                        double core_fraction = 0.5);
+
 }  // namespace iic

@@ -282,6 +282,8 @@ MethodOutcome run_dip_method(const ReconstructOutcome& out, const DipOptions& di
   m.details["band_limit"] = {{"sigmas", d.band_limit}, {"applied", s.band_limited}, {"removed_energy_fraction", s.band_removed_fraction}};
   if (s.polish_ran)
     m.details["polish"] = {{"kept", s.polished},
+                           {"attempts", s.polish_attempts},
+                           {"kept_from", s.polish_start},
                            {"fourier_error_before", s.polish_fourier_before},
                            {"fourier_error_after", s.polish_fourier_after},
                            {"tolerance", d.polish_tolerance},

@@ -102,6 +102,33 @@ TEST(Hio, StartsFromAGivenImageOnItsSupport) {
   EXPECT_THROW(solve_hio(autocorrelation(t), o, cv::Mat(), cv::Mat(), cv::Mat::zeros(32, 32, CV_64F)), InputError);
 }
 
+TEST(Hio, TheLocatorSetOfAPointIsItsAutocorrelationsLagsShiftedThere) {
+  // Two points a and b: the lags are 0 and +-(b - a); the locator set of a
+  // alone is a + those lags, each grown by one: 3 x 3 blocks at a, b and
+  // 2a - b (one column of it on the grid).
+  const int N = 16;
+  cv::Mat obj = cv::Mat::zeros(N, N, CV_64F), a_only = obj.clone();
+  obj.at<double>(6, 5) = obj.at<double>(9, 11) = 1;  // a = (6, 5), b = (9, 11); 2a - b = (3, -1): off the grid
+  a_only.at<double>(6, 5) = 1;
+  const cv::Mat on = locator_support(autocorrelation(obj), a_only);
+  cv::Mat expected = cv::Mat::zeros(N, N, CV_8U);
+  for (const cv::Point c : {cv::Point(5, 6), cv::Point(11, 9), cv::Point(-1, 3)})
+    cv::rectangle(expected, cv::Rect(c.x - 1, c.y - 1, 3, 3), cv::Scalar(255), cv::FILLED);
+  EXPECT_EQ(cv::countNonZero(on != expected), 0);
+  EXPECT_EQ(cv::countNonZero(on), 9 + 9 + 3);
+  EXPECT_THROW(locator_support(autocorrelation(obj), cv::Mat::zeros(N - 1, N - 1, CV_64F)), InputError);
+}
+
+TEST(Hio, TheLocatorSetOfALetterHoldsTheGlintsItLacksAndLittleElse) {
+  const int N = 32;
+  const cv::Mat obj = render_glyph("F-glints", N);
+  cv::Mat letter = obj.clone();
+  letter.at<double>(1, N - 2) = letter.at<double>(N - 2, 1) = 0;  // the glints (physics/glyphs.cpp)
+  const cv::Mat on = locator_support(autocorrelation(obj), letter);
+  EXPECT_EQ(cv::countNonZero((obj > 0) & ~on), 0);  // the whole object, glints included
+  EXPECT_LT(cv::countNonZero(on), N * N / 2);
+}
+
 TEST(Hio, SameSeedSameResult) {
   const cv::Mat t = render_glyph("latin-5", 24);
   HioOptions o;

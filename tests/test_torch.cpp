@@ -488,6 +488,32 @@ TEST(Dip, PolishRecoversACleanGlyphAndIsKeptOnlyWhenItExplainsTheData) {
   EXPECT_THROW(solve_dip(ac, o), InputError);
 }
 
+TEST(Dip, PolishOnTheLocatorSetFindsGlintsTheNetworkMissed) {
+  // A letter with two glints in opposite corners: the network finds the
+  // letter, not the faint far glints, and its letter sits where the grid
+  // leaves no room for them; the polish on the locator set, on a grown
+  // grid, finds them. Seeds 0-2 of a 300-iteration run, by the median.
+  const cv::Mat t = render_glyph("F-glints", 32);
+  const cv::Mat ac = autocorrelation(t);
+  DipOptions o;
+  o.iterations = 300, o.threads = 1, o.ensemble = 1;
+  std::vector<double> errors, dip_alone;
+  int on_locator = 0;
+  for (uint64_t seed = 0; seed < 3; ++seed) {
+    o.seed = seed;
+    const DipSummary s = solve_dip(ac, o, cv::Mat(), t);
+    errors.push_back(register_to_truth(s.best, t).error);
+    dip_alone.push_back(s.records.back().image_error);  // the trace is the network's own
+    on_locator += s.polished && s.polish_start.find("locator") != std::string::npos;
+    if (s.polished) {
+      EXPECT_LT(s.polish_fourier_after, o.polish_tolerance);
+    }
+  }
+  EXPECT_GE(on_locator, 2);
+  EXPECT_LT(test::median(errors), 0.01);
+  EXPECT_GT(test::median(dip_alone), 0.1) << "the network alone found the glints: the test no longer tests the polish";
+}
+
 TEST(Dip, HeldOutLagsAreCentrosymmetricPairsOfMeasuredLagsNeverTheZeroLag) {
   cv::Mat w = cv::Mat::ones(31, 31, CV_64F);
   w(cv::Rect(0, 0, 31, 4)).setTo(0.0);  // masked rows (and, by symmetry, not their twins' partners)
