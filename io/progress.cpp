@@ -11,8 +11,8 @@ bool g_quiet = false;
 
 void set_progress_quiet(bool quiet) { g_quiet = quiet; }
 
-Progress::Progress(std::string label, long total, std::string unit)
-    : label_(std::move(label)), unit_(std::move(unit)), total_(total), enabled_(!g_quiet && ::isatty(2)) {
+Progress::Progress(std::string label, long total, std::string unit, bool shown)
+    : label_(std::move(label)), unit_(std::move(unit)), total_(total), enabled_(shown && !g_quiet && ::isatty(2)) {
   start_ = last_ = std::chrono::steady_clock::now();
 }
 

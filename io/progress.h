@@ -11,8 +11,9 @@ void set_progress_quiet(bool quiet);
 
 class Progress {
  public:
-  // `unit` names what is counted in the rate ("it/s", "frames/s").
-  Progress(std::string label, long total, std::string unit = "it");
+  // `unit` names what is counted in the rate ("it/s", "frames/s"); `shown`
+  // false: silent (one of several side-by-side tasks, whose lines would mix).
+  Progress(std::string label, long total, std::string unit = "it", bool shown = true);
   ~Progress();
   void update(long done, double loss);
   void update(long done);  // without a loss

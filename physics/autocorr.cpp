@@ -136,6 +136,19 @@ FlooredSpectrum floor_power_spectrum(const cv::Mat& a, double k) {
   return out;
 }
 
+double noise_fourier_error(const cv::Mat& a) {
+  const MeasuredSpectrum m(a);
+  if (m.sigma == 0) return 0;
+  double noise = 0, signal = 0;
+  for (const double s : m.S) {
+    signal += std::max(0.0, s);
+    // A bin of signal: the magnitude's error from power noise sigma; of
+    // noise (the truth ~0 there): the measured magnitude itself.
+    if (s > 0) noise += std::min(s, m.sigma * m.sigma / (4 * s));
+  }
+  return signal > 0 ? std::sqrt(noise / signal) : 1.0;
+}
+
 BandLimited band_limit_to_spectrum(const cv::Mat& image, const cv::Mat& a, double k) {
   CV_Assert(k >= 0 && image.type() == CV_64FC1 && image.rows <= a.rows && image.cols <= a.cols);
   MeasuredSpectrum m(a);

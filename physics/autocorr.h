@@ -65,6 +65,16 @@ struct BandLimited {
 BandLimited band_limit_to_spectrum(const cv::Mat& image, const cv::Mat& autocorr, double k);
 
 // Rotation by 180 degrees (the autocorrelation's "twin").
+// The relative Fourier-magnitude error that the measurement's noise alone
+// gives the true object: sqrt(sum_k e_k / sum_k max(0, S_k)) over the bins
+// of positive measured power S_k, e_k = min(S_k, sigma^2 / (4 S_k)): a
+// magnitude's error from power noise sigma where the bin holds signal, the
+// magnitude itself where it holds noise (sigma as power_spectrum_noise_sigma).
+// 0 for exact data. On the low side (0.6-0.7 times the truth's own error
+// in the test), so that below it no image explains the magnitudes without
+// fitting their noise.
+double noise_fourier_error(const cv::Mat& autocorr);
+
 cv::Mat rotate180(const cv::Mat& a);
 
 // The largest odd, square, centred crop around (rows/2, cols/2): what an

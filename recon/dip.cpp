@@ -4,7 +4,10 @@
 
 #include <chrono>
 #include <cmath>
+#include <exception>
+#include <mutex>
 #include <sstream>
+#include <thread>
 
 #include <opencv2/imgproc.hpp>
 
@@ -227,8 +230,11 @@ std::string DipSummary::brief_report() const {
   if (holdout_lags > 0) s << " (chosen by " << holdout_lags << " held-out lags: error " << best_holdout_error << ")";
   if (warm_seconds > 0) s << " (" << warm_seconds << " s warm start)";
   if (ensemble_members > 1)
-    s << " over an ensemble of " << ensemble_members << " runs (spread " << ensemble_spread << ")";
+    s << " over an ensemble of " << ensemble_members << " runs" << (ensemble_side_by_side > 1 ? " side by side" : "")
+      << " (spread " << ensemble_spread << ")";
   if (band_limited) s << "; band limit removed " << 100 * band_removed_fraction << " % of its energy";
+  if (!polish_ran && polish_noise_error > 0)
+    s << "; no HIO polish (the data's noise alone gives a Fourier error of " << polish_noise_error << ")";
   if (polish_ran)
     s << "; HIO polish: Fourier error " << polish_fourier_before << " -> " << polish_fourier_after
       << (polished ? ", kept (from " + polish_start + ")" : ", not kept (data not consistent enough)") << " after "
@@ -273,7 +279,11 @@ struct Trial {
   int64_t draws = 0;  // input-noise draws so far
 };
 
+// Under a lock: the network's initial weights and z come from LibTorch's
+// global generator, which side-by-side ensemble members share.
 Trial make_trial(const DipOptions& o, int N, uint64_t seed) {
+  static std::mutex global_generator;
+  std::lock_guard<std::mutex> lock(global_generator);
   torch::manual_seed(seed);
   UNetOptions uo;
   uo.in_channels(o.input_channels).output(o.output).kernels(o.kernels);
@@ -328,8 +338,9 @@ cv::Mat brightest_window(const cv::Mat& image, int N) {
 // side: the lags beyond the measured ones are zero (the object fits in N),
 // and the start sits in the middle, so a part it lacks can be found even
 // where the start's own placement in the N x N grid leaves no room for it
-// (a glint at the far corner of an off-centre letter). The result is the
-// brightest N x N window of the polished image.
+// (a glint at the far corner of an off-centre letter). Then the brightest
+// N x N window of the polished image is polished once more on the N x N
+// grid, whose Fourier error decides: a solution wider than N does not pass.
 HioSummary polish_on_locator_set(const cv::Mat& ac, const cv::Mat& w, const DipOptions& opt, int N, const cv::Mat& box,
                                  const cv::Mat& start) {
   const int pad = std::max(1, N / 4), Np = N + 2 * pad;
@@ -337,18 +348,25 @@ HioSummary polish_on_locator_set(const cv::Mat& ac, const cv::Mat& w, const DipO
   const cv::Mat start_p = pad_centred(start, pad);
   cv::Mat support = locator_support(ac_p, start_p);
   if (!box.empty()) support &= pad_centred(box, pad, 255);
-  HioSummary hs = polish_attempt(ac_p, w_p, opt, Np, start_p, support);
-  hs.best = brightest_window(hs.best, N);
+  const HioSummary grown = polish_attempt(ac_p, w_p, opt, Np, start_p, support);
+  double peak = 0;
+  cv::minMaxLoc(grown.best, nullptr, &peak);
+  if (grown.interrupted || !(peak > 0)) return grown;
+  const cv::Mat window = brightest_window(grown.best, N);
+  HioSummary hs = polish_attempt(ac, w, opt, N, window, bright_support(window, box));
+  hs.records.insert(hs.records.begin(), grown.records.begin(), grown.records.end());  // the first record is the start's
   return hs;
 }
 
 // The polish (see DipOptions::polish_iterations); keeps sum.best's peak.
-// From each of `starts` in turn (the result, then an ensemble's members:
-// an average of two basins can be in neither), first on the start's grown
+// From each of `starts` (the result, then an ensemble's members: an
+// average of two basins can be in neither), first on the start's grown
 // bright pixels, then on its locator set (where a part the start lacks can
-// be), all within `box` (CV_8U, empty: the whole latent). The first
-// attempt within the tolerance is kept; noisy data keep none, at a few
-// hundredths of a second an attempt.
+// be), all within `box` (CV_8U, empty: the whole latent). Of the attempts
+// within the tolerance the one with the lowest Fourier error is kept: a
+// stagnated near-twin can come within 1 % where the solution reaches 1e-6,
+// so the attempts end early only at 1 % of the tolerance. Noisy data keep
+// none, at a few tenths of a second for all attempts.
 void polish(const cv::Mat& ac, const cv::Mat& w, const DipOptions& opt, int N, const cv::Mat& box,
             const std::vector<cv::Mat>& starts, DipSummary& sum) {
   double peak = 0;
@@ -356,7 +374,8 @@ void polish(const cv::Mat& ac, const cv::Mat& w, const DipOptions& opt, int N, c
   if (!(peak > 0)) return;
   const auto t0 = std::chrono::steady_clock::now();
   sum.polish_fourier_after = 1e300;
-  for (size_t k = 0; k < starts.size() && !sum.polished && !interrupted(); ++k) {
+  cv::Mat kept;
+  for (size_t k = 0; k < starts.size() && !interrupted(); ++k) {
     double start_peak = 0;
     cv::minMaxLoc(starts[k], nullptr, &start_peak);
     if (!(start_peak > 0)) continue;
@@ -365,18 +384,20 @@ void polish(const cv::Mat& ac, const cv::Mat& w, const DipOptions& opt, int N, c
                                     : polish_attempt(ac, w, opt, N, starts[k], bright_support(starts[k], box));
       if (!sum.polish_ran) sum.polish_fourier_before = hs.records.empty() ? 1.0 : hs.records.front().loss;
       sum.polish_ran = true, ++sum.polish_attempts;
-      sum.polish_fourier_after = std::min(sum.polish_fourier_after, hs.fourier_error);
       double hmax = 0;
       cv::minMaxLoc(hs.best, nullptr, &hmax);
-      if (!hs.interrupted && hmax > 0 && hs.fourier_error < opt.polish_tolerance) {
-        sum.best = hs.best * (peak / hmax);
-        sum.polished = true, sum.polish_fourier_after = hs.fourier_error;
+      if (hs.interrupted || !(hmax > 0) || !(hs.fourier_error < sum.polish_fourier_after)) continue;
+      sum.polish_fourier_after = hs.fourier_error;
+      if (hs.fourier_error < opt.polish_tolerance) {
+        kept = hs.best * (peak / hmax);
         sum.polish_start = (k == 0 ? std::string("the result") : "ensemble member " + std::to_string(k)) +
                            (locator ? ", on its locator set" : ", on its bright pixels");
-        break;
       }
+      if (hs.fourier_error < 0.01 * opt.polish_tolerance) break;
     }
+    if (sum.polish_fourier_after < 0.01 * opt.polish_tolerance) break;
   }
+  if (!kept.empty()) sum.best = kept, sum.polished = true;
   if (!sum.polish_ran) sum.polish_fourier_after = 0;
   sum.polish_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
@@ -457,6 +478,11 @@ void finish_result(const DipProblem& p, const DipOptions& opt, DipSummary& sum,
                    const std::vector<cv::Mat>& members = {}) {
   if (opt.band_limit >= 0) restrict_to_measured_band(p, opt, sum);
   if (opt.polish_iterations > 0 && !sum.interrupted && sum.best_iter >= 0 && !interrupted()) {
+    // Data whose own noise is above the tolerance cannot keep a polish
+    // without fitting that noise: skipped (its seconds are saved).
+    // Tolerance 0 (keep nothing) still runs it, to report its errors.
+    sum.polish_noise_error = noise_fourier_error(p.ac_measured);
+    if (opt.polish_tolerance > 0 && sum.polish_noise_error >= opt.polish_tolerance) return;
     std::vector<cv::Mat> starts = {sum.best};
     starts.insert(starts.end(), members.begin(), members.end());
     polish(p.ac, p.w, opt, p.N, p.box_mask, starts, sum);
@@ -467,8 +493,10 @@ void finish_result(const DipProblem& p, const DipOptions& opt, DipSummary& sum,
 // start, the iterations with their result and stopping rules, the polish.
 class DipRun {
  public:
-  DipRun(const DipProblem& p, const DipOptions& opt, const cv::Mat& truth)
-      : p_(p), opt_(opt), truth_(truth), loss_fn_(find_loss(opt.loss).fn), t0_(std::chrono::steady_clock::now()) {
+  // `show_progress` false: no progress line (a member beside others).
+  DipRun(const DipProblem& p, const DipOptions& opt, const cv::Mat& truth, bool show_progress = true)
+      : p_(p), opt_(opt), truth_(truth), loss_fn_(find_loss(opt.loss).fn), t0_(std::chrono::steady_clock::now()),
+        show_progress_(show_progress) {
     sum_.termination = "completed all iterations";
     sum_.holdout_lags = p.n_held;
   }
@@ -477,7 +505,7 @@ class DipRun {
   DipSummary solve(bool finish = true) {
     choose_trial();
     if (opt_.init == "hio") warm_start_from_hio();
-    Progress progress("dip", opt_.iterations);
+    Progress progress("dip", opt_.iterations, "it", show_progress_);
     for (long it = 0; it < opt_.iterations; ++it)
       if (!iteration(it, progress)) break;
     progress.finish();
@@ -667,6 +695,7 @@ class DipRun {
   const cv::Mat& truth_;
   const LossFn& loss_fn_;
   const std::chrono::steady_clock::time_point t0_;
+  const bool show_progress_;
   DipSummary sum_;
   std::unique_ptr<Trial> trial_;
   torch::Tensor averaged_;  // dip.average's moving average of the outputs
@@ -682,33 +711,84 @@ cv::Mat registered_mean(const std::vector<cv::Mat>& members, const cv::Mat& refe
   return sum / double(members.size());
 }
 
-// DipOptions::ensemble: the members one after another (an interrupt keeps
-// the members so far), their registered average, then the finishing steps
-// on it. Records and seconds are the members' in sequence.
-DipSummary solve_ensemble(const DipProblem& p, const DipOptions& opt, const cv::Mat& truth) {
-  DipSummary sum;
-  std::vector<cv::Mat> members;
-  double seconds = 0;
-  long iter_offset = 0;
-  for (int k = 0; k < opt.ensemble; ++k) {
-    DipOptions member = opt;
-    member.seed = opt.seed + uint64_t(k);  // the held-out lags stay those of opt.seed (in p)
-    DipSummary s = DipRun(p, member, truth).solve(false);
-    for (auto r : s.records) {
-      r.iter += iter_offset, r.seconds += seconds;
-      sum.records.push_back(r);
+// How many ensemble members run side by side: one per thread, at most all
+// of them. A member's steps are small (64 x 64) and parallelise poorly, so
+// two one-thread members side by side take about the wall time of one
+// two-thread run (docs/reconstruction.md). With one thread: one after another.
+int members_side_by_side(const DipOptions& opt) { return std::max(1, std::min(opt.ensemble, torch_threads())); }
+
+// Members [first, first + count) at once, each on its own thread with
+// `threads` intra-op threads; only the first shows progress and
+// checkpoints. Results in member order; a member's exception is rethrown.
+std::vector<DipSummary> run_members(const DipProblem& p, const DipOptions& opt, const cv::Mat& truth, int first,
+                                    int count, int threads) {
+  std::vector<DipSummary> out(static_cast<size_t>(count));
+  std::vector<std::exception_ptr> failed(static_cast<size_t>(count));
+  auto run = [&](int i) {
+    try {
+      DipOptions member = opt;
+      member.seed = opt.seed + uint64_t(first + i);  // the held-out lags stay those of opt.seed (in p)
+      if (i > 0) member.checkpoint = nullptr;
+      if (count > 1) {
+        at::internal::lazy_init_num_threads();  // then this thread's own count
+        at::set_num_threads(threads);
+      }
+      out[size_t(i)] = DipRun(p, member, truth, i == 0).solve(false);
+    } catch (...) {
+      failed[size_t(i)] = std::current_exception();
     }
-    iter_offset += long(s.records.size()), seconds += s.seconds;
-    if (k == 0) {  // the first member's figures stand for the loss and the held-out error
-      sum.best = s.best, sum.best_iter = s.best_iter, sum.best_loss = s.best_loss;
-      sum.best_holdout_error = s.best_holdout_error, sum.holdout_lags = s.holdout_lags;
-    }
-    sum.termination = s.termination, sum.interrupted = s.interrupted, sum.diverged = sum.diverged || s.diverged;
-    double peak = 0;
-    cv::minMaxLoc(s.best, nullptr, &peak);
-    if (peak > 0) members.push_back(s.best);
-    if (s.interrupted) break;
+  };
+  if (count == 1) {
+    run(0);
+  } else {
+    std::vector<std::thread> workers;
+    for (int i = 0; i < count; ++i) workers.emplace_back(run, i);
+    for (auto& w : workers) w.join();
   }
+  for (const auto& e : failed)
+    if (e) std::rethrow_exception(e);
+  return out;
+}
+
+// DipOptions::ensemble: the members (side by side where there are threads
+// for it; an interrupt keeps the members so far), their registered
+// average, then the finishing steps on it. Records are the members' in
+// order (`start` = member), their seconds the wall time since the ensemble
+// began, so members that ran side by side overlap in time.
+DipSummary solve_ensemble(const DipProblem& p, const DipOptions& opt, const cv::Mat& truth) {
+  const auto t0 = std::chrono::steady_clock::now();
+  auto since_start = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
+  const int threads = torch_threads(), side = members_side_by_side(opt);
+  DipSummary sum;
+  sum.ensemble_side_by_side = side;
+  std::vector<cv::Mat> members;
+  long iter_offset = 0;
+  bool stop = false;
+  for (int first = 0; first < opt.ensemble && !stop; first += side) {
+    const double offset = since_start();
+    const std::vector<DipSummary> batch =
+        run_members(p, opt, truth, first, std::min(side, opt.ensemble - first), std::max(1, threads / side));
+    for (size_t i = 0; i < batch.size(); ++i) {
+      const DipSummary& s = batch[i];
+      const int k = first + int(i);
+      for (auto r : s.records) {
+        r.iter += iter_offset, r.seconds += offset, r.start = k;
+        sum.records.push_back(r);
+      }
+      iter_offset += long(s.records.size());
+      if (k == 0) {  // the first member's figures stand for the loss and the held-out error
+        sum.best = s.best, sum.best_iter = s.best_iter, sum.best_loss = s.best_loss;
+        sum.best_holdout_error = s.best_holdout_error, sum.holdout_lags = s.holdout_lags;
+      }
+      sum.termination = s.termination, sum.interrupted = sum.interrupted || s.interrupted;
+      sum.diverged = sum.diverged || s.diverged;
+      double peak = 0;
+      cv::minMaxLoc(s.best, nullptr, &peak);
+      if (peak > 0) members.push_back(s.best);
+      stop = stop || s.interrupted;
+    }
+  }
+  if (side > 1) at::set_num_threads(threads);  // the members set it for their own threads
   if (members.size() > 1) {
     // Twice: onto the first member, then onto that average, so no member's
     // own position and twin decide.
@@ -721,9 +801,8 @@ DipSummary solve_ensemble(const DipProblem& p, const DipOptions& opt, const cv::
     sum.best = mean;
   }
   sum.ensemble_members = int(members.size());
-  const auto t0 = std::chrono::steady_clock::now();
   finish_result(p, opt, sum, members.size() > 1 ? members : std::vector<cv::Mat>{});
-  sum.seconds = seconds + std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  sum.seconds = since_start();
   return sum;
 }
 

@@ -58,7 +58,9 @@ struct DipOptions {
   // none is trained on them), registers each to the first (shift and the
   // 180-degree twin) and averages them: what one seed's network invents
   // averages out, what the data fix does not. Costs that many runs; the
-  // members' disagreement is reported (ensemble_spread). 2 measured
+  // members' disagreement is reported (ensemble_spread). With threads to
+  // spare the members run side by side, one per thread (each then on
+  // threads / members threads: the same result as a run with that many). 2 measured
   // (docs/quality.md): the real estimates' reconstructions as
   // self-consistent as HIO's (with the band limit), the simulations as
   // accurate as one run. 1: a single run, half the time.
@@ -120,7 +122,8 @@ struct DipOptions {
   // ensemble member), on the support of its bright pixels and then on its
   // locator set; the polished image replaces it only if it explains
   // the measured Fourier magnitudes to `polish_tolerance` (relative error),
-  // which only nearly noise-free data allow: there DIP finds the basin and
+  // which only nearly noise-free data allow (it is skipped where the data's
+  // noise alone is above the tolerance): there DIP finds the basin and
   // HIO the exact solution (clean glyphs 0.06-0.25 -> < 0.001), while on
   // noisy data any magnitude projection fits the noise (0.20-0.27 -> 0.64-0.73,
   // README), and the polish is not kept. 0 iterations: no polish.
@@ -149,8 +152,11 @@ struct DipSummary {
   // latent before and after it, its time (included in `seconds`).
   // Attempts: from which start and on which support (polish_start names
   // the kept one); fourier_after is the kept attempt's, else the lowest.
+  // polish_noise_error: the Fourier error the data's noise alone gives
+  // (noise_fourier_error); at or above the tolerance the polish is skipped.
   bool polish_ran = false, polished = false;
   int polish_attempts = 0;
+  double polish_noise_error = 0;
   std::string polish_start;
   double polish_fourier_before = 0, polish_fourier_after = 0, polish_seconds = 0;
   // The band limit: whether it changed the result, and the fraction of the
@@ -161,6 +167,7 @@ struct DipSummary {
   // registered error of each member against their average (0: they agree).
   int ensemble_members = 1;
   double ensemble_spread = 0;
+  int ensemble_side_by_side = 1;  // members run at once (one per thread)
   bool interrupted = false, diverged = false;
   std::string termination;
   std::string brief_report() const;

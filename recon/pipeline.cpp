@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <map>
 #include <sstream>
 
 #include <opencv2/imgproc.hpp>
@@ -133,19 +134,25 @@ void write_error_vs_time(const std::string& dir, const std::vector<MethodOutcome
   std::vector<PlotSeries> series;
   bool truth = false;
   for (const auto& m : methods) {
-    PlotSeries s;
     // HIO's starts run side by side: plot the winning one (the CSV has all).
-    s.name = m.best_start >= 0 ? m.method + " (best start)" : m.method;
+    // A DIP ensemble's members: one line each (they may overlap in time).
+    std::map<int, PlotSeries> by_start;
     for (const auto& r : m.records) {
       const double e = m.has_truth ? r.image_error : r.data_error;
       if (!std::isfinite(e)) continue;
       csv << m.method << "," << r.seconds << "," << e << "," << (m.has_truth ? "image_error" : "data_error") << "\n";
       if (m.best_start >= 0 && r.start != m.best_start) continue;
+      PlotSeries& s = by_start[r.start];
       s.x.push_back(std::max(r.seconds, 1e-4));
       s.y.push_back(e);
     }
+    for (auto& [start, s] : by_start) {
+      s.name = m.best_start >= 0   ? m.method + " (best start)"
+               : by_start.size() > 1 ? m.method + " run " + std::to_string(start + 1)
+                                     : m.method;
+      series.push_back(std::move(s));
+    }
     truth = truth || m.has_truth;
-    series.push_back(s);
   }
   write_text_atomically(dir + "/error_vs_time.csv", csv.str());
   PlotOptions po;
@@ -278,10 +285,14 @@ MethodOutcome run_dip_method(const ReconstructOutcome& out, const DipOptions& di
   m.details["termination"] = s.termination;
   if (d.ensemble > 1)
     m.details["ensemble"] = {{"members", s.ensemble_members}, {"seeds", {d.seed, d.seed + uint64_t(d.ensemble) - 1}},
-                             {"spread", s.ensemble_spread}};
+                             {"spread", s.ensemble_spread}, {"side_by_side", s.ensemble_side_by_side}};
   m.details["band_limit"] = {{"sigmas", d.band_limit}, {"applied", s.band_limited}, {"removed_energy_fraction", s.band_removed_fraction}};
+  if (!s.polish_ran && d.polish_iterations > 0)
+    m.details["polish"] = {{"ran", false}, {"noise_fourier_error", s.polish_noise_error}, {"tolerance", d.polish_tolerance}};
   if (s.polish_ran)
-    m.details["polish"] = {{"kept", s.polished},
+    m.details["polish"] = {{"ran", true},
+                           {"noise_fourier_error", s.polish_noise_error},
+                           {"kept", s.polished},
                            {"attempts", s.polish_attempts},
                            {"kept_from", s.polish_start},
                            {"fourier_error_before", s.polish_fourier_before},

@@ -211,8 +211,8 @@ TEST(Cli, SigintKeepsTheBestSoFar) {
   const pid_t pid = fork();
   if (pid == 0) {
     const std::string ac = d / "ac.tiff", out = d / "o";
-    execl(IIC_BINARY, IIC_BINARY, "reconstruct", "--autocorr", ac.c_str(), "--method", "dip", "--iters", "100000", "--out",
-          out.c_str(), "--no-condition", "--quiet", (char*)nullptr);
+    execl(IIC_BINARY, IIC_BINARY, "reconstruct", "--autocorr", ac.c_str(), "--method", "dip", "--iters", "100000", "--set",
+          "dip.patience=0", "--out", out.c_str(), "--no-condition", "--quiet", (char*)nullptr);
     _exit(127);
   }
   sleep(5);
@@ -423,8 +423,11 @@ TEST(Run, DefaultConfigProducesItsReport) {
   EXPECT_TRUE(j["reconstruction"]["methods"]["dip"].contains("registered_error"));
   const std::string report = iic::test::read_file(d / "run/report.md");
   EXPECT_NE(report.find("| front end | yes |"), std::string::npos) << report;
-  EXPECT_NE(report.find("HIO polish: Fourier error"), std::string::npos) << report;  // the solvers' reports
-  EXPECT_TRUE(j["reconstruction"]["methods"]["dip"]["polish"].contains("kept"));
+  // The solvers' reports: on these noisy data, why DIP's polish did not run.
+  EXPECT_NE(report.find("no HIO polish (the data's noise alone"), std::string::npos) << report;
+  EXPECT_FALSE(j["reconstruction"]["methods"]["dip"]["polish"]["ran"].get<bool>());
+  EXPECT_GT(j["reconstruction"]["methods"]["dip"]["polish"]["noise_fourier_error"].get<double>(),
+            j["reconstruction"]["methods"]["dip"]["polish"]["tolerance"].get<double>());
 }
 
 TEST(Run, AutocorrelationInputSkipsTheFrontEndAndGlintSceneIsReadOut) {

@@ -122,6 +122,45 @@ TEST(Autocorr, BandLimitLeavesExactDataAloneAndRemovesWhatTheNoiseHides) {
   EXPECT_LT(at_zero, b.removed_fraction);
 }
 
+// The true object's Fourier-magnitude error against a measured
+// autocorrelation's magnitudes, both on a P x P grid (cv::dft, independent
+// of the library's FFTW path).
+double truth_fourier_error(const cv::Mat& object, const cv::Mat& measured) {
+  const int M = measured.rows, c = M / 2, P = 2 * M;
+  cv::Mat wrapped = cv::Mat::zeros(P, P, CV_64F), padded = cv::Mat::zeros(P, P, CV_64F);
+  for (int r = 0; r < M; ++r)
+    for (int q = 0; q < M; ++q) wrapped.at<double>((r - c + P) % P, (q - c + P) % P) = measured.at<double>(r, q);
+  object.copyTo(padded(cv::Rect(0, 0, object.cols, object.rows)));
+  cv::Mat S, F;
+  cv::dft(wrapped, S, cv::DFT_COMPLEX_OUTPUT);
+  cv::dft(padded, F, cv::DFT_COMPLEX_OUTPUT);
+  double num = 0, den = 0;
+  for (int r = 0; r < P; ++r)
+    for (int q = 0; q < P; ++q) {
+      const double m = std::sqrt(std::max(0.0, S.at<cv::Vec2d>(r, q)[0]));
+      const cv::Vec2d f = F.at<cv::Vec2d>(r, q);
+      num += std::pow(m - std::hypot(f[0], f[1]), 2), den += m * m;
+    }
+  return std::sqrt(num / den);
+}
+
+TEST(Autocorr, NoiseFourierErrorIsTheTrueObjectsErrorAgainstTheNoisyMagnitudes) {
+  const cv::Mat object = render_glyph("latin-F", 32);
+  const cv::Mat clean = autocorrelation(object);
+  EXPECT_LT(noise_fourier_error(clean), 1e-6);
+  EXPECT_LT(truth_fourier_error(object, clean), 1e-6);
+  double previous = 0;
+  for (const double level : {0.0005, 0.005, 0.05}) {
+    const cv::Mat measured = iic::test::with_noise_of_peak(clean, level, 3);
+    const double estimate = noise_fourier_error(measured), direct = truth_fourier_error(object, measured);
+    std::printf("noise %.4f of the peak: estimate %.4g, the truth's own error %.4g\n", level, estimate, direct);
+    EXPECT_GT(estimate, 0.5 * direct) << level;
+    EXPECT_LT(estimate, 2.0 * direct) << level;
+    EXPECT_GT(estimate, previous);
+    previous = estimate;
+  }
+}
+
 TEST(Autocorr, CrossCorrelationLagConvention) {
   cv::Mat a = cv::Mat::zeros(5, 5, CV_64F), b = cv::Mat::zeros(3, 3, CV_64F);
   a.at<double>(3, 4) = 1;  // a(x + d) b(x) peaks at d = (3,4) - (1,1)

@@ -474,7 +474,8 @@ TEST(Dip, PolishRecoversACleanGlyphAndIsKeptOnlyWhenItExplainsTheData) {
   EXPECT_FALSE(a.polished);
   EXPECT_FALSE(b.polish_ran);
   EXPECT_EQ(cv::norm(a.best - b.best), 0.0);
-  // Noisy data cannot be explained to 1%: the default keeps DIP's result.
+  // Noisy data cannot be explained to 1% without fitting their noise: the
+  // polish is skipped and DIP's result kept.
   cv::Mat noisy = ac.clone(), noise(ac.size(), CV_64F);
   double peak;
   cv::minMaxLoc(ac, nullptr, &peak);
@@ -482,8 +483,9 @@ TEST(Dip, PolishRecoversACleanGlyphAndIsKeptOnlyWhenItExplainsTheData) {
   noisy += noise;
   noisy = (noisy + rotate180(noisy)) / 2;
   const DipSummary n = solve_dip(noisy, o);
-  EXPECT_TRUE(n.polish_ran);
-  EXPECT_FALSE(n.polished);
+  EXPECT_FALSE(n.polish_ran);
+  EXPECT_GT(n.polish_noise_error, o.polish_tolerance);
+  EXPECT_NE(n.brief_report().find("no HIO polish"), std::string::npos) << n.brief_report();
   o.polish_tolerance = -1;
   EXPECT_THROW(solve_dip(ac, o), InputError);
 }
@@ -600,6 +602,30 @@ TEST(Dip, AnEnsembleIsTheRegisteredMeanOfItsMembers) {
   EXPECT_NE(e.brief_report().find("ensemble of 2 runs"), std::string::npos) << e.brief_report();
   two.ensemble = 0;
   EXPECT_THROW(solve_dip(noisy, two), InputError);
+}
+
+TEST(Dip, EnsembleMembersSideBySideGiveTheOneThreadResult) {
+  // With two threads the two members run at once, one thread each: the
+  // same computations as one after another on one thread, so the same
+  // result bit for bit, whatever the timing; records tagged by member.
+  const cv::Mat noisy = test::with_noise_of_peak(autocorrelation(render_glyph("latin-F", 16)), 0.03, 5);
+  DipOptions o;
+  o.iterations = 25, o.polish_iterations = 0, o.patience = 0, o.ensemble = 2, o.seed = 3;
+  o.threads = 1;
+  const DipSummary in_turn = solve_dip(noisy, o);
+  o.threads = 2;
+  const DipSummary side = solve_dip(noisy, o), side_again = solve_dip(noisy, o);
+  EXPECT_EQ(in_turn.ensemble_side_by_side, 1);
+  EXPECT_EQ(side.ensemble_side_by_side, 2);
+  EXPECT_EQ(cv::norm(side.best - in_turn.best, cv::NORM_INF), 0.0);
+  EXPECT_EQ(cv::norm(side.best - side_again.best, cv::NORM_INF), 0.0);
+  EXPECT_EQ(side.ensemble_spread, in_turn.ensemble_spread);
+  ASSERT_EQ(side.records.size(), 50u);
+  EXPECT_EQ(side.records.front().start, 0);
+  EXPECT_EQ(side.records.back().start, 1);
+  EXPECT_LT(side.records[25].seconds, side.records[24].seconds);  // member 2 ran beside member 1
+  EXPECT_EQ(torch_threads(), 2);  // the caller's count, restored
+  EXPECT_NE(side.brief_report().find("side by side"), std::string::npos) << side.brief_report();
 }
 
 TEST(Dip, TheBandLimitFiltersTheResultByTheMeasuredSpectrum) {
