@@ -164,6 +164,7 @@ int dip(int argc, char** argv) {
       o.iterations = iters;
       o.threads = threads;
       o.kernels = kernels;
+      o.ensemble = 1;  // one run's steps (an ensemble repeats them)
       o.validate(ac.rows);
       const DipSummary s = solve_dip(ac, o);
       std::vector<double> dt;
