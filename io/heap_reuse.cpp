@@ -5,6 +5,12 @@
 #ifdef __GLIBC__
 #include <malloc.h>
 #endif
+#ifdef __linux__
+#include <sys/mman.h>
+#include <unistd.h>
+#endif
+
+#include <cstdint>
 
 namespace iic {
 
@@ -22,6 +28,19 @@ bool keep_freed_memory_for_reuse() {
   });
   return ok;
 #else
+  return false;
+#endif
+}
+
+bool advise_huge_pages(void* p, size_t bytes) {
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+  // madvise wants page-aligned ranges: the whole pages inside the buffer.
+  const auto page = uintptr_t(sysconf(_SC_PAGESIZE));
+  const uintptr_t begin = (uintptr_t(p) + page - 1) / page * page, end = (uintptr_t(p) + bytes) / page * page;
+  if (end <= begin) return false;
+  return madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE) == 0;
+#else
+  (void)p, (void)bytes;
   return false;
 #endif
 }

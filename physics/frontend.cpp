@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "io/error.h"
+#include "io/heap_reuse.h"
 #include "io/progress.h"
 #include "physics/fftw_plan.h"
 
@@ -22,7 +23,11 @@ namespace {
 // transform of one tile does, so this halves the work. A tile without a
 // partner is paired with zeros, which the same identity covers exactly.
 struct Worker {
-  Worker(int S) : pair(size_t(S) * S), spec(size_t(S) * S), sum_i(size_t(S) * S, 0.0), sum_p(size_t(S) * S, 0.0) {}
+  Worker(int S) : pair(size_t(S) * S), spec(size_t(S) * S), sum_i(size_t(S) * S, 0.0), sum_p(size_t(S) * S, 0.0) {
+    // The transform buffers are first written by the first frame's tiles.
+    advise_huge_pages(pair.data(), pair.size() * sizeof(pair[0]));
+    advise_huge_pages(spec.data(), spec.size() * sizeof(spec[0]));
+  }
   ComplexBuffer pair, spec;
   std::vector<double> sum_i;  // sum of the tiles
   std::vector<double> sum_p;  // sum over pairs of |F(a + i b)|^2, full S x S spectrum

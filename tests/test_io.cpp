@@ -5,8 +5,10 @@
 #include <malloc.h>
 #endif
 
+#include <algorithm>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
 
 #include <opencv2/imgcodecs.hpp>
 
@@ -36,6 +38,18 @@ TEST(HeapReuse, BlocksOfMegabytesComeFromTheHeapNotMmap) {
   std::free(p);
 }
 #endif
+
+TEST(HeapReuse, HugePagesAreAskedForWhereTheKernelGivesThemOnRequest) {
+  std::ifstream sys("/sys/kernel/mm/transparent_hugepage/enabled");
+  std::string mode;
+  std::getline(sys, mode);
+  if (mode.find("[madvise]") == std::string::npos && mode.find("[always]") == std::string::npos)
+    GTEST_SKIP() << "transparent huge pages are off here (" << (mode.empty() ? "no sysfs entry" : mode) << ")";
+  std::vector<char> buffer(8 << 20, 'x');  // unaligned on purpose: the whole pages inside are advised
+  EXPECT_TRUE(advise_huge_pages(buffer.data() + 1, buffer.size() - 1));
+  EXPECT_EQ(std::count(buffer.begin(), buffer.end(), 'x'), long(buffer.size()));  // the contents stay
+  EXPECT_FALSE(advise_huge_pages(buffer.data() + 1, 16));  // no whole page inside
+}
 
 TEST(ImageIo, Float32TiffRoundTripIsBitExact) {
   TempDir d;
