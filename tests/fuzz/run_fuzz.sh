@@ -24,6 +24,6 @@ case $target in
 esac
 clang++ -std=c++17 -O1 -g -fsanitize=fuzzer,address,undefined -I"$src" $(pkg-config --cflags opencv4 yaml-cpp libtiff-4) \
   "$src/tests/fuzz/$target.cpp" "$src/io/config.cpp" "$src/io/image_io.cpp" "$src/io/roi.cpp" "$src/io/atomic_file.cpp" \
-  "$src/io/natural_sort.cpp" "$src/io/tiff_stack.cpp" \
+  "$src/io/natural_sort.cpp" "$src/io/tiff_stack.cpp" "$src/io/heap_reuse.cpp" \
   -o "$work/$target" $(pkg-config --libs yaml-cpp libtiff-4) -lopencv_core -lopencv_imgcodecs -lopencv_imgproc
 ASAN_OPTIONS=detect_leaks=0 "$work/$target" -runs="$runs" -max_len=4096 -seed=1 "$work/corpus_$target"
