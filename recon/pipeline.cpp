@@ -82,6 +82,21 @@ void write_method(const std::string& dir, const MethodOutcome& m) {
 
 double seconds_to_within(const std::vector<IterationRecord>& records, int best_start, bool image_error,
                          double fraction) {
+  if (best_start < 0) {
+    std::vector<int> starts;
+    for (const auto& r : records)
+      if (std::find(starts.begin(), starts.end(), r.start) == starts.end()) starts.push_back(r.start);
+    if (starts.size() > 1) {
+      double latest = 0;
+      for (const int s : starts) {
+        std::vector<IterationRecord> member;
+        for (const auto& r : records)
+          if (r.start == s) member.push_back(r);
+        latest = std::max(latest, seconds_to_within(member, -1, image_error, fraction));
+      }
+      return latest;
+    }
+  }
   std::vector<const IterationRecord*> run;
   for (const auto& r : records)
     if ((best_start < 0 || r.start == best_start) && std::isfinite(image_error ? r.image_error : r.loss)) run.push_back(&r);

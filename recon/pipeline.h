@@ -76,7 +76,11 @@ MethodOutcome choose_method(const cv::Mat& input, const cv::Mat& mask, const std
 
 // Seconds until the trace first comes within `fraction` of its final
 // value: of the image error when `image_error`, else of the loss. With
-// best_start >= 0 (HIO) only that start's records, on its own clock.
+// best_start >= 0 (HIO) only that start's records, on its own clock. With
+// best_start < 0 and records of several starts (a DIP ensemble's members,
+// one after another or side by side): each member's time to within
+// `fraction` of its own final value on the solve's clock, the latest of
+// them (the ensemble's result needs every member).
 double seconds_to_within(const std::vector<IterationRecord>& records, int best_start, bool image_error,
                          double fraction);
 

@@ -129,6 +129,27 @@ TEST(Hio, TheLocatorSetOfALetterHoldsTheGlintsItLacksAndLittleElse) {
   EXPECT_LT(cv::countNonZero(on), N * N / 2);
 }
 
+TEST(Pipeline, SecondsToWithinAreTheFirstRecordNearTheFinalValuePerMember) {
+  auto rec = [](int start, double seconds, double err) {
+    IterationRecord r;
+    r.start = start, r.seconds = seconds, r.image_error = err, r.loss = 10 * err;
+    return r;
+  };
+  // One run: 1.0 at 0 s, 0.52 at 1 s, 0.5 at 2 s: within 5 % of 0.5 at 1 s.
+  const std::vector<IterationRecord> one = {rec(0, 0, 1.0), rec(0, 1, 0.52), rec(0, 2, 0.5)};
+  EXPECT_DOUBLE_EQ(seconds_to_within(one, -1, true, 0.05), 1.0);
+  EXPECT_DOUBLE_EQ(seconds_to_within(one, -1, false, 0.05), 1.0);  // the loss: the same shape
+  EXPECT_DOUBLE_EQ(seconds_to_within(one, -1, true, 0.01), 2.0);
+  // Two members side by side (the same clock): the first settles at 1 s
+  // (0.3, final 0.29), the second at 3 s; the first member's 0.3 at 1 s is
+  // also within 5 % of the second's final 0.41, which must not count.
+  std::vector<IterationRecord> two = {rec(0, 0, 1.0), rec(0, 1, 0.3), rec(0, 2, 0.29)};
+  for (const auto& r : {rec(1, 0, 0.9), rec(1, 2, 0.8), rec(1, 3, 0.42), rec(1, 4, 0.41)}) two.push_back(r);
+  EXPECT_DOUBLE_EQ(seconds_to_within(two, -1, true, 0.05), 3.0);
+  // HIO's best start on its own clock: start 1 from its first record.
+  EXPECT_DOUBLE_EQ(seconds_to_within(two, 1, true, 0.05), 3.0);
+}
+
 TEST(Hio, SameSeedSameResult) {
   const cv::Mat t = render_glyph("latin-5", 24);
   HioOptions o;
