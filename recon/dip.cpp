@@ -365,8 +365,8 @@ HioSummary polish_on_locator_set(const cv::Mat& ac, const cv::Mat& w, const DipO
 // be), all within `box` (CV_8U, empty: the whole latent). Of the attempts
 // within the tolerance the one with the lowest Fourier error is kept: a
 // stagnated near-twin can come within 1 % where the solution reaches 1e-6,
-// so the attempts end early only at 1 % of the tolerance. Noisy data keep
-// none, at a few tenths of a second for all attempts.
+// so the attempts end early only at 1 % of the tolerance. Data too noisy
+// for any attempt to be kept do not come here (finish_result).
 void polish(const cv::Mat& ac, const cv::Mat& w, const DipOptions& opt, int N, const cv::Mat& box,
             const std::vector<cv::Mat>& starts, DipSummary& sum) {
   double peak = 0;
