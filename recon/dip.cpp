@@ -375,27 +375,27 @@ void polish(const cv::Mat& ac, const cv::Mat& w, const DipOptions& opt, int N, c
   const auto t0 = std::chrono::steady_clock::now();
   sum.polish_fourier_after = 1e300;
   cv::Mat kept;
-  for (size_t k = 0; k < starts.size() && !interrupted(); ++k) {
+  const double exact = 0.01 * opt.polish_tolerance;
+  // Attempt a: start a / 2, on its bright pixels (a even) or its locator set.
+  for (size_t a = 0; a < 2 * starts.size() && sum.polish_fourier_after >= exact && !interrupted(); ++a) {
+    const size_t k = a / 2;
+    const bool locator = a % 2 == 1;
     double start_peak = 0;
     cv::minMaxLoc(starts[k], nullptr, &start_peak);
     if (!(start_peak > 0)) continue;
-    for (const bool locator : {false, true}) {
-      const HioSummary hs = locator ? polish_on_locator_set(ac, w, opt, N, box, starts[k])
-                                    : polish_attempt(ac, w, opt, N, starts[k], bright_support(starts[k], box));
-      if (!sum.polish_ran) sum.polish_fourier_before = hs.records.empty() ? 1.0 : hs.records.front().loss;
-      sum.polish_ran = true, ++sum.polish_attempts;
-      double hmax = 0;
-      cv::minMaxLoc(hs.best, nullptr, &hmax);
-      if (hs.interrupted || !(hmax > 0) || !(hs.fourier_error < sum.polish_fourier_after)) continue;
-      sum.polish_fourier_after = hs.fourier_error;
-      if (hs.fourier_error < opt.polish_tolerance) {
-        kept = hs.best * (peak / hmax);
-        sum.polish_start = (k == 0 ? std::string("the result") : "ensemble member " + std::to_string(k)) +
-                           (locator ? ", on its locator set" : ", on its bright pixels");
-      }
-      if (hs.fourier_error < 0.01 * opt.polish_tolerance) break;
+    const HioSummary hs = locator ? polish_on_locator_set(ac, w, opt, N, box, starts[k])
+                                  : polish_attempt(ac, w, opt, N, starts[k], bright_support(starts[k], box));
+    if (!sum.polish_ran) sum.polish_fourier_before = hs.records.empty() ? 1.0 : hs.records.front().loss;
+    sum.polish_ran = true, ++sum.polish_attempts;
+    double hmax = 0;
+    cv::minMaxLoc(hs.best, nullptr, &hmax);
+    if (hs.interrupted || !(hmax > 0) || !(hs.fourier_error < sum.polish_fourier_after)) continue;
+    sum.polish_fourier_after = hs.fourier_error;
+    if (hs.fourier_error < opt.polish_tolerance) {
+      kept = hs.best * (peak / hmax);
+      sum.polish_start = (k == 0 ? std::string("the result") : "ensemble member " + std::to_string(k)) +
+                         (locator ? ", on its locator set" : ", on its bright pixels");
     }
-    if (sum.polish_fourier_after < 0.01 * opt.polish_tolerance) break;
   }
   if (!kept.empty()) sum.best = kept, sum.polished = true;
   if (!sum.polish_ran) sum.polish_fourier_after = 0;

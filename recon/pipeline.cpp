@@ -78,35 +78,35 @@ void write_method(const std::string& dir, const MethodOutcome& m) {
   write_trace_csv(dir + "/trace_" + m.method + ".csv", m.records, m.has_truth);
 }
 
+// The records of one start (all of them for start < 0): seconds until the
+// first comes within `fraction` of the last one's value, from the first
+// record's time (`own_clock`) or from the solve's start.
+double start_to_within(const std::vector<IterationRecord>& records, int start, bool own_clock, bool image_error,
+                       double fraction) {
+  auto value = [&](const IterationRecord& r) { return image_error ? r.image_error : r.loss; };
+  std::vector<const IterationRecord*> run;
+  for (const auto& r : records)
+    if ((start < 0 || r.start == start) && std::isfinite(value(r))) run.push_back(&r);
+  if (run.empty()) return 0;
+  const double final_value = value(*run.back());
+  const double t0 = own_clock ? run.front()->seconds : 0.0;
+  for (const auto* r : run)
+    if (value(*r) <= final_value + fraction * std::abs(final_value)) return r->seconds - t0;
+  return run.back()->seconds - t0;
+}
+
 }  // namespace
 
 double seconds_to_within(const std::vector<IterationRecord>& records, int best_start, bool image_error,
                          double fraction) {
-  if (best_start < 0) {
-    std::vector<int> starts;
-    for (const auto& r : records)
-      if (std::find(starts.begin(), starts.end(), r.start) == starts.end()) starts.push_back(r.start);
-    if (starts.size() > 1) {
-      double latest = 0;
-      for (const int s : starts) {
-        std::vector<IterationRecord> member;
-        for (const auto& r : records)
-          if (r.start == s) member.push_back(r);
-        latest = std::max(latest, seconds_to_within(member, -1, image_error, fraction));
-      }
-      return latest;
-    }
-  }
-  std::vector<const IterationRecord*> run;
+  if (best_start >= 0) return start_to_within(records, best_start, true, image_error, fraction);
+  std::vector<int> starts;
   for (const auto& r : records)
-    if ((best_start < 0 || r.start == best_start) && std::isfinite(image_error ? r.image_error : r.loss)) run.push_back(&r);
-  if (run.empty()) return 0;
-  auto value = [&](const IterationRecord* r) { return image_error ? r->image_error : r->loss; };
-  const double final_value = value(run.back());
-  const double t0 = best_start >= 0 ? run.front()->seconds : 0.0;  // a start's own clock
-  for (const auto* r : run)
-    if (value(r) <= final_value + fraction * std::abs(final_value)) return r->seconds - t0;
-  return run.back()->seconds - t0;
+    if (std::find(starts.begin(), starts.end(), r.start) == starts.end()) starts.push_back(r.start);
+  if (starts.size() <= 1) return start_to_within(records, -1, false, image_error, fraction);
+  double latest = 0;  // an ensemble: its last member to settle
+  for (const int s : starts) latest = std::max(latest, start_to_within(records, s, false, image_error, fraction));
+  return latest;
 }
 
 cv::Mat labelled_row(const std::vector<std::pair<std::string, cv::Mat>>& tiles, int tile) {
@@ -302,18 +302,17 @@ MethodOutcome run_dip_method(const ReconstructOutcome& out, const DipOptions& di
     m.details["ensemble"] = {{"members", s.ensemble_members}, {"seeds", {d.seed, d.seed + uint64_t(d.ensemble) - 1}},
                              {"spread", s.ensemble_spread}, {"side_by_side", s.ensemble_side_by_side}};
   m.details["band_limit"] = {{"sigmas", d.band_limit}, {"applied", s.band_limited}, {"removed_energy_fraction", s.band_removed_fraction}};
-  if (!s.polish_ran && d.polish_iterations > 0)
-    m.details["polish"] = {{"ran", false}, {"noise_fourier_error", s.polish_noise_error}, {"tolerance", d.polish_tolerance}};
-  if (s.polish_ran)
-    m.details["polish"] = {{"ran", true},
-                           {"noise_fourier_error", s.polish_noise_error},
-                           {"kept", s.polished},
-                           {"attempts", s.polish_attempts},
-                           {"kept_from", s.polish_start},
-                           {"fourier_error_before", s.polish_fourier_before},
-                           {"fourier_error_after", s.polish_fourier_after},
-                           {"tolerance", d.polish_tolerance},
-                           {"seconds", s.polish_seconds}};
+  if (d.polish_iterations > 0) {
+    nlohmann::json& polish = m.details["polish"];
+    polish = {{"ran", s.polish_ran}, {"noise_fourier_error", s.polish_noise_error}, {"tolerance", d.polish_tolerance}};
+    if (s.polish_ran)
+      polish.update({{"kept", s.polished},
+                     {"attempts", s.polish_attempts},
+                     {"kept_from", s.polish_start},
+                     {"fourier_error_before", s.polish_fourier_before},
+                     {"fourier_error_after", s.polish_fourier_after},
+                     {"seconds", s.polish_seconds}});
+  }
   return m;
 }
 
