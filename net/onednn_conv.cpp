@@ -3,6 +3,7 @@
 #include <map>
 #include <mutex>
 #include <tuple>
+#include <unordered_map>
 
 #include <oneapi/dnnl/dnnl.hpp>
 
@@ -23,14 +24,26 @@ dnnl::engine& cpu_engine() {
   return e;
 }
 
+// Every primitive gets its scratchpad from the caller: one plan (and its
+// primitives) per shape serves every thread, and oneDNN's own scratchpad
+// is one per process unless it was built for concurrent execution, so
+// side-by-side DIP runs sharing it raced.
+dnnl::primitive_attr user_scratchpad() {
+  dnnl::primitive_attr attr;
+  attr.set_scratchpad_mode(dnnl::scratchpad_mode::user);
+  return attr;
+}
+
 // A reorder between two layouts, or nothing where they are the same.
 struct Reorder {
-  memory::desc from, to;
+  memory::desc from, to, scratch;
   dnnl::reorder prim;
   bool needed = false;
   Reorder() = default;
   Reorder(const memory::desc& f, const memory::desc& t) : from(f), to(t), needed(f != t) {
-    if (needed) prim = dnnl::reorder(dnnl::reorder::primitive_desc(cpu_engine(), f, cpu_engine(), t));
+    if (!needed) return;
+    const dnnl::reorder::primitive_desc pd(cpu_engine(), f, cpu_engine(), t, user_scratchpad());
+    prim = dnnl::reorder(pd), scratch = pd.scratchpad_desc();
   }
 };
 
@@ -42,6 +55,7 @@ struct Reorder {
 // PyTorch's plain NCHW and the caller's weight layout (OIHW or the stored one).
 struct ConvPlan : torch::CustomClassHolder {
   dnnl::primitive fwd, bwd_data, bwd_weights;
+  memory::desc fwd_scratch, data_scratch, wts_scratch;  // their scratchpads
   memory::desc bias;
   std::vector<int64_t> out_sizes;                      // [B, Cout, H', W']
   Reorder fwd_src, fwd_weights, fwd_dst;              // x -> src, w -> weights, dst -> y
@@ -98,11 +112,13 @@ c10::intrusive_ptr<ConvPlan> plan_from(dnnl::algorithm alg, const memory::dims& 
   const memory::desc any_src(src_d, f32, Tag::any), any_w(w_d, f32, Tag::any), any_dst(dst_d, f32, Tag::any);
   const memory::desc bias({dst_d[1]}, f32, Tag::x), plain_src(src_d, f32, Tag::nchw), plain_dst(dst_d, f32, Tag::nchw);
   auto& eng = cpu_engine();
+  const dnnl::primitive_attr attr = user_scratchpad();
   const typename Fwd::primitive_desc fpd(
-      typename Fwd::desc(dnnl::prop_kind::forward_training, alg, any_src, any_w, bias, any_dst, stride, pad, pad), eng);
-  const typename Data::primitive_desc dpd(typename Data::desc(alg, any_src, any_w, any_dst, stride, pad, pad), eng, fpd);
+      typename Fwd::desc(dnnl::prop_kind::forward_training, alg, any_src, any_w, bias, any_dst, stride, pad, pad), attr, eng);
+  const typename Data::primitive_desc dpd(typename Data::desc(alg, any_src, any_w, any_dst, stride, pad, pad), attr, eng,
+                                          fpd);
   const typename Weights::primitive_desc wpd(typename Weights::desc(alg, any_src, any_w, bias, any_dst, stride, pad, pad),
-                                             eng, fpd);
+                                             attr, eng, fpd);
   auto plan = c10::make_intrusive<ConvPlan>();
   plan->bias = bias;
   plan->optimised = !is_reference(fpd.impl_info_str()) && !is_reference(dpd.impl_info_str()) &&
@@ -110,6 +126,8 @@ c10::intrusive_ptr<ConvPlan> plan_from(dnnl::algorithm alg, const memory::dims& 
   plan->fwd = Fwd(fpd);
   plan->bwd_data = Data(dpd);
   plan->bwd_weights = Weights(wpd);
+  plan->fwd_scratch = fpd.scratchpad_desc(), plan->data_scratch = dpd.scratchpad_desc();
+  plan->wts_scratch = wpd.scratchpad_desc();
   plan->out_sizes.assign(dst_d.begin(), dst_d.end());
   plan->fwd_src = Reorder(plain_src, fpd.src_desc());
   plan->fwd_weights = Reorder(user_w, fpd.weights_desc());
@@ -157,11 +175,23 @@ memory wrap(const memory::desc& d, const torch::Tensor& t) {
 // A float32 buffer of the size a (possibly blocked) layout needs.
 torch::Tensor buffer_for(const memory::desc& d) { return torch::empty({int64_t(d.get_size() / sizeof(float))}); }
 
+// Runs `p` with `args` and a scratchpad of this call's own (user_scratchpad).
+void execute(const dnnl::primitive& p, const memory::desc& scratch, dnnl::stream& s,
+             std::unordered_map<int, memory> args) {
+  torch::Tensor pad;
+  if (scratch.get_size() > 0) {
+    pad = torch::empty({int64_t((scratch.get_size() + sizeof(float) - 1) / sizeof(float))});
+    args.emplace(DNNL_ARG_SCRATCHPAD, wrap(scratch, pad));
+  }
+  p.execute(s, args);
+  s.wait();  // `pad` is freed on return
+}
+
 // `plain` in the layout r.to: itself where no reorder is needed.
 torch::Tensor to_layout(const Reorder& r, const torch::Tensor& plain, dnnl::stream& s) {
   if (!r.needed) return plain;
   torch::Tensor out = buffer_for(r.to);
-  r.prim.execute(s, {{DNNL_ARG_FROM, wrap(r.from, plain)}, {DNNL_ARG_TO, wrap(r.to, out)}});
+  execute(r.prim, r.scratch, s, {{DNNL_ARG_FROM, wrap(r.from, plain)}, {DNNL_ARG_TO, wrap(r.to, out)}});
   return out;
 }
 
@@ -169,7 +199,7 @@ torch::Tensor to_layout(const Reorder& r, const torch::Tensor& plain, dnnl::stre
 torch::Tensor from_layout(const Reorder& r, const torch::Tensor& blocked, torch::IntArrayRef sizes, dnnl::stream& s) {
   if (!r.needed) return blocked.view(sizes);
   torch::Tensor out = torch::empty(sizes);
-  r.prim.execute(s, {{DNNL_ARG_FROM, wrap(r.from, blocked)}, {DNNL_ARG_TO, wrap(r.to, out)}});
+  execute(r.prim, r.scratch, s, {{DNNL_ARG_FROM, wrap(r.from, blocked)}, {DNNL_ARG_TO, wrap(r.to, out)}});
   return out;
 }
 
@@ -189,10 +219,10 @@ struct OneDnnConvFunction : public torch::autograd::Function<OneDnnConvFunction>
     const torch::Tensor src = to_layout(plan->fwd_src, x, s);
     const torch::Tensor wts = to_layout(plan->fwd_weights, w, s);
     torch::Tensor dst = buffer_for(plan->fwd_dst.from);
-    plan->fwd.execute(s, {{DNNL_ARG_SRC, wrap(plan->fwd_src.to, src)},
-                          {DNNL_ARG_WEIGHTS, wrap(plan->fwd_weights.to, wts)},
-                          {DNNL_ARG_BIAS, wrap(plan->bias, b)},
-                          {DNNL_ARG_DST, wrap(plan->fwd_dst.from, dst)}});
+    execute(plan->fwd, plan->fwd_scratch, s, {{DNNL_ARG_SRC, wrap(plan->fwd_src.to, src)},
+                                              {DNNL_ARG_WEIGHTS, wrap(plan->fwd_weights.to, wts)},
+                                              {DNNL_ARG_BIAS, wrap(plan->bias, b)},
+                                              {DNNL_ARG_DST, wrap(plan->fwd_dst.from, dst)}});
     torch::Tensor y = from_layout(plan->fwd_dst, dst, plan->out_sizes, s);
     s.wait();
     // The plain and the forward's blocked input and weights: the backward
@@ -213,19 +243,21 @@ struct OneDnnConvFunction : public torch::autograd::Function<OneDnnConvFunction>
     if (ctx->needs_input_grad(0)) {
       const torch::Tensor data_w = in_layout(plan->data_weights, w, wts, plan->fwd_weights.to, s);
       torch::Tensor diff_src = buffer_for(plan->data_diff_src.from);
-      plan->bwd_data.execute(s, {{DNNL_ARG_DIFF_DST, wrap(plan->data_diff_dst.to, diff_dst)},
-                                 {DNNL_ARG_WEIGHTS, wrap(plan->data_weights.to, data_w)},
-                                 {DNNL_ARG_DIFF_SRC, wrap(plan->data_diff_src.from, diff_src)}});
+      execute(plan->bwd_data, plan->data_scratch, s,
+              {{DNNL_ARG_DIFF_DST, wrap(plan->data_diff_dst.to, diff_dst)},
+               {DNNL_ARG_WEIGHTS, wrap(plan->data_weights.to, data_w)},
+               {DNNL_ARG_DIFF_SRC, wrap(plan->data_diff_src.from, diff_src)}});
       dx = from_layout(plan->data_diff_src, diff_src, x.sizes(), s);
     }
     if (ctx->needs_input_grad(1) || ctx->needs_input_grad(2)) {
       const torch::Tensor wsrc = in_layout(plan->wts_src, x, src, plan->fwd_src.to, s);
       const torch::Tensor wdd = in_layout(plan->wts_diff_dst, dy, diff_dst, plan->data_diff_dst.to, s);
       torch::Tensor diff_w = buffer_for(plan->wts_diff_weights.from), diff_b = torch::empty({int64_t(plan->bias.get_size() / sizeof(float))});
-      plan->bwd_weights.execute(s, {{DNNL_ARG_SRC, wrap(plan->wts_src.to, wsrc)},
-                                    {DNNL_ARG_DIFF_DST, wrap(plan->wts_diff_dst.to, wdd)},
-                                    {DNNL_ARG_DIFF_WEIGHTS, wrap(plan->wts_diff_weights.from, diff_w)},
-                                    {DNNL_ARG_DIFF_BIAS, wrap(plan->bias, diff_b)}});
+      execute(plan->bwd_weights, plan->wts_scratch, s,
+              {{DNNL_ARG_SRC, wrap(plan->wts_src.to, wsrc)},
+               {DNNL_ARG_DIFF_DST, wrap(plan->wts_diff_dst.to, wdd)},
+               {DNNL_ARG_DIFF_WEIGHTS, wrap(plan->wts_diff_weights.from, diff_w)},
+               {DNNL_ARG_DIFF_BIAS, wrap(plan->bias, diff_b)}});
       dw = from_layout(plan->wts_diff_weights, diff_w, w.sizes(), s);
       if (ctx->needs_input_grad(2)) db = diff_b;
     }
