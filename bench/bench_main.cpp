@@ -1,6 +1,7 @@
 // iic_bench: speed of the hot paths, medians over repeats (these machines
 // are noisy; compare only figures from one run). Usage:
 //   iic_bench frontend [--frames 20] [--rows 3000 --cols 4000 --subimage 449] [--type f64|u16]
+//     [--whole-pass]  (one timed pass from a fresh front end, as iic autocorr times a file)
 //   iic_bench write-frames --out PATH [--frames 8] [--rows 3000 --cols 4000] [--folder]
 //     (16-bit frames of 12-bit uniform noise, seeded by frame: one TIFF stack,
 //     BigTIFF past 4 GB, or a folder of single-page TIFFs; bench/frontend_disk.py)
@@ -39,6 +40,12 @@ const char* arg_string(int argc, char** argv, const char* name, const char* fall
   return fallback;
 }
 
+bool has_flag(int argc, char** argv, const char* name) {
+  for (int i = 2; i < argc; ++i)
+    if (!std::strcmp(argv[i], name)) return true;
+  return false;
+}
+
 int arg(int argc, char** argv, const char* name, int fallback) {
   const char* v = arg_string(argc, argv, name, nullptr);
   return v ? std::atoi(v) : fallback;
@@ -67,6 +74,18 @@ int frontend(int argc, char** argv) {
   o.subimage = S;
   o.threads = threads;
   FrontEnd fe(o);
+  if (has_flag(argc, argv, "--whole-pass")) {
+    // What `iic autocorr` times: one pass over the frames from a fresh front
+    // end (its first frame and first-touch of every buffer included), the
+    // frames handed over by add_frames as from a file, but from memory.
+    const auto a = clk::now();
+    fe.add_frames(size_t(frames), [&](size_t i, cv::Mat&) { return pool[i % pool.size()]; },
+                  [](size_t i) { return "frame " + std::to_string(i); });
+    const double s = std::chrono::duration<double>(clk::now() - a).count() / frames;
+    std::printf("frontend %dx%d %s x%d S=%d, whole pass of %d frames from a fresh start: %.4f s/frame = %.2f frames/s\n",
+                cols, rows, type.c_str(), distinct, S, frames, s, 1.0 / s);
+    return 0;
+  }
   fe.add_frame(frame);  // warm-up (plans, pages)
   std::vector<double> t;
   for (int k = 0; k < frames; ++k) {
@@ -106,8 +125,7 @@ int write_frames(int argc, char** argv) {
   const int rows = arg(argc, argv, "--rows", 3000), cols = arg(argc, argv, "--cols", 4000);
   const int frames = arg(argc, argv, "--frames", 8);
   const std::string out = arg_string(argc, argv, "--out", "");
-  bool folder = false;
-  for (int i = 2; i < argc; ++i) folder = folder || !std::strcmp(argv[i], "--folder");
+  const bool folder = has_flag(argc, argv, "--folder");
   if (out.empty() || frames < 1) {
     std::fprintf(stderr, "usage: iic_bench write-frames --out PATH [--frames 8] [--rows R --cols C] [--folder]\n");
     return 2;

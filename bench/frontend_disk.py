@@ -3,7 +3,10 @@
 
 Writes the frames once (16-bit, 3000 x 4000, 12-bit noise: a camera's), then,
 side by side in one run and repeated (medians), per sub-image size:
-  in memory   iic_bench frontend (double frames, and 16-bit frames)
+  in memory   iic_bench frontend (double frames, and 16-bit frames: the median
+              frame after a warm-up one; and --whole-pass: one pass from a
+              fresh front end, its first frame included, as iic autocorr times
+              a file)
   from disk   iic autocorr on a multi-page TIFF and on a folder of TIFFs
               (frames/s from its summary.json: reading + decoding + transforms)
   numpy       bench/frontend_numpy.py --from FOLDER (PIL reads, rfft2)
@@ -81,7 +84,7 @@ def main():
     rows = []
     for S in a.sizes:
         autocorr(a, w("stack.tif"), S, w("out"))  # the first run measures the FFTW plan (wisdom)
-        r = {k: [] for k in ("mem64", "mem16", "mem16x4", "stack", "folder", "numpy")}
+        r = {k: [] for k in ("mem64", "mem16", "mem16x4", "mem16pass", "stack", "folder", "numpy")}
         if a.baseline_bench:
             r["baseline64"] = []
         rss = []
@@ -91,6 +94,7 @@ def main():
             r["mem64"].append(rate_from(run([a.bench, "frontend", "--frames", str(a.frames), "--subimage", str(S)])[0]))
             r["mem16"].append(rate_from(run([a.bench, "frontend", "--frames", str(a.frames), "--subimage", str(S), "--type", "u16"])[0]))
             r["mem16x4"].append(rate_from(run([a.bench, "frontend", "--frames", str(a.frames), "--subimage", str(S), "--type", "u16", "--distinct", "4"])[0]))
+            r["mem16pass"].append(rate_from(run([a.bench, "frontend", "--frames", str(a.frames), "--subimage", str(S), "--type", "u16", "--whole-pass"])[0]))
             fps, m = autocorr(a, w("stack.tif"), S, w("out"))
             r["stack"].append(fps)
             rss.append(m)
@@ -108,16 +112,16 @@ def main():
         decode = rate_from(run([a.bench, "read-frames", w("large.tif")])[0])
         for S in a.sizes:
             large[S] = autocorr(a, w("large.tif"), S, w("out"))
-    print("\n| S | in memory, double frames | in memory, 16-bit frames | in memory, 4 distinct 16-bit frames | from a TIFF stack | from a folder of TIFFs |"
+    print("\n| S | in memory, double frames | in memory, 16-bit frames | in memory, 4 distinct 16-bit frames | in memory, 16-bit, whole pass | from a TIFF stack | from a folder of TIFFs |"
           + (f" from a {a.large}-frame BigTIFF |" if a.large else "")
-          + " numpy rfft2 from the folder | stack / in memory (16-bit) |"
+          + " numpy rfft2 from the folder | stack / in memory (16-bit) | stack / in memory (whole pass) |"
           + (" BigTIFF / in memory (16-bit, 4 distinct) |" if a.large else "") + " stack / numpy |")
-    print("|---" * (9 + 2 * bool(a.large)) + "|")
+    print("|---" * (11 + 2 * bool(a.large)) + "|")
     for S, m, _ in rows:
         big = f" {large[S][0]:.2f} |" if a.large else ""
         big_ratio = f" {large[S][0] / m['mem16']:.2f} ({large[S][0] / m['mem16x4']:.2f}) |" if a.large else ""
-        print(f"| {S} | {m['mem64']:.2f} | {m['mem16']:.2f} | {m['mem16x4']:.2f} | {m['stack']:.2f} | {m['folder']:.2f} |{big} {m['numpy']:.2f} | "
-              f"{m['stack'] / m['mem16']:.2f} |{big_ratio} {m['stack'] / m['numpy']:.1f}x |")
+        print(f"| {S} | {m['mem64']:.2f} | {m['mem16']:.2f} | {m['mem16x4']:.2f} | {m['mem16pass']:.2f} | {m['stack']:.2f} | {m['folder']:.2f} |{big} {m['numpy']:.2f} | "
+              f"{m['stack'] / m['mem16']:.2f} | {m['stack'] / m['mem16pass']:.2f} |{big_ratio} {m['stack'] / m['numpy']:.1f}x |")
     print(f"\nframes/s: medians of {a.repeats} runs of {a.frames} frames (3000 x 4000, 16-bit) for the in-memory, stack, "
           "folder and numpy columns; the BigTIFF column is one run of the whole stack")
     if a.baseline_bench:

@@ -1,8 +1,10 @@
 #include "physics/frontend.h"
 
 #include <algorithm>
+#include <condition_variable>
+#include <exception>
+#include <mutex>
 #include <cstring>
-#include <future>
 #include <thread>
 #include <vector>
 
@@ -111,10 +113,19 @@ TileLoader tile_loader(int depth, const std::string& what) {
 
 }  // namespace
 
-void FrontEnd::add_frame(const cv::Mat& frame, const std::string& what) {
+// A frame checked against the first one and ready for its tiles: what every
+// worker needs to transform its share.
+struct FrontEnd::Prepared {
+  cv::Mat frame, dark;
+  TileLoader load_tile = nullptr;
+  int tiles_x = 0, tiles = 0, workers = 0;
+};
+
+FrontEnd::Prepared FrontEnd::prepare(const cv::Mat& frame, const std::string& what) {
   Impl& m = *impl_;
   if (frame.channels() != 1) throw InputError(what + ": expected one channel, got " + std::to_string(frame.channels()));
-  const TileLoader load_tile_of = tile_loader(frame.depth(), what);
+  Prepared p;
+  p.load_tile = tile_loader(frame.depth(), what);
   const int S = m.S;
   if (frame.rows < S || frame.cols < S)
     throw InputError(what + ": " + std::to_string(frame.cols) + " x " + std::to_string(frame.rows) +
@@ -124,51 +135,143 @@ void FrontEnd::add_frame(const cv::Mat& frame, const std::string& what) {
                      " px differs from the first frame's " + std::to_string(m.frame_cols) + " x " +
                      std::to_string(m.frame_rows) + " px; all frames must have one size");
   m.frame_rows = frame.rows, m.frame_cols = frame.cols;
-  cv::Mat dark;
   if (m.opt.dark) {
     if (m.opt.dark->size() != frame.size())
       throw InputError("dark frame: " + std::to_string(m.opt.dark->cols) + " x " + std::to_string(m.opt.dark->rows) +
                        " px does not match " + what + " (" + std::to_string(frame.cols) + " x " +
                        std::to_string(frame.rows) + ")");
     CV_Assert(m.opt.dark->type() == CV_64FC1);
-    dark = *m.opt.dark;
+    p.dark = *m.opt.dark;
   }
-  const int tx = frame.cols / S, ty = frame.rows / S, ntiles = tx * ty;
-  const int nw = std::min<int>(int(m.workers.size()), ntiles);
-  auto work = [&](int wi) {
-    Worker& w = *m.workers[wi];
-    // This worker's tiles are wi, wi + nw, wi + 2 nw, ...: two per transform.
-    auto load = [&](int k, int part) { load_tile_of(frame, dark, (k / tx) * S, (k % tx) * S, S, w.pair.data(), part); };
-    for (int k = wi; k < ntiles; k += 2 * nw) {
-      load(k, 0);
-      const bool second = k + nw < ntiles;
-      if (second) load(k + nw, 1);
-      else
-        for (size_t i = 0; i < w.pair.size(); ++i) w.pair[i][1] = 0.0;
-      m.accumulate(w, second ? 2 : 1);
-    }
-  };
-  std::vector<std::thread> pool;
-  for (int wi = 1; wi < nw; ++wi) pool.emplace_back(work, wi);
-  work(0);
-  for (auto& t : pool) t.join();
+  p.frame = frame;
+  p.tiles_x = frame.cols / S;
+  p.tiles = p.tiles_x * (frame.rows / S);
+  p.workers = std::min<int>(int(m.workers.size()), p.tiles);
   ++m.frames;
+  return p;
 }
+
+// Worker wi's share of a frame: tiles wi, wi + nw, wi + 2 nw, ..., two per
+// transform. The share depends only on wi and the frame's size, so every
+// tile lands in the same worker's sums whichever way the frames arrive.
+void FrontEnd::transform_share(int wi, const Prepared& p) {
+  Impl& m = *impl_;
+  Worker& w = *m.workers[wi];
+  const int S = m.S, nw = p.workers;
+  auto load = [&](int k, int part) {
+    p.load_tile(p.frame, p.dark, (k / p.tiles_x) * S, (k % p.tiles_x) * S, S, w.pair.data(), part);
+  };
+  for (int k = wi; k < p.tiles; k += 2 * nw) {
+    load(k, 0);
+    const bool second = k + nw < p.tiles;
+    if (second) load(k + nw, 1);
+    else
+      for (size_t i = 0; i < w.pair.size(); ++i) w.pair[i][1] = 0.0;
+    m.accumulate(w, second ? 2 : 1);
+  }
+}
+
+void FrontEnd::add_frame(const cv::Mat& frame, const std::string& what) {
+  const Prepared p = prepare(frame, what);
+  std::vector<std::thread> pool;
+  for (int wi = 1; wi < p.workers; ++wi) pool.emplace_back([&, wi] { transform_share(wi, p); });
+  transform_share(0, p);
+  for (auto& t : pool) t.join();
+}
+
+namespace {
+// The hand-over between the reading thread and the workers of add_frames:
+// frames are published into a ring of slots in order; a slot is reused once
+// every worker is done with the frame in it.
+struct FrameRing {
+  static constexpr size_t kSlots = 2;
+  std::mutex mutex;
+  std::condition_variable changed;
+  size_t published = 0;              // frames 0..published-1 are in their slots
+  std::vector<size_t> done;          // per worker: frames it has finished
+  bool stop = false;                 // an error: everyone leaves
+  std::exception_ptr error;
+
+  size_t all_done() const { return done.empty() ? 0 : *std::min_element(done.begin(), done.end()); }
+  void fail(std::exception_ptr e) {
+    std::lock_guard<std::mutex> lock(mutex);
+    if (!error) error = e;
+    stop = true;
+    changed.notify_all();
+  }
+};
+}  // namespace
 
 void FrontEnd::add_frames(size_t count, const FrameReader& read, const std::function<std::string(size_t)>& name) {
   if (count == 0) return;
-  // Two buffers, one being decoded while the other is transformed: memory
-  // stays at two frames whatever the count, and a reader that reuses its
-  // buffer (FrameSource::read_native) allocates nothing per frame.
-  cv::Mat buffers[2];
+  // The calling thread reads (decodes) frame i + 1 into one of two buffers
+  // while the workers transform frame i from the other; memory stays at two
+  // frames whatever the count, and a reader that reuses its buffer
+  // (FrameSource::read_native) allocates nothing per frame (a third buffer
+  // measured no faster: each fresh 24 MB buffer costs ~6 ms of page faults
+  // in a short run). Unlike add_frame, the workers do not wait for each
+  // other at the end of a frame: on two cores the reading thread takes its
+  // time from one worker at a time, and with a wait at every frame the
+  // other would idle that long too (200-frame BigTIFF at S = 448: 44.8-54.2
+  // -> 56.6-65.3 frames/s, docs/frames.md). Each worker still takes the same
+  // tiles of every frame in the same order, so the sums are add_frame's bit
+  // for bit.
+  FrameRing ring;
+  cv::Mat buffers[FrameRing::kSlots];
+  Prepared slots[FrameRing::kSlots];
   Progress progress("front end", long(count), "frames");
-  std::future<cv::Mat> next = std::async(std::launch::async, read, size_t(0), std::ref(buffers[0]));
-  for (size_t i = 0; i < count; ++i) {
-    const cv::Mat frame = next.get();
-    if (i + 1 < count) next = std::async(std::launch::async, read, i + 1, std::ref(buffers[(i + 1) % 2]));
-    add_frame(frame, name(i));
-    progress.update(long(i + 1));
+  std::vector<std::thread> workers;
+  auto work = [&](int wi) {
+    try {
+      for (size_t i = 0; i < count; ++i) {
+        const Prepared* p;
+        {
+          std::unique_lock<std::mutex> lock(ring.mutex);
+          ring.changed.wait(lock, [&] { return ring.stop || ring.published > i; });
+          if (ring.stop) return;
+          p = &slots[i % FrameRing::kSlots];
+        }
+        transform_share(wi, *p);
+        std::lock_guard<std::mutex> lock(ring.mutex);
+        ring.done[size_t(wi)] = i + 1;
+        ring.changed.notify_all();
+      }
+    } catch (...) {
+      ring.fail(std::current_exception());
+    }
+  };
+  try {
+    for (size_t i = 0; i < count; ++i) {
+      {
+        // The slot of frame i held frame i - kSlots: wait until it is done.
+        std::unique_lock<std::mutex> lock(ring.mutex);
+        ring.changed.wait(lock, [&] { return ring.stop || ring.all_done() + FrameRing::kSlots > i; });
+        if (ring.stop) break;
+        progress.update(long(ring.all_done()));
+      }
+      const size_t slot = i % FrameRing::kSlots;
+      Prepared p = prepare(read(i, buffers[slot]), name(i));
+      std::lock_guard<std::mutex> lock(ring.mutex);
+      slots[slot] = std::move(p);
+      ring.published = i + 1;
+      if (i == 0) {  // the first frame fixes how many workers there are
+        ring.done.assign(size_t(slots[0].workers), 0);
+        for (int wi = 0; wi < slots[0].workers; ++wi) workers.emplace_back(work, wi);
+      }
+      ring.changed.notify_all();
+    }
+  } catch (...) {
+    ring.fail(std::current_exception());
   }
+  {
+    std::unique_lock<std::mutex> lock(ring.mutex);
+    while (!ring.stop && ring.all_done() < count) {
+      ring.changed.wait(lock);
+      progress.update(long(ring.all_done()));
+    }
+  }
+  for (auto& t : workers) t.join();
+  if (ring.error) std::rethrow_exception(ring.error);
 }
 
 FrontEndResult FrontEnd::finish() const {

@@ -47,17 +47,22 @@ class FrontEnd {
   void add_frame(const cv::Mat& frame, const std::string& what = "frame");
   // Reads frame i into (or as a view of) the buffer it is given, and returns it.
   using FrameReader = std::function<cv::Mat(size_t i, cv::Mat& buffer)>;
-  // Frames 0..count-1 from `read`, in order, each named by `name`; frame
-  // i + 1 is read (decoded) on another thread, into the other of two
-  // buffers, while frame i is transformed, so reading overlaps the
-  // transforms. Same result as calling add_frame on each in turn; an
-  // exception from `read` propagates.
+  // Frames 0..count-1 from `read`, in order, each named by `name`: the
+  // calling thread reads (decodes) frame i + 1 into one of two buffers
+  // while worker threads transform frame i, so reading overlaps the
+  // transforms, and the workers do not wait for each other between
+  // frames. Same result as calling add_frame on each in turn, bit for bit;
+  // an exception from `read` propagates.
   void add_frames(size_t count, const FrameReader& read, const std::function<std::string(size_t)>& name);
   FrontEndResult finish() const;
   long subimages() const;
 
  private:
   struct Impl;
+  struct Prepared;
+  // Checks a frame against the first (size, type, dark frame) and counts it.
+  Prepared prepare(const cv::Mat& frame, const std::string& what);
+  void transform_share(int worker, const Prepared& frame);
   std::unique_ptr<Impl> impl_;
 };
 

@@ -274,28 +274,42 @@ TEST(FrontEnd, MatchesAReferenceComputationAndIsThreadCountIndependent) {
 }
 
 TEST(FrontEnd, ReadingAheadGivesTheSameResultAndPassesErrorsOn) {
+  // More frames than the ring's two slots, and workers that do not wait
+  // for each other between frames: still add_frame's sums bit for bit.
   std::vector<cv::Mat> frames;
-  for (int k = 0; k < 5; ++k) frames.push_back(iic::test::random_image(30, 45, 20 + k));
-  FrontEndOptions fo;
-  fo.fft_plan = "estimate";
-  fo.subimage = 15;
-  FrontEnd one_by_one(fo), ahead(fo);
-  for (const auto& f : frames) one_by_one.add_frame(f);
-  ahead.add_frames(frames.size(), [&](size_t i, cv::Mat&) { return frames[i]; }, [](size_t i) { return std::to_string(i); });
-  const FrontEndResult a = one_by_one.finish(), b = ahead.finish();
-  EXPECT_EQ(b.frames, 5);
-  EXPECT_EQ(b.subimages, 30);
-  EXPECT_EQ(cv::norm(a.autocorr - b.autocorr, cv::NORM_INF), 0.0);
-  EXPECT_EQ(cv::norm(a.power_spectrum - b.power_spectrum, cv::NORM_INF), 0.0);
-  FrontEnd failing(fo);
-  EXPECT_THROW(failing.add_frames(
-                   3,
-                   [&](size_t i, cv::Mat&) -> cv::Mat {
-                     if (i == 2) throw InputError("frame 2: corrupt");
-                     return frames[i];
-                   },
-                   [](size_t i) { return std::to_string(i); }),
-               InputError);
+  for (int k = 0; k < 7; ++k) frames.push_back(iic::test::random_image(30, 45, 20 + k));
+  const auto name = [](size_t i) { return std::to_string(i); };
+  for (int threads : {1, 2, 3}) {
+    FrontEndOptions fo;
+    fo.fft_plan = "estimate";
+    fo.subimage = 15;
+    fo.threads = threads;
+    FrontEnd one_by_one(fo), ahead(fo);
+    for (const auto& f : frames) one_by_one.add_frame(f);
+    ahead.add_frames(frames.size(), [&](size_t i, cv::Mat&) { return frames[i]; }, name);
+    const FrontEndResult a = one_by_one.finish(), b = ahead.finish();
+    EXPECT_EQ(b.frames, 7);
+    EXPECT_EQ(b.subimages, 42);
+    EXPECT_EQ(cv::norm(a.autocorr - b.autocorr, cv::NORM_INF), 0.0) << threads;
+    EXPECT_EQ(cv::norm(a.power_spectrum - b.power_spectrum, cv::NORM_INF), 0.0) << threads;
+    // A reader that fails on the first frame, mid-run, or after the ring
+    // has wrapped; a frame of another size: the error comes out, nothing hangs.
+    for (size_t bad : {size_t(0), size_t(2), size_t(5)}) {
+      FrontEnd failing(fo);
+      EXPECT_THROW(failing.add_frames(
+                       7,
+                       [&](size_t i, cv::Mat&) -> cv::Mat {
+                         if (i == bad) throw InputError("frame " + std::to_string(i) + ": corrupt");
+                         return frames[i];
+                       },
+                       name),
+                   InputError)
+          << bad;
+    }
+    FrontEnd resized(fo);
+    const cv::Mat other = iic::test::random_image(30, 30, 9);
+    EXPECT_THROW(resized.add_frames(7, [&](size_t i, cv::Mat&) { return i == 4 ? other : frames[i]; }, name), InputError);
+  }
 }
 
 TEST(FrontEnd, PatientPlansAreCachedAndReproducible) {
