@@ -189,14 +189,12 @@ struct FrameRing {
   std::condition_variable changed;
   size_t published = 0;              // frames 0..published-1 are in their slots
   std::vector<size_t> done;          // per worker: frames it has finished
-  bool stop = false;                 // an error: everyone leaves
-  std::exception_ptr error;
+  std::exception_ptr error;          // the first error: everyone leaves
 
   size_t all_done() const { return done.empty() ? 0 : *std::min_element(done.begin(), done.end()); }
   void fail(std::exception_ptr e) {
     std::lock_guard<std::mutex> lock(mutex);
     if (!error) error = e;
-    stop = true;
     changed.notify_all();
   }
 };
@@ -227,8 +225,8 @@ void FrontEnd::add_frames(size_t count, const FrameReader& read, const std::func
         const Prepared* p;
         {
           std::unique_lock<std::mutex> lock(ring.mutex);
-          ring.changed.wait(lock, [&] { return ring.stop || ring.published > i; });
-          if (ring.stop) return;
+          ring.changed.wait(lock, [&] { return ring.error || ring.published > i; });
+          if (ring.error) return;
           p = &slots[i % FrameRing::kSlots];
         }
         transform_share(wi, *p);
@@ -245,8 +243,8 @@ void FrontEnd::add_frames(size_t count, const FrameReader& read, const std::func
       {
         // The slot of frame i held frame i - kSlots: wait until it is done.
         std::unique_lock<std::mutex> lock(ring.mutex);
-        ring.changed.wait(lock, [&] { return ring.stop || ring.all_done() + FrameRing::kSlots > i; });
-        if (ring.stop) break;
+        ring.changed.wait(lock, [&] { return ring.error || ring.all_done() + FrameRing::kSlots > i; });
+        if (ring.error) break;
         progress.update(long(ring.all_done()));
       }
       const size_t slot = i % FrameRing::kSlots;
@@ -265,7 +263,7 @@ void FrontEnd::add_frames(size_t count, const FrameReader& read, const std::func
   }
   {
     std::unique_lock<std::mutex> lock(ring.mutex);
-    while (!ring.stop && ring.all_done() < count) {
+    while (!ring.error && ring.all_done() < count) {
       ring.changed.wait(lock);
       progress.update(long(ring.all_done()));
     }
