@@ -15,7 +15,7 @@ and the peak RSS of iic autocorr on 8 frames and on a 200-frame BigTIFF
 python3-numpy, python3-pil) for the numpy column.
 
 usage: bench/frontend_disk.py WORKDIR [--repeats 3] [--sizes 448 449]
-       [--large 200] [--iic build/bin/iic] [--bench build/bin/iic_bench]
+       [--large 200] [--large-repeats 3] [--iic build/bin/iic] [--bench build/bin/iic_bench]
        (WORKDIR needs about 5.5 GB; the frames are kept for reruns)
 """
 import argparse
@@ -70,6 +70,7 @@ def main():
     p.add_argument("--sizes", type=int, nargs="+", default=[448, 449])
     p.add_argument("--frames", type=int, default=8)
     p.add_argument("--large", type=int, default=200, help="frames of the BigTIFF for the memory row (0: skip)")
+    p.add_argument("--large-repeats", type=int, default=3, help="passes over the BigTIFF per size (medians)")
     p.add_argument("--iic", default=os.path.join(ROOT, "build/bin/iic"))
     p.add_argument("--bench", default=os.path.join(ROOT, "build/bin/iic_bench"))
     p.add_argument("--baseline-bench", help="another build's iic_bench: its in-memory rate beside this build's")
@@ -111,19 +112,28 @@ def main():
         run([a.bench, "read-frames", w("large.tif")])
         decode = rate_from(run([a.bench, "read-frames", w("large.tif")])[0])
         for S in a.sizes:
-            large[S] = autocorr(a, w("large.tif"), S, w("out"))
+            # Each pass beside an in-memory run of the same build, interleaved:
+            # the machine's speed wanders between runs.
+            beside, passes, big_rss = [], [], []
+            for _ in range(a.large_repeats):
+                beside.append(rate_from(run([a.bench, "frontend", "--frames", str(a.frames), "--subimage", str(S), "--type", "u16", "--distinct", "4"])[0]))
+                fps, m = autocorr(a, w("large.tif"), S, w("out"))
+                passes.append(fps)
+                big_rss.append(m)
+            large[S] = (statistics.median(passes), max(big_rss), statistics.median(beside))
     print("\n| S | in memory, double frames | in memory, 16-bit frames | in memory, 4 distinct 16-bit frames | in memory, 16-bit, whole pass | from a TIFF stack | from a folder of TIFFs |"
           + (f" from a {a.large}-frame BigTIFF |" if a.large else "")
           + " numpy rfft2 from the folder | stack / in memory (16-bit) | stack / in memory (whole pass) |"
-          + (" BigTIFF / in memory (16-bit, 4 distinct) |" if a.large else "") + " stack / numpy |")
+          + (" BigTIFF / in memory beside it (16-bit, 4 distinct) |" if a.large else "") + " stack / numpy |")
     print("|---" * (11 + 2 * bool(a.large)) + "|")
     for S, m, _ in rows:
         big = f" {large[S][0]:.2f} |" if a.large else ""
-        big_ratio = f" {large[S][0] / m['mem16']:.2f} ({large[S][0] / m['mem16x4']:.2f}) |" if a.large else ""
+        big_ratio = f" {large[S][0] / large[S][2]:.2f} |" if a.large else ""
         print(f"| {S} | {m['mem64']:.2f} | {m['mem16']:.2f} | {m['mem16x4']:.2f} | {m['mem16pass']:.2f} | {m['stack']:.2f} | {m['folder']:.2f} |{big} {m['numpy']:.2f} | "
               f"{m['stack'] / m['mem16']:.2f} | {m['stack'] / m['mem16pass']:.2f} |{big_ratio} {m['stack'] / m['numpy']:.1f}x |")
     print(f"\nframes/s: medians of {a.repeats} runs of {a.frames} frames (3000 x 4000, 16-bit) for the in-memory, stack, "
-          "folder and numpy columns; the BigTIFF column is one run of the whole stack")
+          f"folder and numpy columns; the BigTIFF column: medians of {a.large_repeats} passes over the whole stack, "
+          "each after an in-memory run (4 distinct 16-bit frames) for its ratio")
     if a.baseline_bench:
         print("in memory, double frames, baseline build: " + ", ".join(f"S={S} {m['baseline64']:.2f}" for S, m, _ in rows))
     if a.large:
@@ -131,7 +141,7 @@ def main():
         print(f"decoding alone (iic_bench read-frames, the BigTIFF): {decode:.1f} frames/s")
         for S, m, rss8 in rows:
             print(f"peak RSS of iic autocorr, S={S}: {a.frames} frames {rss8:.0f} MB; "
-                  f"{a.large} frames (BigTIFF, {size_gb:.1f} GB) {large[S][1]:.0f} MB")
+                  f"{a.large} frames (BigTIFF, {size_gb:.1f} GB) {large[S][1]:.0f} MB (the largest of its passes)")
 
 
 if __name__ == "__main__":

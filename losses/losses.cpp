@@ -172,7 +172,7 @@ const std::vector<LossEntry>& loss_registry() {
        [](const torch::Tensor& p, const torch::Tensor& t, const torch::Tensor& w) { return weighted_mean((p - t).square(), w); }},
       {"msssim", "1 - multi-scale SSIM (3 scales at 127x127, weighted mean): when coarse and fine structure both matter",
        [](const torch::Tensor& p, const torch::Tensor& t, const torch::Tensor& w) { return ms_ssim_loss(p, t, w); }},
-      {"sqrt_ssim", "1 - SSIM of signed square roots: tames the dynamic range so faint long lags count; the default, best measured on noisy data",
+      {"sqrt_ssim", "1 - SSIM of signed square roots: tames the dynamic range so faint long lags count; fits their noise in real estimates",
        [](const torch::Tensor& p, const torch::Tensor& t, const torch::Tensor& w) {
          SsimOptions o;
          return 1 - ssim(soft_sqrt(p), soft_sqrt(t), o, w);

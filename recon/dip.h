@@ -48,10 +48,14 @@ struct DipOptions {
   // rounding level.
   std::string kernels = "iic";
   // How the predicted autocorrelation is scaled onto the measured one (at
-  // unit peak): "peak", "peak_unmasked" (both peaks over the unmasked lags
-  // only), "sum", or "fit" (least squares over the unmasked lags); the
-  // others measured no better (README).
-  std::string normalize = "peak";
+  // unit peak): "fit" (least squares over the unmasked lags), "peak",
+  // "peak_unmasked" (both peaks over the unmasked lags only) or "sum".
+  // "fit": a zero lag that conditioning filled (with its largest
+  // neighbour, a lower bound of the true one) is masked and sets nothing,
+  // where "peak" scales the whole target by it; measured more
+  // self-consistent on the real estimates and no worse on the simulations
+  // (docs/quality.md).
+  std::string normalize = "fit";
   int restarts = 1;             // > 1: that many short trials with different seeds, the best continues
   // Ensemble: > 1 runs that many independent reconstructions (network and
   // input seeds seed, seed + 1, ...; the held-out lags of `seed` for all, so

@@ -679,6 +679,28 @@ TEST(Model, MaskedPeakNormalisationIgnoresTheMaskedZeroLag) {
   EXPECT_NEAR(normalize_autocorr(a, "peak", w).amax().item<double>(), 1.0, 1e-6);  // "peak": the zero lag
 }
 
+TEST(Model, FitScaleIsTheLeastSquaresScaleOverTheUnmaskedLags) {
+  // A prediction 3x the target on the unmasked lags, garbage on the masked
+  // zero lag: the fitted scale is 1/3 whatever the masked value (a filled-in
+  // zero lag cannot set it), and on unmasked lags the result is the target.
+  torch::Tensor t = torch::rand({1, 1, 9, 9}, torch::kFloat64) + 0.1;
+  torch::Tensor w = torch::ones_like(t);
+  w.index_put_({0, 0, 4, 4}, 0.0);
+  torch::Tensor p = 3 * t;
+  for (double masked : {0.0, 1e6}) {
+    p.index_put_({0, 0, 4, 4}, masked);
+    const torch::Tensor s = fit_scale(p, t, w);
+    EXPECT_LT(((s - t) * w).abs().max().item<double>(), 1e-12) << "masked value " << masked;
+    EXPECT_NEAR(s.index({0, 0, 4, 4}).item<double>(), masked / 3, 1e-9 * (1 + masked));
+  }
+  // Against the closed form on arbitrary data: s = sum w p t / sum w p^2.
+  const torch::Tensor q = torch::rand({1, 1, 9, 9}, torch::kFloat64);
+  const double s = ((w * q * t).sum() / (w * q * q).sum()).item<double>();
+  EXPECT_LT((fit_scale(q, t, w) - s * q).abs().max().item<double>(), 1e-12);
+  // Anti-correlated: the scale is clamped at 0 (an autocorrelation is not negated).
+  EXPECT_EQ(fit_scale(-q, t, w).abs().max().item<double>(), 0.0);
+}
+
 TEST(Dip, HugeLearningRateStopsWithAFiniteBest) {
   const cv::Mat ac = autocorrelation(render_glyph("latin-F", 16));
   DipOptions o;
