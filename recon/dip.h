@@ -91,11 +91,13 @@ struct DipOptions {
   // Total-variation prior: the loss gains tv * sum |grad latent| / sum
   // latent (anisotropic, relative to the latent's mass, so that scaling the
   // latent, which the normalised autocorrelation cannot see, does not lower
-  // it). 0: none. 0.02 measured on bench/quality.sh (docs/quality.md): it
-  // suppresses the speckle the network otherwise fits into binary objects
-  // from noisy lags (DIP / HIO at 32 realizations 0.85 -> 0.75; 0.1 is too
-  // strong: strokes merge).
-  double tv = 0.02;
+  // it). 0: none. It suppresses the speckle the network otherwise fits into
+  // binary objects from noisy lags (DIP / HIO at 32 realizations 0.85 ->
+  // 0.75 at 0.02; 0.1 is too strong: strokes merge). 0.025 measured
+  // (docs/quality.md): the real estimates' reconstructions more
+  // self-consistent than at 0.02 and than HIO's on every object, the
+  // simulations within seed noise of 0.02 (0.03: 0.81 x HIO at 256).
+  double tv = 0.025;
   // The target's noise floor: the DIP fits the measured autocorrelation with
   // its power spectrum less this many noise sigmas, clipped at 0
   // (floor_power_spectrum, what HIO's noise floor does to its magnitudes),
