@@ -478,9 +478,9 @@ TEST(Reconstruct, DipBeatsHioOnANoisyGlyphOverSeeds) {
   std::sort(hio.begin(), hio.end());
   std::sort(dip.begin(), dip.end());
   for (size_t i = 0; i < dip.size(); ++i) std::printf("sorted: DIP %.3f HIO %.3f\n", dip[i], hio[i]);
-  // Measured (seeds 0-4, the defaults): DIP 0.22-0.30, median 0.266; HIO
-  // 0.54-0.61, median 0.583 (HIO varies between runs with its machine-measured
-  // FFT plans: 0.51-0.57 in another; DIP scaled to unit peak instead of by
+  // Measured (seeds 0-4, the defaults): DIP 0.21-0.32, median 0.260; HIO
+  // 0.51-0.57, median 0.539 (HIO varies between runs with its machine-measured
+  // FFT plans: 0.54-0.61 in another; DIP scaled to unit peak instead of by
   // least squares: median 0.353). The aim of docs/quality.md: DIP's median at
   // most 0.8 x HIO's.
   EXPECT_LT(dip[2], 0.45) << "DIP median";
