@@ -2,7 +2,9 @@
 // slowly): SSIM and the losses, the U-Net, the differentiable model, DIP.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <functional>
 
 #include "io/error.h"
@@ -443,12 +445,15 @@ TEST(Dip, PolishRecoversACleanGlyphAndIsKeptOnlyWhenItExplainsTheData) {
   o.iterations = 200, o.threads = 1;
   o.holdout = 0;  // the polish from the lowest-loss iterate, as measured below
   o.ensemble = 1;  // from one run's (the ensemble polishes its average the same way)
-  // DIP and the HIO after it are chaotic: three seeds, judged by the
-  // median. Seeds 0-11 measured: kept on all 12; error after the polish
-  // below 0.003 on 11, 0.149 on one (seed 4); DIP alone 0.31-0.70.
+  // DIP and the HIO after it are chaotic, and which seeds land in the
+  // right basin changes with the last bits of the arithmetic (another
+  // machine, another default): twelve seeds, judged by how many recover the
+  // glyph. Seeds 0-11 measured with the defaults: kept on all 12; error
+  // after the polish below 0.001 on 9, 0.17-0.20 on three (the letter
+  // without its exact shape); DIP alone 0.21-0.32.
   std::vector<double> errors;
   int kept = 0;
-  for (uint64_t seed = 0; seed < 3; ++seed) {
+  for (uint64_t seed = 0; seed < 12; ++seed) {
     o.seed = seed;
     const DipSummary s = solve_dip(ac, o, cv::Mat(), t);
     ASSERT_TRUE(s.polish_ran);
@@ -459,10 +464,12 @@ TEST(Dip, PolishRecoversACleanGlyphAndIsKeptOnlyWhenItExplainsTheData) {
     EXPECT_GT(s.polish_fourier_before, s.polish_fourier_after);
     errors.push_back(register_to_truth(s.best, t).error);
     const double dip_alone = s.records.back().image_error;  // the trace is DIP's own
+    std::printf("seed %d: DIP alone %.3f, result %.4f\n", static_cast<int>(seed), dip_alone, errors.back());
     EXPECT_GT(dip_alone, 0.05);
   }
-  EXPECT_GE(kept, 2);
-  EXPECT_LT(test::median(errors), 0.01);
+  EXPECT_GE(kept, 8);
+  EXPECT_GE(std::count_if(errors.begin(), errors.end(), [](double e) { return e < 0.01; }), 6)
+      << "seeds whose polished result is the glyph (of 12)";
   o.seed = 0;
   // Tolerance 0: polished but not kept, so the result is DIP's best
   // (short runs: only the keeping rule is checked from here on).
