@@ -43,11 +43,21 @@ def run(cmd, **kw):
     return out, usage.ru_maxrss / 1024.0, time.perf_counter() - t0
 
 
+# The in-memory run the BigTIFF is compared with: 16-bit frames, 4 distinct
+# ones cycled (the cache sees new data, as it does from a file).
+DISTINCT_U16 = ("--type", "u16", "--distinct", "4")
+
+
 def rate_from(out):
     m = re.search(r"= ([0-9.]+) frames/s", out)
     if not m:
         sys.exit(f"no rate in: {out}")
     return float(m.group(1))
+
+
+def in_memory(bench, a, S, *options):
+    """frames/s of `iic_bench frontend` on a.frames frames at sub-image S."""
+    return rate_from(run([bench, "frontend", "--frames", str(a.frames), "--subimage", str(S), *options])[0])
 
 
 def autocorr(a, frames, S, out):
@@ -91,11 +101,11 @@ def main():
         rss = []
         for _ in range(a.repeats):
             if a.baseline_bench:
-                r["baseline64"].append(rate_from(run([a.baseline_bench, "frontend", "--frames", str(a.frames), "--subimage", str(S)])[0]))
-            r["mem64"].append(rate_from(run([a.bench, "frontend", "--frames", str(a.frames), "--subimage", str(S)])[0]))
-            r["mem16"].append(rate_from(run([a.bench, "frontend", "--frames", str(a.frames), "--subimage", str(S), "--type", "u16"])[0]))
-            r["mem16x4"].append(rate_from(run([a.bench, "frontend", "--frames", str(a.frames), "--subimage", str(S), "--type", "u16", "--distinct", "4"])[0]))
-            r["mem16pass"].append(rate_from(run([a.bench, "frontend", "--frames", str(a.frames), "--subimage", str(S), "--type", "u16", "--whole-pass"])[0]))
+                r["baseline64"].append(in_memory(a.baseline_bench, a, S))
+            r["mem64"].append(in_memory(a.bench, a, S))
+            r["mem16"].append(in_memory(a.bench, a, S, "--type", "u16"))
+            r["mem16x4"].append(in_memory(a.bench, a, S, *DISTINCT_U16))
+            r["mem16pass"].append(in_memory(a.bench, a, S, "--type", "u16", "--whole-pass"))
             fps, m = autocorr(a, w("stack.tif"), S, w("out"))
             r["stack"].append(fps)
             rss.append(m)
@@ -116,7 +126,7 @@ def main():
             # the machine's speed wanders between runs.
             beside, passes, big_rss = [], [], []
             for _ in range(a.large_repeats):
-                beside.append(rate_from(run([a.bench, "frontend", "--frames", str(a.frames), "--subimage", str(S), "--type", "u16", "--distinct", "4"])[0]))
+                beside.append(in_memory(a.bench, a, S, *DISTINCT_U16))
                 fps, m = autocorr(a, w("large.tif"), S, w("out"))
                 passes.append(fps)
                 big_rss.append(m)
