@@ -131,9 +131,8 @@ void TiffStack::read(size_t page, cv::Mat& out) {
   TIFFGetFieldDefaulted(tif_, TIFFTAG_PLANARCONFIG, &planar);
   if (w == 0 || h == 0 || w > (1u << 20) || h > (1u << 20))
     throw InputError(where + ": image size " + std::to_string(w) + " x " + std::to_string(h) + " is out of range");
-  const uchar* before = out.data;
+  out.allocator = huge_page_allocator();  // used only where `out` needs new memory
   out.create(int(h), int(w), type);
-  if (out.data != before) advise_huge_pages(out.data, out.total() * out.elemSize());  // a fresh buffer
   if (TIFFIsTiled(tif_)) read_tiles(where, out);
   else read_strips(where, out);
 }

@@ -25,15 +25,33 @@ namespace {
 // transform of one tile does, so this halves the work. A tile without a
 // partner is paired with zeros, which the same identity covers exactly.
 struct Worker {
-  Worker(int S) : pair(size_t(S) * S), spec(size_t(S) * S), sum_i(size_t(S) * S, 0.0), sum_p(size_t(S) * S, 0.0) {
-    // The transform buffers are first written by the first frame's tiles.
-    advise_huge_pages(pair.data(), pair.size() * sizeof(pair[0]));
-    advise_huge_pages(spec.data(), spec.size() * sizeof(spec[0]));
+  explicit Worker(int S)
+      : n(size_t(S) * S),
+        memory(offset(4)),
+        pair(at<fftw_complex>(0)),
+        spec(at<fftw_complex>(1)),
+        sum_i(at<double>(2)),
+        sum_p(at<double>(3)) {}
+  size_t n;              // S^2
+  HugePageBlock memory;  // the four arrays below, zero-filled, on huge pages (cheap first touches)
+  fftw_complex *pair, *spec;
+  double* sum_i;   // sum of the tiles
+  double* sum_p;   // sum over pairs of |F(a + i b)|^2, full S x S spectrum
+  long count = 0;  // tiles (not pairs)
+
+ private:
+  // Where array k starts in the block (k = 4: the block's size): the two
+  // complex arrays, then the two real ones, each rounded up to 64 bytes, so
+  // that all start on FFTW's SIMD alignment (the block itself is aligned to
+  // 2 MiB) and both transform buffers share it.
+  size_t offset(int k) const {
+    const size_t bytes[4] = {n * sizeof(fftw_complex), n * sizeof(fftw_complex), n * sizeof(double), n * sizeof(double)};
+    size_t at = 0;
+    for (int i = 0; i < k; ++i) at += (bytes[i] + 63) / 64 * 64;
+    return at;
   }
-  ComplexBuffer pair, spec;
-  std::vector<double> sum_i;  // sum of the tiles
-  std::vector<double> sum_p;  // sum over pairs of |F(a + i b)|^2, full S x S spectrum
-  long count = 0;             // tiles (not pairs)
+  template <typename T>
+  T* at(int k) const { return reinterpret_cast<T*>(static_cast<char*>(memory.data()) + offset(k)); }
 };
 }  // namespace
 
@@ -58,7 +76,7 @@ struct FrontEnd::Impl {
   void accumulate(Worker& w, int tiles) {
     const size_t n = size_t(S) * S;
     for (size_t i = 0; i < n; ++i) w.sum_i[i] += w.pair[i][0] + w.pair[i][1];
-    plan.c2c(w.pair.data(), w.spec.data());
+    plan.c2c(w.pair, w.spec);
     for (size_t i = 0; i < n; ++i) w.sum_p[i] += w.spec[i][0] * w.spec[i][0] + w.spec[i][1] * w.spec[i][1];
     w.count += tiles;
   }
@@ -159,14 +177,14 @@ void FrontEnd::transform_share(int wi, const Prepared& p) {
   Worker& w = *m.workers[wi];
   const int S = m.S, nw = p.workers;
   auto load = [&](int k, int part) {
-    p.load_tile(p.frame, p.dark, (k / p.tiles_x) * S, (k % p.tiles_x) * S, S, w.pair.data(), part);
+    p.load_tile(p.frame, p.dark, (k / p.tiles_x) * S, (k % p.tiles_x) * S, S, w.pair, part);
   };
   for (int k = wi; k < p.tiles; k += 2 * nw) {
     load(k, 0);
     const bool second = k + nw < p.tiles;
     if (second) load(k + nw, 1);
     else
-      for (size_t i = 0; i < w.pair.size(); ++i) w.pair[i][1] = 0.0;
+      for (size_t i = 0; i < w.n; ++i) w.pair[i][1] = 0.0;
     m.accumulate(w, second ? 2 : 1);
   }
 }

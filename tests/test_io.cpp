@@ -6,6 +6,7 @@
 #endif
 
 #include <algorithm>
+#include <cstdint>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -39,16 +40,52 @@ TEST(HeapReuse, BlocksOfMegabytesComeFromTheHeapNotMmap) {
 }
 #endif
 
-TEST(HeapReuse, HugePagesAreAskedForWhereTheKernelGivesThemOnRequest) {
+namespace {
+bool huge_pages_on_request() {
   std::ifstream sys("/sys/kernel/mm/transparent_hugepage/enabled");
   std::string mode;
   std::getline(sys, mode);
-  if (mode.find("[madvise]") == std::string::npos && mode.find("[always]") == std::string::npos)
-    GTEST_SKIP() << "transparent huge pages are off here (" << (mode.empty() ? "no sysfs entry" : mode) << ")";
-  std::vector<char> buffer(8 << 20, 'x');  // unaligned on purpose: the whole pages inside are advised
-  EXPECT_TRUE(advise_huge_pages(buffer.data() + 1, buffer.size() - 1));
-  EXPECT_EQ(std::count(buffer.begin(), buffer.end(), 'x'), long(buffer.size()));  // the contents stay
-  EXPECT_FALSE(advise_huge_pages(buffer.data() + 1, 16));  // no whole page inside
+  return mode.find("[madvise]") != std::string::npos || mode.find("[always]") != std::string::npos;
+}
+bool aligned_to_huge_page(const void* p) { return reinterpret_cast<uintptr_t>(p) % HugePageBlock::kHugePage == 0; }
+}  // namespace
+
+TEST(HeapReuse, AHugePageBlockIsAlignedZeroFilledAndMovable) {
+  HugePageBlock block((5 << 20) + 3);  // not a whole number of huge pages: rounded up inside
+  ASSERT_NE(block.data(), nullptr);
+  EXPECT_TRUE(aligned_to_huge_page(block.data()));
+  EXPECT_EQ(block.size(), size_t(5 << 20) + 3);
+  auto* bytes = static_cast<unsigned char*>(block.data());
+  EXPECT_EQ(std::count(bytes, bytes + block.size(), 0), long(block.size()));
+  std::fill(bytes, bytes + block.size(), 0xab);  // all of it writable
+  if (huge_pages_on_request()) {
+    EXPECT_TRUE(block.huge_pages());
+  }
+  HugePageBlock moved(std::move(block));
+  EXPECT_EQ(block.data(), nullptr);
+  EXPECT_EQ(moved.data(), bytes);
+  EXPECT_EQ(moved.size(), size_t(5 << 20) + 3);
+  EXPECT_EQ(static_cast<unsigned char*>(moved.data())[moved.size() - 1], 0xab);
+}
+
+TEST(HeapReuse, MatsFromTheHugePageAllocatorBehaveAsOpenCvsOwn) {
+  cv::Mat m;
+  m.allocator = huge_page_allocator();
+  m.create(300, 401, CV_16U);
+  ASSERT_TRUE(m.isContinuous());
+  EXPECT_TRUE(aligned_to_huge_page(m.data));
+  EXPECT_EQ(m.step[0], 401 * sizeof(uint16_t));
+  cv::randu(m, 0, 4096);
+  const uchar* data = m.data;
+  m.create(300, 401, CV_16U);  // same size and type: the same memory
+  EXPECT_EQ(m.data, data);
+  cv::Mat shared = m;  // reference counted as any Mat
+  const cv::Mat copy = m.clone();
+  m.release();
+  EXPECT_EQ(cv::norm(shared, copy, cv::NORM_INF), 0.0);
+  shared.release();  // the last reference unmaps the block (ASan builds would flag a leak or a double free)
+  m.create(20, 30, CV_64F);  // the allocator stays with the Mat
+  EXPECT_TRUE(aligned_to_huge_page(m.data));
 }
 
 TEST(ImageIo, Float32TiffRoundTripIsBitExact) {
