@@ -16,6 +16,7 @@ python3-numpy, python3-pil) for the numpy column.
 
 usage: bench/frontend_disk.py WORKDIR [--repeats 3] [--sizes 448 449]
        [--large 200] [--large-repeats 3] [--iic build/bin/iic] [--bench build/bin/iic_bench]
+       [--baseline-bench OTHER/iic_bench] [--baseline-iic OTHER/iic]
        (WORKDIR needs about 5.5 GB; the frames are kept for reruns)
 """
 import argparse
@@ -60,8 +61,8 @@ def in_memory(bench, a, S, *options):
     return rate_from(run([bench, "frontend", "--frames", str(a.frames), "--subimage", str(S), *options])[0])
 
 
-def autocorr(a, frames, S, out):
-    _, rss, _ = run([a.iic, "autocorr", "--quiet", "--frames", frames, "--subimage", str(S), "--out", out])
+def autocorr(a, frames, S, out, iic=None):
+    _, rss, _ = run([iic or a.iic, "autocorr", "--quiet", "--frames", frames, "--subimage", str(S), "--out", out])
     with open(os.path.join(out, "summary.json")) as f:
         return json.load(f)["frames_per_second"], rss
 
@@ -84,6 +85,7 @@ def main():
     p.add_argument("--iic", default=os.path.join(ROOT, "build/bin/iic"))
     p.add_argument("--bench", default=os.path.join(ROOT, "build/bin/iic_bench"))
     p.add_argument("--baseline-bench", help="another build's iic_bench: its in-memory rate beside this build's")
+    p.add_argument("--baseline-iic", help="another build's iic: its rate from the TIFF stack beside this build's")
     a = p.parse_args()
     os.makedirs(a.workdir, exist_ok=True)
     w = lambda *n: os.path.join(a.workdir, *n)
@@ -98,6 +100,8 @@ def main():
         r = {k: [] for k in ("mem64", "mem16", "mem16x4", "mem16pass", "stack", "folder", "numpy")}
         if a.baseline_bench:
             r["baseline64"] = []
+        if a.baseline_iic:
+            r["baseline_stack"] = []
         rss = []
         for _ in range(a.repeats):
             if a.baseline_bench:
@@ -106,6 +110,8 @@ def main():
             r["mem16"].append(in_memory(a.bench, a, S, "--type", "u16"))
             r["mem16x4"].append(in_memory(a.bench, a, S, *DISTINCT_U16))
             r["mem16pass"].append(in_memory(a.bench, a, S, "--type", "u16", "--whole-pass"))
+            if a.baseline_iic:
+                r["baseline_stack"].append(autocorr(a, w("stack.tif"), S, w("out"), a.baseline_iic)[0])
             fps, m = autocorr(a, w("stack.tif"), S, w("out"))
             r["stack"].append(fps)
             rss.append(m)
@@ -114,6 +120,7 @@ def main():
         med = {k: statistics.median(v) for k, v in r.items()}
         rows.append((S, med, statistics.median(rss)))
         print(f"S={S}: " + ", ".join(f"{k} {v:.2f}" for k, v in med.items()) + " frames/s", flush=True)
+        print(f"S={S} ranges: " + ", ".join(f"{k} {min(v):.2f}-{max(v):.2f}" for k, v in r.items()), flush=True)
 
     large = {}
     if a.large:
@@ -146,6 +153,8 @@ def main():
           "each after an in-memory run (4 distinct 16-bit frames) for its ratio")
     if a.baseline_bench:
         print("in memory, double frames, baseline build: " + ", ".join(f"S={S} {m['baseline64']:.2f}" for S, m, _ in rows))
+    if a.baseline_iic:
+        print("from the TIFF stack, baseline build: " + ", ".join(f"S={S} {m['baseline_stack']:.2f}" for S, m, _ in rows))
     if a.large:
         size_gb = os.path.getsize(w("large.tif")) / 1e9
         print(f"decoding alone (iic_bench read-frames, the BigTIFF): {decode:.1f} frames/s")
