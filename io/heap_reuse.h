@@ -20,9 +20,10 @@ bool keep_freed_memory_for_reuse();
 // Memory for the front end's large buffers (camera frames, transform scratch,
 // sums), in whole 2 MiB pages aligned to 2 MiB, on which the kernel is asked
 // for transparent huge pages where it gives them on request (`madvise`,
-// Debian's default). On a VM a first touch of a 4 KiB page costs about
-// 13 us: 24 MB of fresh 4 KiB pages take ~75 ms to fault in, the same on
-// huge pages ~2 ms. A block of malloc'd memory can only be advised for the
+// Debian's default). On a VM with shadow page tables (the machines this was
+// measured on) a first touch of a 4 KiB page costs about 13 us: 24 MB of
+// fresh 4 KiB pages take ~75 ms to fault in, the same on huge pages ~2 ms
+// (docs/frames.md). A block of malloc'd memory can only be advised for the
 // whole huge pages inside it, and its ragged ends (up to 4 MiB) stay on small
 // pages, so the block is mapped whole and aligned instead. Falls back to
 // ordinary pages where huge pages are off. Zero-filled (fresh anonymous

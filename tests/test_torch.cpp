@@ -451,9 +451,17 @@ TEST(Dip, PolishRecoversACleanGlyphAndIsKeptOnlyWhenItExplainsTheData) {
   // glyph. Seeds 0-11 measured with the defaults: kept on all 12; error
   // after the polish below 0.001 on 9, 0.17-0.20 on three (the letter
   // without its exact shape); DIP alone 0.21-0.32.
+  // Under the sanitizers (a debug build, 20x slower) twelve seeds would
+  // outlast the test's timeout: two seeds check the memory and the
+  // keeping rule there, the count is judged in the optimised build.
+#if defined(__SANITIZE_ADDRESS__)
+  const uint64_t seeds = 2;
+#else
+  const uint64_t seeds = 12;
+#endif
   std::vector<double> errors;
   int kept = 0;
-  for (uint64_t seed = 0; seed < 12; ++seed) {
+  for (uint64_t seed = 0; seed < seeds; ++seed) {
     o.seed = seed;
     const DipSummary s = solve_dip(ac, o, cv::Mat(), t);
     ASSERT_TRUE(s.polish_ran);
@@ -467,9 +475,11 @@ TEST(Dip, PolishRecoversACleanGlyphAndIsKeptOnlyWhenItExplainsTheData) {
     std::printf("seed %d: DIP alone %.3f, result %.4f\n", static_cast<int>(seed), dip_alone, errors.back());
     EXPECT_GT(dip_alone, 0.05);
   }
-  EXPECT_GE(kept, 8);
-  EXPECT_GE(std::count_if(errors.begin(), errors.end(), [](double e) { return e < 0.01; }), 6)
-      << "seeds whose polished result is the glyph (of 12)";
+  if (seeds == 12) {
+    EXPECT_GE(kept, 8);
+    EXPECT_GE(std::count_if(errors.begin(), errors.end(), [](double e) { return e < 0.01; }), 6)
+        << "seeds whose polished result is the glyph (of 12)";
+  }
   o.seed = 0;
   // Tolerance 0: polished but not kept, so the result is DIP's best
   // (short runs: only the keeping rule is checked from here on).
