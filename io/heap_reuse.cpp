@@ -78,17 +78,6 @@ HugePageBlock::HugePageBlock(HugePageBlock&& o) noexcept
       mapped_(std::exchange(o.mapped_, 0)),
       advised_(std::exchange(o.advised_, false)) {}
 
-HugePageBlock& HugePageBlock::operator=(HugePageBlock&& o) noexcept {
-  if (this != &o) {
-    HugePageBlock old(std::move(*this));
-    data_ = std::exchange(o.data_, nullptr);
-    bytes_ = std::exchange(o.bytes_, 0);
-    mapped_ = std::exchange(o.mapped_, 0);
-    advised_ = std::exchange(o.advised_, false);
-  }
-  return *this;
-}
-
 namespace {
 
 // cv::Mat data in a HugePageBlock, which UMatData::handle owns.

@@ -27,7 +27,8 @@ bool keep_freed_memory_for_reuse();
 // whole huge pages inside it, and its ragged ends (up to 4 MiB) stay on small
 // pages, so the block is mapped whole and aligned instead. Falls back to
 // ordinary pages where huge pages are off. Zero-filled (fresh anonymous
-// memory). Non-copyable; the mapping lives as long as the block.
+// memory). Non-copyable, movable by construction; the mapping lives as
+// long as the block.
 class HugePageBlock {
  public:
   explicit HugePageBlock(size_t bytes);  // throws std::bad_alloc
@@ -35,7 +36,7 @@ class HugePageBlock {
   HugePageBlock(const HugePageBlock&) = delete;
   HugePageBlock& operator=(const HugePageBlock&) = delete;
   HugePageBlock(HugePageBlock&& o) noexcept;
-  HugePageBlock& operator=(HugePageBlock&& o) noexcept;
+  HugePageBlock& operator=(HugePageBlock&&) = delete;
 
   void* data() const { return data_; }
   size_t size() const { return bytes_; }     // as asked for
