@@ -79,8 +79,11 @@ int frontend(int argc, char** argv) {
     // end (its first frame and first-touch of every buffer included), the
     // frames handed over by add_frames as from a file, but from memory.
     const auto a = clk::now();
-    fe.add_frames(size_t(frames), [&](size_t i, cv::Mat&) { return pool[i % pool.size()]; },
-                  [](size_t i) { return "frame " + std::to_string(i); });
+    FrameRows in_memory;
+    in_memory.size = [&](size_t i) { return pool[i % pool.size()].size(); };
+    in_memory.read = [&](size_t i, int row0, int n, cv::Mat&) { return pool[i % pool.size()].rowRange(row0, row0 + n); };
+    in_memory.name = [](size_t i) { return "frame " + std::to_string(i); };
+    fe.add_frames(size_t(frames), in_memory);
     const double s = std::chrono::duration<double>(clk::now() - a).count() / frames;
     std::printf("frontend %dx%d %s x%d S=%d, whole pass of %d frames from a fresh start: %.4f s/frame = %.2f frames/s\n",
                 cols, rows, type.c_str(), distinct, S, frames, s, 1.0 / s);

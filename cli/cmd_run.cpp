@@ -91,9 +91,7 @@ void frames_stages(const Config& cfg, RunState& st) {
   } else {
     st.stages.push_back({"simulate", false, "the scene gives measured frames"});
     FrameSource src(in.get_strings("frames", {}), roi);
-    fe.add_frames(
-        src.size(), [&](size_t i, cv::Mat& buffer) { return read_finite_frame(src, i, buffer); },
-        [&](size_t i) { return src.name(i); });
+    fe.add_frames(src.size(), frame_rows(src));
   }
   FrontEndResult res = fe.finish();
   // No crop by default: conditioning finds the support, and it needs lags

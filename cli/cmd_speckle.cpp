@@ -76,9 +76,7 @@ int cmd_autocorr(int argc, char** argv) {
   rec.open(r["out"].as<std::string>());
   FrontEnd fe(fo);  // plans the transform (from the wisdom file once measured)
   const auto t0 = std::chrono::steady_clock::now();
-  fe.add_frames(
-      src.size(), [&](size_t i, cv::Mat& buffer) { return read_finite_frame(src, i, buffer); },
-      [&](size_t i) { return src.name(i); });
+  fe.add_frames(src.size(), frame_rows(src));
   const auto t1 = std::chrono::steady_clock::now();
   FrontEndResult res = fe.finish();
   const double frames_seconds = std::chrono::duration<double>(t1 - t0).count();

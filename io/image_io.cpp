@@ -94,20 +94,20 @@ cv::Mat read_image(const std::string& path, const std::optional<cv::Rect>& roi) 
 
 namespace {
 template <typename T>
-void require_finite_as(const cv::Mat& m, const std::string& what) {
+void require_finite_as(const cv::Mat& m, const std::string& what, int first_row) {
   for (int r = 0; r < m.rows; ++r) {
     const T* p = m.ptr<T>(r);
     for (int c = 0; c < m.cols; ++c)
       if (!std::isfinite(p[c]))
-        throw InputError(what + ": pixel (x=" + std::to_string(c) + ", y=" + std::to_string(r) +
+        throw InputError(what + ": pixel (x=" + std::to_string(c) + ", y=" + std::to_string(first_row + r) +
                          ") is " + (std::isnan(p[c]) ? "NaN" : "Inf") + "; expected finite values");
   }
 }
 }  // namespace
 
-void require_finite(const cv::Mat& m, const std::string& what) {
-  if (m.depth() == CV_64F) require_finite_as<double>(m, what);
-  else if (m.depth() == CV_32F) require_finite_as<float>(m, what);
+void require_finite(const cv::Mat& m, const std::string& what, int first_row) {
+  if (m.depth() == CV_64F) require_finite_as<double>(m, what, first_row);
+  else if (m.depth() == CV_32F) require_finite_as<float>(m, what, first_row);
 }
 
 FrameSource::FrameSource(const std::vector<std::string>& paths, std::optional<cv::Rect> roi) : roi_(roi) {
@@ -161,10 +161,48 @@ cv::Mat FrameSource::read_native(size_t i, cv::Mat& buffer) const {
     return roi_view(buffer, roi_, what);
   }
   std::lock_guard<std::mutex> lock(open_mutex_);
+  stack(e).read(size_t(std::max(e.page, 0)), buffer);
+  return roi_view(buffer, roi_, what);
+}
+
+TiffStack& FrameSource::stack(const Entry& e) const {
   // One open stack, kept while its pages are read in order.
   if (!open_ || open_->path() != e.file) open_ = std::make_unique<TiffStack>(e.file);
-  open_->read(size_t(std::max(e.page, 0)), buffer);
-  return roi_view(buffer, roi_, what);
+  return *open_;
+}
+
+const cv::Mat& FrameSource::decoded(size_t i) const {
+  if (decoded_index_ != i) {
+    const Entry& e = entries_.at(i);
+    decoded_index_ = SIZE_MAX;  // until the decode succeeds
+    decoded_ = e.page < 0 ? decode_with_opencv(e.file) : decode_page_with_opencv(e.file, e.page, name(i));
+    decoded_index_ = i;
+  }
+  return decoded_;
+}
+
+cv::Size FrameSource::frame_size(size_t i) const {
+  const Entry& e = entries_.at(i);
+  std::lock_guard<std::mutex> lock(open_mutex_);
+  const cv::Size whole = e.streamable ? stack(e).page_size(size_t(std::max(e.page, 0))) : decoded(i).size();
+  return roi_rect(whole, roi_, name(i)).size();
+}
+
+cv::Mat FrameSource::read_rows(size_t i, int row0, int rows, cv::Mat& buffer) const {
+  const Entry& e = entries_.at(i);
+  const std::string what = name(i);
+  std::lock_guard<std::mutex> lock(open_mutex_);
+  const cv::Size whole = e.streamable ? stack(e).page_size(size_t(std::max(e.page, 0))) : decoded(i).size();
+  const cv::Rect r = roi_rect(whole, roi_, what);
+  if (row0 < 0 || rows < 1 || row0 + rows > r.height)
+    throw InputError(what + ": rows " + std::to_string(row0) + "-" + std::to_string(row0 + rows - 1) + " lie outside its " +
+                     std::to_string(r.height) + " rows");
+  if (!e.streamable) {
+    decoded(i)(cv::Rect(r.x, r.y + row0, r.width, rows)).copyTo(buffer);
+    return buffer;
+  }
+  stack(e).read_rows(size_t(std::max(e.page, 0)), r.y + row0, rows, buffer);
+  return buffer.colRange(r.x, r.x + r.width);
 }
 
 cv::Mat read_finite_frame(const FrameSource& src, size_t i) {

@@ -2,6 +2,7 @@
 // Reading measurements and writing results. Every array in iic is a
 // single-channel cv::Mat of doubles (CV_64FC1); this is where files become
 // such arrays and back.
+#include <cstdint>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -21,8 +22,9 @@ class TiffStack;
 cv::Mat read_image(const std::string& path, const std::optional<cv::Rect>& roi = std::nullopt);
 
 // Throws InputError if a float `m` holds NaN or Inf, naming `what` and the
-// first bad pixel (integer images are finite by construction).
-void require_finite(const cv::Mat& m, const std::string& what);
+// first bad pixel (integer images are finite by construction); `first_row`:
+// the image row that m's row 0 is (for a band of rows).
+void require_finite(const cv::Mat& m, const std::string& what, int first_row = 0);
 
 // Streams frames from a list of paths: single images, multi-page TIFF and
 // BigTIFF stacks (through libtiff, page by page: io/tiff_stack.h) and folders
@@ -44,6 +46,17 @@ class FrameSource {
   // result is a view of the ROI inside it. Reads may come from another
   // thread than the constructor's, one at a time per buffer.
   cv::Mat read_native(size_t i, cv::Mat& buffer) const;
+  // Frame i's size (the ROI's, where one is given, checked to lie inside):
+  // from the file's directory for a TIFF libtiff reads, else by decoding it
+  // (kept for its rows).
+  cv::Size frame_size(size_t i) const;
+  // Rows [row0, row0 + rows) of frame i (in the ROI's coordinates), in its
+  // own pixel type, into `buffer` (reused when its size and type match);
+  // the result is a view inside it. A TIFF page of uncompressed strips is
+  // read straight from the file, these rows only (TiffStack::read_rows);
+  // anything else is decoded once per frame and its rows copied. One thread
+  // at a time.
+  cv::Mat read_rows(size_t i, int row0, int rows, cv::Mat& buffer) const;
   std::string name(size_t i) const;
 
  private:
@@ -53,10 +66,14 @@ class FrameSource {
     bool streamable;  // a TIFF libtiff decodes directly (else OpenCV)
   };
   void add_file(const std::string& path);
+  TiffStack& stack(const Entry& e) const;    // the entry's stack, opened (caller holds open_mutex_)
+  const cv::Mat& decoded(size_t i) const;    // frame i decoded by OpenCV, kept until another is asked for
   std::vector<Entry> entries_;
   std::optional<cv::Rect> roi_;
   mutable std::unique_ptr<TiffStack> open_;  // the stack being read
   mutable std::mutex open_mutex_;
+  mutable cv::Mat decoded_;                 // the last frame decoded by OpenCV (read_rows, frame_size)
+  mutable size_t decoded_index_ = SIZE_MAX;
 };
 
 // Frame i of `src`, checked with require_finite (InputError naming it):

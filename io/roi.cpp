@@ -26,16 +26,20 @@ cv::Rect parse_roi(const std::string& text) {
   return {v[0], v[1], v[2], v[3]};
 }
 
-cv::Mat roi_view(const cv::Mat& img, const std::optional<cv::Rect>& roi, const std::string& what) {
-  if (!roi) return img;
+cv::Rect roi_rect(cv::Size size, const std::optional<cv::Rect>& roi, const std::string& what) {
+  if (!roi) return cv::Rect(cv::Point(0, 0), size);
   const cv::Rect r = *roi;
-  if (r.x + r.width > img.cols || r.y + r.height > img.rows) {
+  if (r.x + r.width > size.width || r.y + r.height > size.height) {
     std::ostringstream m;
     m << what << ": ROI " << r.x << "," << r.y << "," << r.width << "," << r.height
-      << " lies outside the " << img.cols << " x " << img.rows << " image";
+      << " lies outside the " << size.width << " x " << size.height << " image";
     throw InputError(m.str());
   }
-  return img(r);
+  return r;
+}
+
+cv::Mat roi_view(const cv::Mat& img, const std::optional<cv::Rect>& roi, const std::string& what) {
+  return roi ? img(roi_rect(img.size(), roi, what)) : img;
 }
 
 cv::Mat crop_to_roi(const cv::Mat& img, const std::optional<cv::Rect>& roi, const std::string& what) {

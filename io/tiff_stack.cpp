@@ -2,10 +2,13 @@
 
 #include <algorithm>
 #include <cstdarg>
+#include <cerrno>
 #include <cstdio>
+#include <cstring>
 #include <memory>
 
 #include <tiffio.h>
+#include <unistd.h>
 
 #include "io/atomic_file.h"
 #include "io/error.h"
@@ -117,24 +120,106 @@ void TiffStack::select(size_t page) {
   current_ = page;
 }
 
+TiffStack::Page TiffStack::current_page(const std::string& where) {
+  Page p;
+  p.type = page_type(tif_);
+  if (p.type < 0) throw InputError(where + ": " + describe_layout(tif_) + "; expected one sample of 8/16-bit integer or 32/64-bit float");
+  uint32_t w = 0, h = 0;
+  TIFFGetField(tif_, TIFFTAG_IMAGEWIDTH, &w);
+  TIFFGetField(tif_, TIFFTAG_IMAGELENGTH, &h);
+  if (w == 0 || h == 0 || w > (1u << 20) || h > (1u << 20))
+    throw InputError(where + ": image size " + std::to_string(w) + " x " + std::to_string(h) + " is out of range");
+  p.width = int(w), p.height = int(h);
+  uint16_t compression = COMPRESSION_NONE, fill = FILLORDER_MSB2LSB;
+  TIFFGetFieldDefaulted(tif_, TIFFTAG_COMPRESSION, &compression);
+  TIFFGetFieldDefaulted(tif_, TIFFTAG_FILLORDER, &fill);
+  p.raw = !TIFFIsTiled(tif_) && compression == COMPRESSION_NONE && fill == FILLORDER_MSB2LSB;
+  return p;
+}
+
 void TiffStack::read(size_t page, cv::Mat& out) {
   std::lock_guard<std::mutex> lock(mutex_);
   const std::string where = path_ + " page " + std::to_string(page);
   if (page >= pages_) throw InputError(where + ": the file has " + std::to_string(pages_) + " pages");
   select(page);
-  const int type = page_type(tif_);
-  if (type < 0) throw InputError(where + ": " + describe_layout(tif_) + "; expected one sample of 8/16-bit integer or 32/64-bit float");
-  uint32_t w = 0, h = 0;
-  TIFFGetField(tif_, TIFFTAG_IMAGEWIDTH, &w);
-  TIFFGetField(tif_, TIFFTAG_IMAGELENGTH, &h);
-  uint16_t planar = PLANARCONFIG_CONTIG;
-  TIFFGetFieldDefaulted(tif_, TIFFTAG_PLANARCONFIG, &planar);
-  if (w == 0 || h == 0 || w > (1u << 20) || h > (1u << 20))
-    throw InputError(where + ": image size " + std::to_string(w) + " x " + std::to_string(h) + " is out of range");
+  decode(current_page(where), where, out);
+}
+
+void TiffStack::decode(const Page& p, const std::string& where, cv::Mat& out) {
   out.allocator = huge_page_allocator();  // used only where `out` needs new memory
-  out.create(int(h), int(w), type);
+  out.create(p.height, p.width, p.type);
   if (TIFFIsTiled(tif_)) read_tiles(where, out);
   else read_strips(where, out);
+}
+
+cv::Size TiffStack::page_size(size_t page) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  const std::string where = path_ + " page " + std::to_string(page);
+  if (page >= pages_) throw InputError(where + ": the file has " + std::to_string(pages_) + " pages");
+  select(page);
+  const Page p = current_page(where);
+  return {p.width, p.height};
+}
+
+void TiffStack::read_rows(size_t page, int row0, int rows, cv::Mat& out) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  const std::string where = path_ + " page " + std::to_string(page);
+  if (page >= pages_) throw InputError(where + ": the file has " + std::to_string(pages_) + " pages");
+  select(page);
+  const Page p = current_page(where);
+  if (row0 < 0 || rows < 1 || row0 + rows > p.height)
+    throw InputError(where + ": rows " + std::to_string(row0) + "-" + std::to_string(row0 + rows - 1) +
+                     " lie outside its " + std::to_string(p.height) + " rows");
+  out.allocator = huge_page_allocator();
+  out.create(rows, p.width, p.type);
+  if (p.raw) return read_raw_rows(where, row0, out);
+  if (decoded_page_ != page) {
+    decoded_page_ = SIZE_MAX;  // until the decode below succeeds
+    decode(p, where, decoded_);
+    decoded_page_ = page;
+  }
+  decoded_.rowRange(row0, row0 + rows).copyTo(out);
+}
+
+// Uncompressed strips hold their rows one after the other at the strip's
+// offset: rows are read with pread() from there (libtiff keeps its own file
+// position, which pread leaves alone) and byte-swapped where the file's byte
+// order is not the machine's, which is all libtiff's own decode does to them.
+void TiffStack::read_raw_rows(const std::string& where, int row0, cv::Mat& out) {
+  const size_t row_bytes = out.cols * out.elemSize();
+  if (size_t(TIFFScanlineSize64(tif_)) != row_bytes) throw InputError(where + ": unexpected scanline size");
+  uint32_t rows_per_strip = 0;
+  TIFFGetFieldDefaulted(tif_, TIFFTAG_ROWSPERSTRIP, &rows_per_strip);
+  const int per_strip = int(std::min<uint32_t>(std::max<uint32_t>(rows_per_strip, 1), uint32_t(1) << 20));
+  const int fd = TIFFFileno(tif_);
+  for (int r = row0; r < row0 + out.rows;) {
+    const uint32_t strip = uint32_t(r / per_strip);
+    const int in_strip = r - int(strip) * per_strip;
+    const int n = std::min(per_strip - in_strip, row0 + out.rows - r);
+    const auto cannot = [&](const std::string& why) {
+      return InputError(where + ": cannot read rows " + std::to_string(r) + "-" + std::to_string(r + n - 1) + " (" + why + ")");
+    };
+    if (strip >= TIFFNumberOfStrips(tif_)) throw cannot("no strip holds them");
+    const uint64_t offset = TIFFGetStrileOffset(tif_, strip), bytes = TIFFGetStrileByteCount(tif_, strip);
+    const uint64_t begin = uint64_t(in_strip) * row_bytes, want = uint64_t(n) * row_bytes;
+    if (offset == 0 || begin + want > bytes) throw cannot("the strip is shorter than its rows: truncated or corrupt?");
+    char* dst = reinterpret_cast<char*>(out.ptr(r - row0));
+    for (uint64_t done = 0; done < want;) {
+      const ssize_t got = pread(fd, dst + done, size_t(want - done), off_t(offset + begin + done));
+      if (got < 0 && errno == EINTR) continue;
+      if (got <= 0) throw cannot(got == 0 ? "the file ends before them: truncated?" : std::strerror(errno));
+      done += uint64_t(got);
+    }
+    r += n;
+  }
+  if (!TIFFIsByteSwapped(tif_)) return;
+  const tmsize_t samples = tmsize_t(out.total());
+  switch (out.elemSize()) {
+    case 2: TIFFSwabArrayOfShort(reinterpret_cast<uint16_t*>(out.data), samples); break;
+    case 4: TIFFSwabArrayOfLong(reinterpret_cast<uint32_t*>(out.data), samples); break;
+    case 8: TIFFSwabArrayOfDouble(reinterpret_cast<double*>(out.data), samples); break;
+    default: break;  // bytes
+  }
 }
 
 // Strips are whole rows: each decodes straight into its rows of `out`.

@@ -5,6 +5,7 @@
 // reader cannot do this: it decodes a whole multi-page file (or re-walks it
 // for every page) into freshly allocated images, and cannot write BigTIFF.
 #include <cstddef>
+#include <cstdint>
 #include <functional>
 #include <mutex>
 #include <string>
@@ -39,11 +40,30 @@ class TiffStack {
   // unsupported layout or data that cannot be decoded (truncated).
   void read(size_t page, cv::Mat& out);
 
+  // Page `page`'s size (columns x rows), from its directory; the same
+  // errors as read() for a page it cannot decode.
+  cv::Size page_size(size_t page);
+
+  // Rows [row0, row0 + rows) of page `page`, every column, into `out`
+  // (reused as by read()). A page of uncompressed strips (what cameras and
+  // iic write) is read straight from the file, these rows only, one read
+  // per strip they touch, so a frame can be handed on band by band while
+  // the rest of it is still on disk; any other page is decoded whole, once,
+  // and its rows copied from that decode until another page is asked for.
+  void read_rows(size_t page, int row0, int rows, cv::Mat& out);
+
  private:
+  struct Page {
+    int width = 0, height = 0, type = -1;
+    bool raw = false;  // uncompressed strips: read_raw_rows can read any rows directly
+  };
   void count_pages();
   void select(size_t page);  // makes `page` libtiff's current directory
+  Page current_page(const std::string& where);  // the current page's layout, checked
+  void decode(const Page& p, const std::string& where, cv::Mat& out);
   void read_strips(const std::string& where, cv::Mat& out);
   void read_tiles(const std::string& where, cv::Mat& out);
+  void read_raw_rows(const std::string& where, int row0, cv::Mat& out);
 
   std::string path_;
   TIFF* tif_ = nullptr;
@@ -51,6 +71,8 @@ class TiffStack {
   size_t current_ = 0;
   bool streamable_ = true;
   cv::Mat tile_;  // one decoded tile, reused
+  cv::Mat decoded_;                // read_rows' whole page where it cannot read rows directly
+  size_t decoded_page_ = SIZE_MAX;  // which page decoded_ holds
   std::string last_error_;  // libtiff's last message for this handle
   std::mutex mutex_;
 };

@@ -10,6 +10,7 @@
 
 #include "io/error.h"
 #include "io/heap_reuse.h"
+#include "io/image_io.h"
 #include "io/progress.h"
 #include "physics/fftw_plan.h"
 
@@ -72,6 +73,28 @@ struct FrontEnd::Impl {
     for (int k = 0; k < t; ++k) workers.push_back(std::make_unique<Worker>(S));
   }
 
+  // Worker wi's share of a frame of `tiles` tiles among nw workers: tiles
+  // wi, wi + nw, wi + 2 nw, ..., two per transform (k with k + nw). The
+  // share depends only on wi and the frame's size, so every tile lands in
+  // the same worker's sums whichever way the frames arrive. `load(k, part)`
+  // puts tile k into half `part` of the pair; `need(k)` comes first with the
+  // last tile the pair loads, `past(k)` after it with the first tile the
+  // worker will load next (or `tiles`).
+  template <class Need, class Load, class Past>
+  void transform_share(int wi, int nw, int tiles, Need need, Load load, Past past) {
+    Worker& w = *workers[size_t(wi)];
+    for (int k = wi; k < tiles; k += 2 * nw) {
+      const bool second = k + nw < tiles;
+      need(second ? k + nw : k);
+      load(w, k, 0);
+      if (second) load(w, k + nw, 1);
+      else
+        for (size_t i = 0; i < w.n; ++i) w.pair[i][1] = 0.0;
+      accumulate(w, second ? 2 : 1);
+      past(std::min(k + 2 * nw, tiles));
+    }
+  }
+
   // Transform the pair in w.pair (`tiles` = 1 or 2 of them) and accumulate it.
   void accumulate(Worker& w, int tiles) {
     const size_t n = size_t(S) * S;
@@ -131,163 +154,209 @@ TileLoader tile_loader(int depth, const std::string& what) {
 
 }  // namespace
 
-// A frame checked against the first one and ready for its tiles: what every
-// worker needs to transform its share.
-struct FrontEnd::Prepared {
-  cv::Mat frame, dark;
-  TileLoader load_tile = nullptr;
-  int tiles_x = 0, tiles = 0, workers = 0;
+// Where a frame's tiles are (row-major, tiles_x to a row of S pixel rows)
+// and how many workers share them.
+struct FrontEnd::Layout {
+  int tiles_x = 0, tiles_y = 0, tiles = 0, workers = 0;
 };
 
-FrontEnd::Prepared FrontEnd::prepare(const cv::Mat& frame, const std::string& what) {
+FrontEnd::Layout FrontEnd::layout(cv::Size frame, const std::string& what) {
   Impl& m = *impl_;
-  if (frame.channels() != 1) throw InputError(what + ": expected one channel, got " + std::to_string(frame.channels()));
-  Prepared p;
-  p.load_tile = tile_loader(frame.depth(), what);
   const int S = m.S;
-  if (frame.rows < S || frame.cols < S)
-    throw InputError(what + ": " + std::to_string(frame.cols) + " x " + std::to_string(frame.rows) +
+  if (frame.height < S || frame.width < S)
+    throw InputError(what + ": " + std::to_string(frame.width) + " x " + std::to_string(frame.height) +
                      " px is smaller than one " + std::to_string(S) + " x " + std::to_string(S) + " sub-image");
-  if (m.frame_rows >= 0 && (frame.rows != m.frame_rows || frame.cols != m.frame_cols))
-    throw InputError(what + ": " + std::to_string(frame.cols) + " x " + std::to_string(frame.rows) +
+  if (m.frame_rows >= 0 && (frame.height != m.frame_rows || frame.width != m.frame_cols))
+    throw InputError(what + ": " + std::to_string(frame.width) + " x " + std::to_string(frame.height) +
                      " px differs from the first frame's " + std::to_string(m.frame_cols) + " x " +
                      std::to_string(m.frame_rows) + " px; all frames must have one size");
-  m.frame_rows = frame.rows, m.frame_cols = frame.cols;
   if (m.opt.dark) {
-    if (m.opt.dark->size() != frame.size())
+    if (m.opt.dark->size() != frame)
       throw InputError("dark frame: " + std::to_string(m.opt.dark->cols) + " x " + std::to_string(m.opt.dark->rows) +
-                       " px does not match " + what + " (" + std::to_string(frame.cols) + " x " +
-                       std::to_string(frame.rows) + ")");
+                       " px does not match " + what + " (" + std::to_string(frame.width) + " x " +
+                       std::to_string(frame.height) + ")");
     CV_Assert(m.opt.dark->type() == CV_64FC1);
-    p.dark = *m.opt.dark;
   }
-  p.frame = frame;
-  p.tiles_x = frame.cols / S;
-  p.tiles = p.tiles_x * (frame.rows / S);
-  p.workers = std::min<int>(int(m.workers.size()), p.tiles);
+  m.frame_rows = frame.height, m.frame_cols = frame.width;
+  Layout l;
+  l.tiles_x = frame.width / S;
+  l.tiles_y = frame.height / S;
+  l.tiles = l.tiles_x * l.tiles_y;
+  l.workers = std::min<int>(int(m.workers.size()), l.tiles);
   ++m.frames;
-  return p;
+  return l;
 }
 
-// Worker wi's share of a frame: tiles wi, wi + nw, wi + 2 nw, ..., two per
-// transform. The share depends only on wi and the frame's size, so every
-// tile lands in the same worker's sums whichever way the frames arrive.
-void FrontEnd::transform_share(int wi, const Prepared& p) {
-  Impl& m = *impl_;
-  Worker& w = *m.workers[wi];
-  const int S = m.S, nw = p.workers;
-  auto load = [&](int k, int part) {
-    p.load_tile(p.frame, p.dark, (k / p.tiles_x) * S, (k % p.tiles_x) * S, S, w.pair, part);
-  };
-  for (int k = wi; k < p.tiles; k += 2 * nw) {
-    load(k, 0);
-    const bool second = k + nw < p.tiles;
-    if (second) load(k + nw, 1);
-    else
-      for (size_t i = 0; i < w.n; ++i) w.pair[i][1] = 0.0;
-    m.accumulate(w, second ? 2 : 1);
-  }
+namespace {
+TileLoader checked_loader(const cv::Mat& pixels, const std::string& what) {
+  if (pixels.channels() != 1) throw InputError(what + ": expected one channel, got " + std::to_string(pixels.channels()));
+  return tile_loader(pixels.depth(), what);
 }
+}  // namespace
 
 void FrontEnd::add_frame(const cv::Mat& frame, const std::string& what) {
-  const Prepared p = prepare(frame, what);
+  Impl& m = *impl_;
+  const TileLoader load_tile = checked_loader(frame, what);
+  const Layout l = layout(frame.size(), what);
+  const cv::Mat dark = m.opt.dark ? *m.opt.dark : cv::Mat();
+  const int S = m.S;
+  auto share = [&](int wi) {
+    m.transform_share(
+        wi, l.workers, l.tiles, [](int) {},
+        [&](Worker& w, int k, int part) {
+          load_tile(frame, dark, (k / l.tiles_x) * S, (k % l.tiles_x) * S, S, w.pair, part);
+        },
+        [](int) {});
+  };
   std::vector<std::thread> pool;
-  for (int wi = 1; wi < p.workers; ++wi) pool.emplace_back([&, wi] { transform_share(wi, p); });
-  transform_share(0, p);
+  for (int wi = 1; wi < l.workers; ++wi) pool.emplace_back(share, wi);
+  share(0);
   for (auto& t : pool) t.join();
 }
 
 namespace {
-// The hand-over between the reading thread and the workers of add_frames:
-// frames are published into a ring of slots in order; a slot is reused once
-// every worker is done with the frame in it.
-struct FrameRing {
-  static constexpr size_t kSlots = 2;
+// The hand-over between the reading thread and the workers of add_frames.
+// Bands, one row of tiles of one frame (band frame x tiles_y + row), are
+// published into a ring of slots in order; a slot is refilled once every
+// worker has moved past the band in it.
+struct BandRing {
   std::mutex mutex;
   std::condition_variable changed;
-  size_t published = 0;              // frames 0..published-1 are in their slots
-  std::vector<size_t> done;          // per worker: frames it has finished
-  std::exception_ptr error;          // the first error: everyone leaves
+  size_t published = 0;        // bands 0..published-1 are in their slots
+  std::vector<size_t> next;    // per worker: the first band it may still read
+  std::exception_ptr error;    // the first error: everyone leaves
 
-  size_t all_done() const { return done.empty() ? 0 : *std::min_element(done.begin(), done.end()); }
+  size_t all_past() const { return next.empty() ? 0 : *std::min_element(next.begin(), next.end()); }
   void fail(std::exception_ptr e) {
     std::lock_guard<std::mutex> lock(mutex);
     if (!error) error = e;
     changed.notify_all();
   }
 };
+
+struct BandSlot {
+  cv::Mat buffer;           // the reader's, reused
+  cv::Mat rows, dark;       // S rows of the frame (a view inside the buffer or the reader's memory) and of the dark frame
+  TileLoader load = nullptr;
+};
+
+struct Abandoned {};  // a worker leaves because another thread failed
+
+// Slots in the ring: a worker's pair (tiles k and k + nw) spans up to
+// (tiles_x - 1 + nw) / tiles_x + 1 bands, all of which must fit beside the
+// band being read; two more let the reader run ahead of the slowest worker.
+size_t ring_slots(int tiles_x, int workers) { return size_t((tiles_x - 1 + workers) / tiles_x) + 3; }
 }  // namespace
 
-void FrontEnd::add_frames(size_t count, const FrameReader& read, const std::function<std::string(size_t)>& name) {
+void FrontEnd::add_frames(size_t count, const FrameRows& frames) {
   if (count == 0) return;
-  // The calling thread reads (decodes) frame i + 1 into one of two buffers
-  // while the workers transform frame i from the other; memory stays at two
-  // frames whatever the count, and a reader that reuses its buffer
-  // (FrameSource::read_native) allocates nothing per frame (a third buffer
-  // measured no faster: each fresh 24 MB buffer costs ~6 ms of page faults
-  // in a short run). Unlike add_frame, the workers do not wait for each
+  // Bands rather than whole frames: a run touches a few bands of fresh
+  // memory instead of two whole frames (a 24 MB frame took 36-53 ms to read
+  // into fresh memory, 2-10 ms into a used buffer), the first tiles are
+  // transformed while the rest of the first frame is still being read, and
+  // a band just read is still in cache when its tiles are loaded
+  // (docs/frames.md). Unlike add_frame, the workers do not wait for each
   // other at the end of a frame: on two cores the reading thread takes its
   // time from one worker at a time, and with a wait at every frame the
   // other would idle that long too (200-frame BigTIFF at S = 448: 44.8-54.2
-  // -> 56.6-65.3 frames/s, docs/frames.md). Each worker still takes the same
-  // tiles of every frame in the same order, so the sums are add_frame's bit
-  // for bit.
-  FrameRing ring;
-  cv::Mat buffers[FrameRing::kSlots];
-  Prepared slots[FrameRing::kSlots];
+  // -> 56.6-65.3 frames/s). Each worker still takes the same tiles of every
+  // frame in the same order, so the sums are add_frame's bit for bit.
+  Impl& m = *impl_;
+  const int S = m.S;
+  BandRing ring;
+  std::vector<BandSlot> slots;
+  Layout l;
+  size_t bands = 0;  // per frame
   Progress progress("front end", long(count), "frames");
-  std::vector<std::thread> workers;
+  auto wait = [&](std::unique_lock<std::mutex>& lock, auto ready) {
+    ring.changed.wait(lock, [&] { return ring.error || ready(); });
+    if (ring.error) throw Abandoned{};
+  };
   auto work = [&](int wi) {
     try {
       for (size_t i = 0; i < count; ++i) {
-        const Prepared* p;
-        {
-          std::unique_lock<std::mutex> lock(ring.mutex);
-          ring.changed.wait(lock, [&] { return ring.error || ring.published > i; });
-          if (ring.error) return;
-          p = &slots[i % FrameRing::kSlots];
-        }
-        transform_share(wi, *p);
-        std::lock_guard<std::mutex> lock(ring.mutex);
-        ring.done[size_t(wi)] = i + 1;
-        ring.changed.notify_all();
+        const size_t first = i * bands;
+        auto band_of = [&](int k) { return first + size_t(k / l.tiles_x); };
+        m.transform_share(
+            wi, l.workers, l.tiles,
+            [&](int k) {
+              std::unique_lock<std::mutex> lock(ring.mutex);
+              wait(lock, [&] { return ring.published > band_of(k); });
+            },
+            [&](Worker& w, int k, int part) {
+              const BandSlot& b = slots[band_of(k) % slots.size()];
+              b.load(b.rows, b.dark, 0, (k % l.tiles_x) * S, S, w.pair, part);
+            },
+            [&](int k) {
+              std::lock_guard<std::mutex> lock(ring.mutex);
+              ring.next[size_t(wi)] = k < l.tiles ? band_of(k) : first + bands;
+              ring.changed.notify_all();
+            });
       }
+    } catch (const Abandoned&) {
     } catch (...) {
       ring.fail(std::current_exception());
     }
   };
+  std::vector<std::thread> workers;
+  auto read_band = [&](size_t i, int b, const std::string& what) {
+    const size_t q = i * bands + size_t(b);
+    {
+      // The slot of band q held band q - slots: wait until every worker is past it.
+      std::unique_lock<std::mutex> lock(ring.mutex);
+      wait(lock, [&] { return ring.all_past() + slots.size() > q; });
+      progress.update(long(ring.all_past() / bands));
+    }
+    BandSlot& slot = slots[q % slots.size()];
+    slot.rows = frames.read(i, b * S, S, slot.buffer);
+    if (slot.rows.rows != S || slot.rows.cols != m.frame_cols)
+      throw InputError(what + ": rows " + std::to_string(b * S) + "-" + std::to_string(b * S + S - 1) + " came as " +
+                       std::to_string(slot.rows.cols) + " x " + std::to_string(slot.rows.rows) + " px; expected " +
+                       std::to_string(m.frame_cols) + " x " + std::to_string(S));
+    slot.load = checked_loader(slot.rows, what);
+    slot.dark = m.opt.dark ? m.opt.dark->rowRange(b * S, b * S + S) : cv::Mat();
+    std::lock_guard<std::mutex> lock(ring.mutex);
+    ring.published = q + 1;
+    ring.changed.notify_all();
+  };
   try {
     for (size_t i = 0; i < count; ++i) {
-      {
-        // The slot of frame i held frame i - kSlots: wait until it is done.
-        std::unique_lock<std::mutex> lock(ring.mutex);
-        ring.changed.wait(lock, [&] { return ring.error || ring.all_done() + FrameRing::kSlots > i; });
-        if (ring.error) break;
-        progress.update(long(ring.all_done()));
+      const std::string what = frames.name(i);
+      const Layout frame = layout(frames.size(i), what);
+      if (i == 0) {  // the first frame fixes the layout, and so the ring and the workers
+        l = frame;
+        bands = size_t(l.tiles_y);
+        slots.resize(ring_slots(l.tiles_x, l.workers));
+        ring.next.assign(size_t(l.workers), 0);
+        for (int wi = 0; wi < l.workers; ++wi) workers.emplace_back(work, wi);
       }
-      const size_t slot = i % FrameRing::kSlots;
-      Prepared p = prepare(read(i, buffers[slot]), name(i));
-      std::lock_guard<std::mutex> lock(ring.mutex);
-      slots[slot] = std::move(p);
-      ring.published = i + 1;
-      if (i == 0) {  // the first frame fixes how many workers there are
-        ring.done.assign(size_t(slots[0].workers), 0);
-        for (int wi = 0; wi < slots[0].workers; ++wi) workers.emplace_back(work, wi);
-      }
-      ring.changed.notify_all();
+      for (int b = 0; b < l.tiles_y; ++b) read_band(i, b, what);
     }
+  } catch (const Abandoned&) {
   } catch (...) {
     ring.fail(std::current_exception());
   }
   {
     std::unique_lock<std::mutex> lock(ring.mutex);
-    while (!ring.error && ring.all_done() < count) {
+    while (!ring.error && ring.all_past() < count * bands) {
       ring.changed.wait(lock);
-      progress.update(long(ring.all_done()));
+      progress.update(long(ring.all_past() / bands));
     }
   }
   for (auto& t : workers) t.join();
   if (ring.error) std::rethrow_exception(ring.error);
+}
+
+FrameRows frame_rows(const FrameSource& src) {
+  FrameRows f;
+  f.size = [&src](size_t i) { return src.frame_size(i); };
+  f.read = [&src](size_t i, int row0, int rows, cv::Mat& buffer) {
+    cv::Mat band = src.read_rows(i, row0, rows, buffer);
+    require_finite(band, src.name(i), row0);
+    return band;
+  };
+  f.name = [&src](size_t i) { return src.name(i); };
+  return f;
 }
 
 FrontEndResult FrontEnd::finish() const {

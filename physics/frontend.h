@@ -5,6 +5,7 @@
 #include <functional>
 #include <memory>
 #include <optional>
+#include <string>
 
 #include <opencv2/core.hpp>
 
@@ -31,6 +32,25 @@ struct FrontEndResult {
   int tiles_x = 0, tiles_y = 0;  // per frame
 };
 
+// What add_frames reads: each frame's size first, then its rows, top to
+// bottom, band after band, from one thread.
+struct FrameRows {
+  // Frame i's size (columns x rows), before any of its rows are read.
+  std::function<cv::Size(size_t i)> size;
+  // Rows [row0, row0 + rows) of frame i, one channel of a type add_frame
+  // takes: read into `buffer` (the front end keeps one per band of its
+  // ring and passes it back for reuse) or a view of memory that outlives
+  // the run.
+  std::function<cv::Mat(size_t i, int row0, int rows, cv::Mat& buffer)> read;
+  std::function<std::string(size_t i)> name;  // for error messages
+};
+
+class FrameSource;
+// The frames of `src` (io/image_io.h) as add_frames reads them, band by
+// band, each band checked for NaN and Inf (InputError naming the frame and
+// the pixel). `src` must outlive the result.
+FrameRows frame_rows(const FrameSource& src);
+
 // Streaming accumulator: frames are added one at a time, accumulated in
 // double precision; memory stays O(S^2) whatever the number of frames.
 class FrontEnd {
@@ -45,24 +65,25 @@ class FrontEnd {
   // The first frame fixes the size; a later frame of another size, or one
   // smaller than one sub-image, throws InputError naming `what`.
   void add_frame(const cv::Mat& frame, const std::string& what = "frame");
-  // Reads frame i into (or as a view of) the buffer it is given, and returns it.
-  using FrameReader = std::function<cv::Mat(size_t i, cv::Mat& buffer)>;
-  // Frames 0..count-1 from `read`, in order, each named by `name`: the
-  // calling thread reads (decodes) frame i + 1 into one of two buffers
-  // while worker threads transform frame i, so reading overlaps the
-  // transforms, and the workers do not wait for each other between
-  // frames. Same result as calling add_frame on each in turn, bit for bit;
-  // an exception from `read` propagates.
-  void add_frames(size_t count, const FrameReader& read, const std::function<std::string(size_t)>& name);
+  // Frames 0..count-1, handed over by bands of S rows (one row of tiles):
+  // the calling thread reads band b + 1 (or the next frame's first) into a
+  // small ring of band buffers while worker threads transform the tiles of
+  // the bands already read, so reading overlaps the transforms from the
+  // first band on, memory stays at a few bands whatever the frame size and
+  // count, and rows below the last whole row of tiles are never read. The
+  // workers do not wait for each other between frames. Same result as
+  // calling add_frame on each frame in turn, bit for bit; an exception from
+  // the reader propagates.
+  void add_frames(size_t count, const FrameRows& frames);
   FrontEndResult finish() const;
   long subimages() const;
 
  private:
   struct Impl;
-  struct Prepared;
-  // Checks a frame against the first (size, type, dark frame) and counts it.
-  Prepared prepare(const cv::Mat& frame, const std::string& what);
-  void transform_share(int worker, const Prepared& frame);
+  struct Layout;
+  // Checks a frame's size against the first's and the dark frame's, counts
+  // the frame, and returns where its tiles are.
+  Layout layout(cv::Size frame, const std::string& what);
   std::unique_ptr<Impl> impl_;
 };
 

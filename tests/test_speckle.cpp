@@ -1,6 +1,7 @@
 // Autocorrelation, the speckle front end and the simulator.
 #include <gtest/gtest.h>
 
+#include <array>
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
@@ -273,42 +274,79 @@ TEST(FrontEnd, MatchesAReferenceComputationAndIsThreadCountIndependent) {
   }
 }
 
-TEST(FrontEnd, ReadingAheadGivesTheSameResultAndPassesErrorsOn) {
-  // More frames than the ring's two slots, and workers that do not wait
-  // for each other between frames: still add_frame's sums bit for bit.
+namespace {
+// Frames held in memory, handed over as views of their rows; `asked`, if
+// given, records every band asked for (frame, first row, rows).
+FrameRows rows_of(const std::vector<cv::Mat>& frames, std::vector<std::array<int, 3>>* asked = nullptr) {
+  FrameRows f;
+  f.size = [&frames](size_t i) { return frames[i].size(); };
+  f.read = [&frames, asked](size_t i, int row0, int rows, cv::Mat&) {
+    if (asked) asked->push_back({int(i), row0, rows});
+    return frames[i].rowRange(row0, row0 + rows);
+  };
+  f.name = [](size_t i) { return std::to_string(i); };
+  return f;
+}
+}  // namespace
+
+TEST(FrontEnd, ReadingAheadByBandsGivesTheSameResultAndPassesErrorsOn) {
+  // More bands than the ring's slots, workers that do not wait for each
+  // other between frames, pairs of tiles that span bands (three workers,
+  // three tiles to a row of tiles) or several (one tile to a row): still
+  // add_frame's sums bit for bit, each band read once, in order, and the
+  // rows below the last whole row of tiles never.
+  for (const cv::Size size : {cv::Size(45, 30), cv::Size(16, 64)}) {
+    std::vector<cv::Mat> frames;
+    for (int k = 0; k < 7; ++k) frames.push_back(iic::test::random_image(size.height, size.width, 20 + k));
+    const int S = 15, tiles = (size.width / S) * (size.height / S);
+    for (int threads : {1, 2, 3}) {
+      FrontEndOptions fo;
+      fo.fft_plan = "estimate";
+      fo.subimage = S;
+      fo.threads = threads;
+      FrontEnd one_by_one(fo), ahead(fo);
+      for (const auto& f : frames) one_by_one.add_frame(f);
+      std::vector<std::array<int, 3>> asked;
+      ahead.add_frames(frames.size(), rows_of(frames, &asked));
+      const FrontEndResult a = one_by_one.finish(), b = ahead.finish();
+      EXPECT_EQ(b.frames, 7);
+      EXPECT_EQ(b.subimages, 7 * tiles);
+      EXPECT_EQ(cv::norm(a.autocorr - b.autocorr, cv::NORM_INF), 0.0) << size << " " << threads;
+      EXPECT_EQ(cv::norm(a.power_spectrum - b.power_spectrum, cv::NORM_INF), 0.0) << size << " " << threads;
+      const int bands = size.height / S;
+      ASSERT_EQ(asked.size(), size_t(7 * bands));
+      for (size_t q = 0; q < asked.size(); ++q)
+        EXPECT_EQ(asked[q], (std::array<int, 3>{int(q) / bands, int(q) % bands * S, S})) << q;
+    }
+  }
+  // A reader that fails on the first band, mid-frame, or after the ring has
+  // wrapped; a frame of another size: the error comes out, nothing hangs.
   std::vector<cv::Mat> frames;
   for (int k = 0; k < 7; ++k) frames.push_back(iic::test::random_image(30, 45, 20 + k));
-  const auto name = [](size_t i) { return std::to_string(i); };
   for (int threads : {1, 2, 3}) {
     FrontEndOptions fo;
     fo.fft_plan = "estimate";
     fo.subimage = 15;
     fo.threads = threads;
-    FrontEnd one_by_one(fo), ahead(fo);
-    for (const auto& f : frames) one_by_one.add_frame(f);
-    ahead.add_frames(frames.size(), [&](size_t i, cv::Mat&) { return frames[i]; }, name);
-    const FrontEndResult a = one_by_one.finish(), b = ahead.finish();
-    EXPECT_EQ(b.frames, 7);
-    EXPECT_EQ(b.subimages, 42);
-    EXPECT_EQ(cv::norm(a.autocorr - b.autocorr, cv::NORM_INF), 0.0) << threads;
-    EXPECT_EQ(cv::norm(a.power_spectrum - b.power_spectrum, cv::NORM_INF), 0.0) << threads;
-    // A reader that fails on the first frame, mid-run, or after the ring
-    // has wrapped; a frame of another size: the error comes out, nothing hangs.
-    for (size_t bad : {size_t(0), size_t(2), size_t(5)}) {
+    for (const auto& [bad_frame, bad_row] : {std::pair{0, 0}, std::pair{2, 15}, std::pair{5, 0}}) {
       FrontEnd failing(fo);
-      EXPECT_THROW(failing.add_frames(
-                       7,
-                       [&](size_t i, cv::Mat&) -> cv::Mat {
-                         if (i == bad) throw InputError("frame " + std::to_string(i) + ": corrupt");
-                         return frames[i];
-                       },
-                       name),
-                   InputError)
-          << bad;
+      FrameRows f = rows_of(frames);
+      const auto read = f.read;
+      f.read = [&, read](size_t i, int row0, int rows, cv::Mat& buffer) -> cv::Mat {
+        if (int(i) == bad_frame && row0 == bad_row) throw InputError("frame " + std::to_string(i) + ": corrupt");
+        return read(i, row0, rows, buffer);
+      };
+      EXPECT_THROW(failing.add_frames(7, f), InputError) << bad_frame;
     }
     FrontEnd resized(fo);
     const cv::Mat other = iic::test::random_image(30, 30, 9);
-    EXPECT_THROW(resized.add_frames(7, [&](size_t i, cv::Mat&) { return i == 4 ? other : frames[i]; }, name), InputError);
+    FrameRows f = rows_of(frames);
+    f.size = [&](size_t i) { return i == 4 ? other.size() : frames[i].size(); };
+    EXPECT_THROW(resized.add_frames(7, f), InputError);
+    FrontEnd short_rows(fo);
+    f = rows_of(frames);
+    f.read = [&](size_t i, int row0, int rows, cv::Mat&) { return frames[i].rowRange(row0, row0 + rows - (i == 3)); };
+    EXPECT_THROW(short_rows.add_frames(7, f), InputError);
   }
 }
 

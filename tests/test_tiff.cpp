@@ -5,6 +5,8 @@
 
 #include <tiffio.h>
 
+#include <opencv2/imgcodecs.hpp>
+
 #include <filesystem>
 #include <fstream>
 
@@ -195,12 +197,13 @@ TEST(FrameSource, ADarkStackIsAveragedOverTheRoi) {
   EXPECT_DOUBLE_EQ(mean.at<double>(2, 2), (10.0 + 80.0 + 30.0) / 3);
 }
 
-// The streamed estimate (16-bit pages decoded into reused buffers, read ahead
-// on another thread, an ROI view, converted tile by tile, a dark stack
-// subtracted there) is the in-memory estimate of the same frames, bit for bit:
-// both convert the same integers to the same doubles and subtract in the same
-// order.
-TEST(FrontEnd, FromAStackOnDiskEqualsTheSameFramesInMemory) {
+// The streamed estimate (16-bit pages handed over band by band: read
+// straight from an uncompressed BigTIFF, or decoded whole from a tiled LZW
+// stack and from a folder of PNGs; read ahead on another thread, an ROI,
+// converted tile by tile, a dark stack subtracted there) is the in-memory
+// estimate of the same frames, bit for bit: both convert the same integers
+// to the same doubles and subtract in the same order.
+TEST(FrontEnd, FromFilesOnDiskEqualsTheSameFramesInMemory) {
   TempDir d;
   std::vector<cv::Mat> frames;
   for (int k = 0; k < 5; ++k) {
@@ -210,6 +213,10 @@ TEST(FrontEnd, FromAStackOnDiskEqualsTheSameFramesInMemory) {
   }
   const cv::Mat dark_page(70, 90, CV_16U, cv::Scalar(17));
   write_tiff_pages(d / "stack.tif", frames.size(), [&](size_t k) { return frames[k]; }, /*big=*/true);
+  write_tiled_lzw(d / "lzw.tif", frames, 16);
+  std::filesystem::create_directories(d / "png");
+  for (size_t k = 0; k < frames.size(); ++k)
+    ASSERT_TRUE(cv::imwrite(d / ("png/frame" + std::to_string(k) + ".png"), frames[k]));
   write_tiff_pages(d / "dark.tif", 2, [&](size_t) { return dark_page; });
   const cv::Rect roi(3, 5, 80, 60);
   FrontEndOptions fo;
@@ -217,21 +224,105 @@ TEST(FrontEnd, FromAStackOnDiskEqualsTheSameFramesInMemory) {
   fo.subimage = 25;
   fo.threads = 2;
   fo.dark = mean_frame(FrameSource({d / "dark.tif"}, roi));
-  FrontEnd in_memory(fo), from_disk(fo);
+  FrontEnd in_memory(fo);
   for (const cv::Mat& f : frames) {
     cv::Mat f64;
     f(roi).convertTo(f64, CV_64F);
     in_memory.add_frame(f64);
   }
-  FrameSource src({d / "stack.tif"}, roi);
-  from_disk.add_frames(
-      src.size(), [&](size_t i, cv::Mat& buffer) { return read_finite_frame(src, i, buffer); },
-      [&](size_t i) { return src.name(i); });
-  const FrontEndResult a = in_memory.finish(), b = from_disk.finish();
-  EXPECT_EQ(b.frames, 5);
-  EXPECT_EQ(b.subimages, a.subimages);
-  EXPECT_EQ(cv::norm(a.autocorr, b.autocorr, cv::NORM_INF), 0.0);
-  EXPECT_EQ(cv::norm(a.power_spectrum, b.power_spectrum, cv::NORM_INF), 0.0);
+  const FrontEndResult a = in_memory.finish();
+  for (const std::string& path : {d / "stack.tif", d / "lzw.tif", d / "png"}) {
+    FrontEnd from_disk(fo);
+    FrameSource src({path}, roi);
+    from_disk.add_frames(src.size(), frame_rows(src));
+    const FrontEndResult b = from_disk.finish();
+    EXPECT_EQ(b.frames, 5) << path;
+    EXPECT_EQ(b.subimages, a.subimages) << path;
+    EXPECT_EQ(cv::norm(a.autocorr, b.autocorr, cv::NORM_INF), 0.0) << path;
+    EXPECT_EQ(cv::norm(a.power_spectrum, b.power_spectrum, cv::NORM_INF), 0.0) << path;
+  }
+}
+
+namespace {
+// A TIFF written by hand the way many camera and ImageJ writers lay it out:
+// the directory first, then the pixels in strips of `rows_per_strip` rows,
+// 16-bit, uncompressed, in either byte order ("II" little-, "MM" big-endian).
+std::string ifd_first_tiff(const cv::Mat& page, int rows_per_strip, bool big_endian) {
+  std::string out;
+  auto put = [&](uint64_t v, int bytes) {
+    for (int i = 0; i < bytes; ++i) out.push_back(char(big_endian ? v >> (8 * (bytes - 1 - i)) : v >> (8 * i)));
+  };
+  const int strips = (page.rows + rows_per_strip - 1) / rows_per_strip, entries = 9;
+  const uint32_t ifd = 8, arrays = ifd + 2 + 12 * entries + 4, data = arrays + (strips > 1 ? 8 * uint32_t(strips) : 0);
+  out += big_endian ? "MM" : "II";
+  put(42, 2), put(ifd, 4);
+  put(entries, 2);
+  auto entry = [&](int tag, int type, uint32_t count, uint32_t value) {
+    put(uint64_t(tag), 2), put(uint64_t(type), 2), put(count, 4);
+    if (type == 3 && count == 1) put(value, 2), put(0, 2);  // a SHORT sits in the first two bytes
+    else put(value, 4);
+  };
+  const uint32_t row_bytes = uint32_t(page.cols) * 2;
+  entry(256, 4, 1, uint32_t(page.cols));    // ImageWidth
+  entry(257, 4, 1, uint32_t(page.rows));    // ImageLength
+  entry(258, 3, 1, 16);                     // BitsPerSample
+  entry(259, 3, 1, 1);                      // Compression: none
+  entry(262, 3, 1, 1);                      // Photometric: black is zero
+  entry(273, 4, uint32_t(strips), strips == 1 ? data : arrays);  // StripOffsets
+  entry(277, 3, 1, 1);                      // SamplesPerPixel
+  entry(278, 4, 1, uint32_t(rows_per_strip));  // RowsPerStrip
+  entry(279, 4, uint32_t(strips), strips == 1 ? row_bytes * uint32_t(page.rows) : arrays + 4 * uint32_t(strips));
+  put(0, 4);  // no next directory
+  if (strips > 1) {
+    for (int s = 0; s < strips; ++s) put(data + uint32_t(s * rows_per_strip) * row_bytes, 4);
+    for (int s = 0; s < strips; ++s) put(uint64_t(std::min(rows_per_strip, page.rows - s * rows_per_strip)) * row_bytes, 4);
+  }
+  for (int r = 0; r < page.rows; ++r)
+    for (int c = 0; c < page.cols; ++c) put(page.at<uint16_t>(r, c), 2);
+  return out;
+}
+}  // namespace
+
+// Rows read straight from the file: from the strips they touch, in either
+// byte order, the same as libtiff's own decode; a file cut inside its pixel
+// data (its directory intact) is an error naming the file, the page and the
+// rows, for exactly the rows that are missing.
+TEST(TiffStack, RowsAreReadStraightFromUncompressedStripsInEitherByteOrder) {
+  TempDir d;
+  const cv::Mat page = pattern(23, 11, CV_16U, 3, 65536);
+  for (const bool big_endian : {false, true})
+    for (const int rows_per_strip : {23, 4}) {
+      const std::string f = d / ("p" + std::to_string(big_endian) + "_" + std::to_string(rows_per_strip) + ".tif");
+      iic::test::write_file(f, ifd_first_tiff(page, rows_per_strip, big_endian));
+      TiffStack s(f);
+      ASSERT_EQ(s.pages(), 1u) << f;
+      EXPECT_EQ(s.page_size(0), page.size());
+      cv::Mat whole, rows;
+      s.read(0, whole);
+      EXPECT_TRUE(same(whole, page)) << f;
+      for (const auto& [row0, n] : {std::pair{0, 23}, std::pair{3, 6}, std::pair{20, 3}, std::pair{7, 1}}) {
+        s.read_rows(0, row0, n, rows);
+        EXPECT_TRUE(same(rows, page.rowRange(row0, row0 + n))) << f << " rows " << row0 << "+" << n;
+      }
+      EXPECT_THROW(s.read_rows(0, 20, 4, rows), InputError);
+    }
+  // Cut in the middle of row 13: rows 0-12 are whole, the rest is gone.
+  const std::string whole = ifd_first_tiff(page, 4, false);
+  const size_t data = whole.size() - size_t(page.total()) * 2;
+  iic::test::write_file(d / "cut.tif", whole.substr(0, data + 13 * 22 + 5));
+  TiffStack s(d / "cut.tif");
+  cv::Mat rows;
+  s.read_rows(0, 0, 13, rows);
+  EXPECT_TRUE(same(rows, page.rowRange(0, 13)));
+  for (const auto& [row0, n] : {std::pair{10, 4}, std::pair{13, 1}, std::pair{20, 3}}) {
+    try {
+      s.read_rows(0, row0, n, rows);
+      FAIL() << "rows " << row0 << "+" << n << " of a cut file were read";
+    } catch (const InputError& e) {
+      const std::string m = e.what();
+      EXPECT_NE(m.find((d / "cut.tif") + " page 0: cannot read rows"), std::string::npos) << m;
+    }
+  }
 }
 
 TEST(FrontEnd, ANonFiniteFloatFrameIsAnErrorNamingThePage) {
@@ -247,5 +338,20 @@ TEST(FrontEnd, ANonFiniteFloatFrameIsAnErrorNamingThePage) {
     FAIL() << "a NaN pixel was accepted";
   } catch (const InputError& e) {
     EXPECT_NE(std::string(e.what()).find("f.tif[2]: pixel (x=5, y=4) is NaN"), std::string::npos) << e.what();
+  }
+  // Band by band, the pixel is named in the frame's rows, not the band's.
+  pages[2].at<float>(4, 5) = 0;
+  pages[2].at<float>(8, 5) = std::numeric_limits<float>::infinity();
+  write_tiff_pages(d / "g.tif", pages.size(), [&](size_t k) { return pages[k]; });
+  FrontEndOptions fo;
+  fo.fft_plan = "estimate";
+  fo.subimage = 6;
+  FrontEnd fe(fo);
+  const FrameSource g({d / "g.tif"});
+  try {
+    fe.add_frames(g.size(), frame_rows(g));
+    FAIL() << "an Inf pixel was accepted";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("g.tif[2]: pixel (x=5, y=8) is Inf"), std::string::npos) << e.what();
   }
 }

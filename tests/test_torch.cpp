@@ -518,7 +518,16 @@ TEST(Dip, PolishOnTheLocatorSetFindsGlintsTheNetworkMissed) {
   o.iterations = 300, o.threads = 1, o.ensemble = 1;
   std::vector<double> errors, dip_alone;
   int on_locator = 0;
-  for (uint64_t seed = 0; seed < 3; ++seed) {
+  // Under the sanitizers (a debug build, about 35x slower here: 489 s of the
+  // 600 s timeout for three seeds on a busy machine) one seed checks the
+  // memory and the polish's tolerance; the counts are judged in the
+  // optimised build.
+#if defined(__SANITIZE_ADDRESS__)
+  const uint64_t seeds = 1;
+#else
+  const uint64_t seeds = 3;
+#endif
+  for (uint64_t seed = 0; seed < seeds; ++seed) {
     o.seed = seed;
     const DipSummary s = solve_dip(ac, o, cv::Mat(), t);
     errors.push_back(register_to_truth(s.best, t).error);
@@ -528,6 +537,7 @@ TEST(Dip, PolishOnTheLocatorSetFindsGlintsTheNetworkMissed) {
       EXPECT_LT(s.polish_fourier_after, o.polish_tolerance);
     }
   }
+  if (seeds < 3) return;
   EXPECT_GE(on_locator, 2);
   EXPECT_LT(test::median(errors), 0.01);
   EXPECT_GT(test::median(dip_alone), 0.1) << "the network alone found the glints: the test no longer tests the polish";
