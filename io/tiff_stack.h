@@ -2,9 +2,9 @@
 // Camera stacks through libtiff, one page (or band of rows) at a time:
 // multi-page TIFF and BigTIFF (over 4 GB), 8- and 16-bit unsigned, 16-bit
 // signed and 32/64-bit float samples, strips or tiles, any compression
-// libtiff decodes. OpenCV's
-// reader cannot do this: it decodes a whole multi-page file (or re-walks it
-// for every page) into freshly allocated images, and cannot write BigTIFF.
+// libtiff decodes. OpenCV's reader cannot do this: it decodes a whole
+// multi-page file (or re-walks it for every page) into freshly allocated
+// images, and cannot write BigTIFF.
 #include <cstddef>
 #include <cstdint>
 #include <functional>
