@@ -161,7 +161,7 @@ cv::Mat FrameSource::read_native(size_t i, cv::Mat& buffer) const {
     return roi_view(buffer, roi_, what);
   }
   std::lock_guard<std::mutex> lock(open_mutex_);
-  stack(e).read(size_t(std::max(e.page, 0)), buffer);
+  stack(e).read(page_index(e), buffer);
   return roi_view(buffer, roi_, what);
 }
 
@@ -181,19 +181,22 @@ const cv::Mat& FrameSource::decoded(size_t i) const {
   return decoded_;
 }
 
-cv::Size FrameSource::frame_size(size_t i) const {
+cv::Rect FrameSource::frame_rect(size_t i) const {
   const Entry& e = entries_.at(i);
+  const cv::Size whole = e.streamable ? stack(e).page_size(page_index(e)) : decoded(i).size();
+  return roi_rect(whole, roi_, name(i));
+}
+
+cv::Size FrameSource::frame_size(size_t i) const {
   std::lock_guard<std::mutex> lock(open_mutex_);
-  const cv::Size whole = e.streamable ? stack(e).page_size(size_t(std::max(e.page, 0))) : decoded(i).size();
-  return roi_rect(whole, roi_, name(i)).size();
+  return frame_rect(i).size();
 }
 
 cv::Mat FrameSource::read_rows(size_t i, int row0, int rows, cv::Mat& buffer) const {
   const Entry& e = entries_.at(i);
   const std::string what = name(i);
   std::lock_guard<std::mutex> lock(open_mutex_);
-  const cv::Size whole = e.streamable ? stack(e).page_size(size_t(std::max(e.page, 0))) : decoded(i).size();
-  const cv::Rect r = roi_rect(whole, roi_, what);
+  const cv::Rect r = frame_rect(i);
   if (row0 < 0 || rows < 1 || row0 + rows > r.height)
     throw InputError(what + ": rows " + std::to_string(row0) + "-" + std::to_string(row0 + rows - 1) + " lie outside its " +
                      std::to_string(r.height) + " rows");
@@ -201,7 +204,7 @@ cv::Mat FrameSource::read_rows(size_t i, int row0, int rows, cv::Mat& buffer) co
     decoded(i)(cv::Rect(r.x, r.y + row0, r.width, rows)).copyTo(buffer);
     return buffer;
   }
-  stack(e).read_rows(size_t(std::max(e.page, 0)), r.y + row0, rows, buffer);
+  stack(e).read_rows(page_index(e), r.y + row0, rows, buffer);
   return buffer.colRange(r.x, r.x + r.width);
 }
 

@@ -66,8 +66,11 @@ class FrameSource {
     bool streamable;  // a TIFF libtiff decodes directly (else OpenCV)
   };
   void add_file(const std::string& path);
-  TiffStack& stack(const Entry& e) const;    // the entry's stack, opened (caller holds open_mutex_)
+  static size_t page_index(const Entry& e) { return size_t(e.page < 0 ? 0 : e.page); }
+  // The three below: the caller holds open_mutex_.
+  TiffStack& stack(const Entry& e) const;    // the entry's stack, opened
   const cv::Mat& decoded(size_t i) const;    // frame i decoded by OpenCV, kept until another is asked for
+  cv::Rect frame_rect(size_t i) const;       // the ROI inside frame i (the whole frame without one), checked
   std::vector<Entry> entries_;
   std::optional<cv::Rect> roi_;
   mutable std::unique_ptr<TiffStack> open_;  // the stack being read
