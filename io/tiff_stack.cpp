@@ -137,11 +137,16 @@ TiffStack::Page TiffStack::current_page(const std::string& where) {
   return p;
 }
 
-void TiffStack::read(size_t page, cv::Mat& out) {
-  std::lock_guard<std::mutex> lock(mutex_);
+std::string TiffStack::open_page(size_t page) {
   const std::string where = path_ + " page " + std::to_string(page);
   if (page >= pages_) throw InputError(where + ": the file has " + std::to_string(pages_) + " pages");
   select(page);
+  return where;
+}
+
+void TiffStack::read(size_t page, cv::Mat& out) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  const std::string where = open_page(page);
   decode(current_page(where), where, out);
 }
 
@@ -154,25 +159,20 @@ void TiffStack::decode(const Page& p, const std::string& where, cv::Mat& out) {
 
 cv::Size TiffStack::page_size(size_t page) {
   std::lock_guard<std::mutex> lock(mutex_);
-  const std::string where = path_ + " page " + std::to_string(page);
-  if (page >= pages_) throw InputError(where + ": the file has " + std::to_string(pages_) + " pages");
-  select(page);
-  const Page p = current_page(where);
+  const Page p = current_page(open_page(page));
   return {p.width, p.height};
 }
 
 void TiffStack::read_rows(size_t page, int row0, int rows, cv::Mat& out) {
   std::lock_guard<std::mutex> lock(mutex_);
-  const std::string where = path_ + " page " + std::to_string(page);
-  if (page >= pages_) throw InputError(where + ": the file has " + std::to_string(pages_) + " pages");
-  select(page);
+  const std::string where = open_page(page);
   const Page p = current_page(where);
   if (row0 < 0 || rows < 1 || row0 + rows > p.height)
     throw InputError(where + ": rows " + std::to_string(row0) + "-" + std::to_string(row0 + rows - 1) +
                      " lie outside its " + std::to_string(p.height) + " rows");
   out.allocator = huge_page_allocator();
   out.create(rows, p.width, p.type);
-  if (p.raw) return read_raw_rows(where, row0, out);
+  if (p.raw) return read_raw_rows(where, row0, p.height, out);
   if (decoded_page_ != page) {
     decoded_page_ = SIZE_MAX;  // until the decode below succeeds
     decode(p, where, decoded_);
@@ -185,12 +185,9 @@ void TiffStack::read_rows(size_t page, int row0, int rows, cv::Mat& out) {
 // offset: rows are read with pread() from there (libtiff keeps its own file
 // position, which pread leaves alone) and byte-swapped where the file's byte
 // order is not the machine's, which is all libtiff's own decode does to them.
-void TiffStack::read_raw_rows(const std::string& where, int row0, cv::Mat& out) {
-  const size_t row_bytes = out.cols * out.elemSize();
-  if (size_t(TIFFScanlineSize64(tif_)) != row_bytes) throw InputError(where + ": unexpected scanline size");
-  uint32_t rows_per_strip = 0;
-  TIFFGetFieldDefaulted(tif_, TIFFTAG_ROWSPERSTRIP, &rows_per_strip);
-  const int per_strip = int(std::min<uint32_t>(std::max<uint32_t>(rows_per_strip, 1), uint32_t(1) << 20));
+void TiffStack::read_raw_rows(const std::string& where, int row0, int height, cv::Mat& out) {
+  const size_t row_bytes = checked_row_bytes(where, out);
+  const int per_strip = rows_per_strip(height);
   const int fd = TIFFFileno(tif_);
   for (int r = row0; r < row0 + out.rows;) {
     const uint32_t strip = uint32_t(r / per_strip);
@@ -222,18 +219,29 @@ void TiffStack::read_raw_rows(const std::string& where, int row0, cv::Mat& out) 
   }
 }
 
-// Strips are whole rows: each decodes straight into its rows of `out`.
-void TiffStack::read_strips(const std::string& where, cv::Mat& out) {
+// The bytes of one of `out`'s rows, which must be the current page's.
+size_t TiffStack::checked_row_bytes(const std::string& where, const cv::Mat& out) {
   const size_t row_bytes = out.cols * out.elemSize();
   if (size_t(TIFFScanlineSize64(tif_)) != row_bytes) throw InputError(where + ": unexpected scanline size");
-  uint32_t rows_per_strip = 0;
-  TIFFGetFieldDefaulted(tif_, TIFFTAG_ROWSPERSTRIP, &rows_per_strip);
-  rows_per_strip = std::min<uint32_t>(std::max<uint32_t>(rows_per_strip, 1), uint32_t(out.rows));
+  return row_bytes;
+}
+
+// The current page's rows per strip, in 1..height (absent: one strip).
+int TiffStack::rows_per_strip(int height) {
+  uint32_t rows = 0;
+  TIFFGetFieldDefaulted(tif_, TIFFTAG_ROWSPERSTRIP, &rows);
+  return int(std::min<uint32_t>(std::max<uint32_t>(rows, 1), uint32_t(height)));
+}
+
+// Strips are whole rows: each decodes straight into its rows of `out`.
+void TiffStack::read_strips(const std::string& where, cv::Mat& out) {
+  const size_t row_bytes = checked_row_bytes(where, out);
+  const uint32_t per_strip = uint32_t(rows_per_strip(out.rows));
   const uint32_t strips = TIFFNumberOfStrips(tif_);
   for (uint32_t s = 0; s < strips; ++s) {
-    const int r0 = int(s * rows_per_strip);
+    const int r0 = int(s * per_strip);
     if (r0 >= out.rows) break;
-    const int n = std::min<int>(int(rows_per_strip), out.rows - r0);
+    const int n = std::min<int>(int(per_strip), out.rows - r0);
     last_error_.clear();
     const tmsize_t want = tmsize_t(n * row_bytes);
     const tmsize_t got = TIFFReadEncodedStrip(tif_, s, out.ptr(r0), want);

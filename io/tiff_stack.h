@@ -60,11 +60,14 @@ class TiffStack {
   };
   void count_pages();
   void select(size_t page);  // makes `page` libtiff's current directory
+  std::string open_page(size_t page);  // checks and selects `page`; returns "FILE page N" for messages
+  size_t checked_row_bytes(const std::string& where, const cv::Mat& out);
+  int rows_per_strip(int height);
   Page current_page(const std::string& where);  // the current page's layout, checked
   void decode(const Page& p, const std::string& where, cv::Mat& out);
   void read_strips(const std::string& where, cv::Mat& out);
   void read_tiles(const std::string& where, cv::Mat& out);
-  void read_raw_rows(const std::string& where, int row0, cv::Mat& out);
+  void read_raw_rows(const std::string& where, int row0, int height, cv::Mat& out);
 
   std::string path_;
   TIFF* tif_ = nullptr;
