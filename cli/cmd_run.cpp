@@ -74,6 +74,11 @@ void frames_stages(const Config& cfg, RunState& st) {
   if (in.has("roi")) roi = parse_roi(in.get_string("roi", ""));
   // A dark stack (or folder) is averaged; one dark frame is its own mean.
   if (in.has("dark")) fo.dark = mean_frame(FrameSource({in.get_string("dark", "")}, roi));
+  std::optional<FrameSource> measured;
+  if (!sim) {
+    measured.emplace(in.get_strings("frames", {}), roi);
+    require_frame_fits(fo, measured->frame_size(0), measured->name(0));  // before the FrontEnd plans the transform
+  }
   FrontEnd fe(fo);
   if (sim) {
     const SimulationSetup& s = *simulation;
@@ -90,8 +95,7 @@ void frames_stages(const Config& cfg, RunState& st) {
     st.summary()["seed"] = s.sim.seed;
   } else {
     st.stages.push_back({"simulate", false, "the scene gives measured frames"});
-    FrameSource src(in.get_strings("frames", {}), roi);
-    fe.add_frames(src.size(), frame_rows(src));
+    fe.add_frames(measured->size(), frame_rows(*measured));
   }
   FrontEndResult res = fe.finish();
   // No crop by default: conditioning finds the support, and it needs lags

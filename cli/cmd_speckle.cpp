@@ -72,6 +72,7 @@ int cmd_autocorr(int argc, char** argv) {
   const int crop = r["crop"].as<int>();
   if (crop < 0 || crop > fo.subimage) throw InputError("--crop: must be in 0.." + std::to_string(fo.subimage));
   FrameSource src(r["frames"].as<std::vector<std::string>>(), roi_option(r));
+  require_frame_fits(fo, src.frame_size(0), src.name(0));  // before the FrontEnd plans the transform
   RunRecord rec("autocorr", argc, argv);
   rec.open(r["out"].as<std::string>());
   FrontEnd fe(fo);  // plans the transform (from the wisdom file once measured)

@@ -2,6 +2,7 @@
 
 #include <fftw3.h>
 
+#include <filesystem>
 #include <thread>
 
 #include <opencv2/core/version.hpp>
@@ -75,7 +76,15 @@ nlohmann::json version_info() {
 RunRecord::RunRecord(std::string command, int argc, char** argv)
     : command_(std::move(command)), argv_(argv, argv + argc), start_(std::chrono::steady_clock::now()) {}
 
+RunRecord::~RunRecord() {
+  if (!created_ || finished_) return;
+  std::error_code ec;
+  if (std::filesystem::is_empty(dir_, ec) && !ec) std::filesystem::remove(dir_, ec);
+}
+
 void RunRecord::open(const std::string& dir) {
+  std::error_code ec;
+  created_ = !std::filesystem::exists(dir, ec);
   ensure_directory(dir);
   dir_ = dir;
 }
@@ -86,6 +95,7 @@ double RunRecord::elapsed() const {
 
 void RunRecord::finish(const Config& resolved) {
   if (dir_.empty()) return;
+  finished_ = true;
   write_text_atomically(path("config.yaml"), resolved.dump());
   nlohmann::json j = summary_;
   j["command"] = command_;

@@ -33,6 +33,11 @@ nlohmann::json version_info();
 class RunRecord {
  public:
   RunRecord(std::string command, int argc, char** argv);
+  // A folder that open() created and that is still empty is removed again
+  // if the command fails before finish(): a failed run leaves nothing.
+  ~RunRecord();
+  RunRecord(const RunRecord&) = delete;
+  RunRecord& operator=(const RunRecord&) = delete;
   // Creates the folder; throws InputError if it cannot.
   void open(const std::string& dir);
   const std::string& dir() const { return dir_; }
@@ -48,6 +53,7 @@ class RunRecord {
   std::vector<std::string> argv_;
   nlohmann::json summary_;
   std::chrono::steady_clock::time_point start_;
+  bool created_ = false, finished_ = false;
 };
 
 }  // namespace iic::cli

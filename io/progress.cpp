@@ -11,6 +11,10 @@ bool g_quiet = false;
 
 void set_progress_quiet(bool quiet) { g_quiet = quiet; }
 
+void progress_note(const std::string& line) {
+  if (!g_quiet && ::isatty(2)) std::fprintf(stderr, "%s\n", line.c_str());
+}
+
 Progress::Progress(std::string label, long total, std::string unit, bool shown)
     : label_(std::move(label)), unit_(std::move(unit)), total_(total), enabled_(shown && !g_quiet && ::isatty(2)) {
   start_ = last_ = std::chrono::steady_clock::now();

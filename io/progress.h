@@ -9,6 +9,10 @@ namespace iic {
 
 void set_progress_quiet(bool quiet);
 
+// One line on stderr where progress lines are shown (a terminal, no
+// --quiet): what a silent wait of more than a few seconds is doing.
+void progress_note(const std::string& line);
+
 class Progress {
  public:
   // `unit` names what is counted in the rate ("it/s", "frames/s"); `shown`

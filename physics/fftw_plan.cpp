@@ -10,6 +10,8 @@
 #include <stdexcept>
 #include <tuple>
 
+#include "io/progress.h"
+
 namespace iic {
 namespace {
 std::mutex& planner_mutex() {
@@ -83,12 +85,23 @@ FftPlan2D::FftPlan2D(Kind kind, int rows, int cols, unsigned flags, bool use_wis
     fftw_import_wisdom_from_filename(wisdom.c_str());  // absent on first use: fine
     imported = true;
   }
-  switch (kind) {
-    case Kind::kR2C: plan_ = fftw_plan_dft_r2c_2d(rows, cols, real.data(), cplx.data(), flags); break;
-    case Kind::kC2R: plan_ = fftw_plan_dft_c2r_2d(rows, cols, cplx.data(), real.data(), flags); break;
-    case Kind::kForwardC2C: plan_ = fftw_plan_dft_2d(rows, cols, cplx.data(), cplx2.data(), FFTW_FORWARD, flags); break;
-    case Kind::kBackwardC2C: plan_ = fftw_plan_dft_2d(rows, cols, cplx.data(), cplx2.data(), FFTW_BACKWARD, flags); break;
-  }
+  auto make = [&](unsigned f) {
+    switch (kind) {
+      case Kind::kR2C: return fftw_plan_dft_r2c_2d(rows, cols, real.data(), cplx.data(), f);
+      case Kind::kC2R: return fftw_plan_dft_c2r_2d(rows, cols, cplx.data(), real.data(), f);
+      case Kind::kForwardC2C: return fftw_plan_dft_2d(rows, cols, cplx.data(), cplx2.data(), FFTW_FORWARD, f);
+      case Kind::kBackwardC2C: return fftw_plan_dft_2d(rows, cols, cplx.data(), cplx2.data(), FFTW_BACKWARD, f);
+    }
+    return fftw_plan(nullptr);
+  };
+  // A measured plan the wisdom lacks takes seconds to minutes (449 x 449:
+  // about 5 s, 1000 x 1000 about 30 s here, patient): say so rather than wait
+  // in silence. With the wisdom, the plan is the one it holds.
+  if (!wisdom.empty()) plan_ = make(flags | FFTW_WISDOM_ONLY);
+  if (!plan_ && flags != FFTW_ESTIMATE)
+    progress_note("measuring the FFT plan for " + std::to_string(rows) + " x " + std::to_string(cols) + " (" +
+                  (wisdom.empty() ? std::string("not kept: no wisdom file") : "once; kept in " + wisdom) + ")");
+  if (!plan_) plan_ = make(flags);
   if (!plan_) throw std::runtime_error("FFTW could not make a plan");
   cache.emplace(key, plan_);
   if (!wisdom.empty()) {

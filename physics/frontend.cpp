@@ -160,23 +160,26 @@ struct FrontEnd::Layout {
   int tiles_x = 0, tiles_y = 0, tiles = 0, workers = 0;
 };
 
-FrontEnd::Layout FrontEnd::layout(cv::Size frame, const std::string& what) {
-  Impl& m = *impl_;
-  const int S = m.S;
+void require_frame_fits(const FrontEndOptions& opt, cv::Size frame, const std::string& what) {
+  const int S = opt.subimage;
   if (frame.height < S || frame.width < S)
     throw InputError(what + ": " + std::to_string(frame.width) + " x " + std::to_string(frame.height) +
                      " px is smaller than one " + std::to_string(S) + " x " + std::to_string(S) + " sub-image");
+  if (opt.dark && opt.dark->size() != frame)
+    throw InputError("dark frame: " + std::to_string(opt.dark->cols) + " x " + std::to_string(opt.dark->rows) +
+                     " px does not match " + what + " (" + std::to_string(frame.width) + " x " +
+                     std::to_string(frame.height) + ")");
+}
+
+FrontEnd::Layout FrontEnd::layout(cv::Size frame, const std::string& what) {
+  Impl& m = *impl_;
+  const int S = m.S;
   if (m.frame_rows >= 0 && (frame.height != m.frame_rows || frame.width != m.frame_cols))
     throw InputError(what + ": " + std::to_string(frame.width) + " x " + std::to_string(frame.height) +
                      " px differs from the first frame's " + std::to_string(m.frame_cols) + " x " +
                      std::to_string(m.frame_rows) + " px; all frames must have one size");
-  if (m.opt.dark) {
-    if (m.opt.dark->size() != frame)
-      throw InputError("dark frame: " + std::to_string(m.opt.dark->cols) + " x " + std::to_string(m.opt.dark->rows) +
-                       " px does not match " + what + " (" + std::to_string(frame.width) + " x " +
-                       std::to_string(frame.height) + ")");
-    CV_Assert(m.opt.dark->type() == CV_64FC1);
-  }
+  require_frame_fits(m.opt, frame, what);
+  if (m.opt.dark) CV_Assert(m.opt.dark->type() == CV_64FC1);
   m.frame_rows = frame.height, m.frame_cols = frame.width;
   Layout l;
   l.tiles_x = frame.width / S;

@@ -45,6 +45,13 @@ struct FrameRows {
   std::function<std::string(size_t i)> name;  // for error messages
 };
 
+// Throws InputError naming `what` where a frame of this size is smaller than
+// one S x S sub-image or differs from the dark frame's. Callers check the
+// first frame with it before making the FrontEnd, whose constructor plans
+// the S x S transform (minutes for a large S with a patient plan), so that
+// a wrong S or dark frame fails at once; add_frame(s) check every frame.
+void require_frame_fits(const FrontEndOptions& opt, cv::Size frame, const std::string& what);
+
 class FrameSource;
 // The frames of `src` (io/image_io.h) as add_frames reads them, band by
 // band, each band checked for NaN and Inf (InputError naming the frame and

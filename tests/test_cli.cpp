@@ -331,6 +331,33 @@ TEST(StiffInputs, CorruptFilesEmptyFolderMixedSizesWrongDepth) {
   EXPECT_NE(s.out.find("smaller than one"), std::string::npos) << s.out;
 }
 
+// A sub-image larger than the frames, or a dark frame of another size, is
+// found from the first frame's size before the front end plans its S x S
+// transform: a patient plan of a 3001 x 3001 transform would take the
+// better part of an hour, so a regression shows as this test's timeout.
+TEST(StiffInputs, ASubImageOrDarkThatDoesNotFitFailsBeforeThePlanAndWritesNothing) {
+  TempDir d;
+  write_tiff_f32(d / "frame.tiff", iic::test::random_image(40, 40, 1));
+  write_tiff_f32(d / "dark.tiff", iic::test::random_image(30, 40, 2));
+  const Result big = iic_cmd("autocorr --frames " + (d / "frame.tiff") + " --subimage 3001 --out " + (d / "o"));
+  EXPECT_EQ(big.code, 2) << big.out;
+  EXPECT_NE(big.out.find(d / "frame.tiff"), std::string::npos) << big.out;
+  EXPECT_NE(big.out.find("40 x 40 px is smaller than one 3001 x 3001 sub-image"), std::string::npos) << big.out;
+  const Result dark = iic_cmd("autocorr --frames " + (d / "frame.tiff") + " --dark " + (d / "dark.tiff") +
+                              " --subimage 3001 --out " + (d / "o"));
+  EXPECT_EQ(dark.code, 2) << dark.out;
+  const Result dark20 = iic_cmd("autocorr --frames " + (d / "frame.tiff") + " --dark " + (d / "dark.tiff") +
+                                " --subimage 20 --out " + (d / "o"));
+  EXPECT_EQ(dark20.code, 2) << dark20.out;
+  EXPECT_NE(dark20.out.find("dark frame: 40 x 30 px does not match"), std::string::npos) << dark20.out;
+  const std::string cfg = scene_file(d, "input:\n  frames: [" + (d / "frame.tiff") + "]\nfrontend:\n  subimage: 3001\n");
+  const Result run = iic_cmd("run --config " + cfg + " --out " + (d / "r"));
+  EXPECT_EQ(run.code, 2) << run.out;
+  EXPECT_NE(run.out.find("smaller than one 3001 x 3001 sub-image"), std::string::npos) << run.out;
+  EXPECT_FALSE(fs::exists(d / "o")) << "nothing may be written";
+  EXPECT_FALSE(fs::exists(d / "r")) << "nothing may be written";
+}
+
 TEST(StiffInputs, ATruncatedStackExitsTwoNamingThePageAndWritesNothing) {
   TempDir d;
   std::vector<cv::Mat> pages;
