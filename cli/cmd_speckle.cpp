@@ -66,7 +66,7 @@ int cmd_autocorr(int argc, char** argv) {
   FrontEndOptions fo;
   fo.subimage = r["subimage"].as<int>();
   fo.fft_plan = r["fft-plan"].as<std::string>();
-  if (r.count("threads")) fo.threads = r["threads"].as<int>();
+  fo.threads = threads_option(r);
   // A dark stack (or folder) is averaged; one dark frame is its own mean.
   if (r.count("dark")) fo.dark = mean_frame(FrameSource({r["dark"].as<std::string>()}, roi_option(r)));
   const int crop = r["crop"].as<int>();

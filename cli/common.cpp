@@ -3,6 +3,7 @@
 #include <fftw3.h>
 
 #include <filesystem>
+#include <iostream>
 #include <thread>
 
 #include <opencv2/core/version.hpp>
@@ -21,7 +22,7 @@ void add_common_options(cxxopts::Options& o, bool with_config) {
     o.add_options("config")("config", "scene/run file (YAML)", cxxopts::value<std::string>())(
         "set", "override a config value: KEY=VALUE (e.g. scene.t=[-0.78,0,0.86]); repeatable",
         cxxopts::value<std::vector<std::string>>());
-  o.add_options("runtime")("threads", "threads to use (default: all cores)", cxxopts::value<int>())(
+  o.add_options("runtime")("threads", "threads to use (default, and at most: all cores)", cxxopts::value<int>())(
       "quiet", "no progress line")("h,help", "show this help");
 }
 
@@ -33,13 +34,23 @@ cxxopts::ParseResult parse(cxxopts::Options& o, int argc, char** argv) {
   }
 }
 
+int threads_option(const cxxopts::ParseResult& r) {
+  if (!r.count("threads")) return 0;
+  const int t = r["threads"].as<int>();
+  if (t < 1) throw InputError("--threads: must be >= 1, got " + std::to_string(t));
+  // More threads than the machine has only slow the run down (1000 made a
+  // 0.7 s HIO run take 21 s here: LibTorch's thread pool), so they are capped.
+  const int cores = int(std::thread::hardware_concurrency());
+  if (cores <= 0 || t <= cores) return t;
+  static bool said = false;
+  if (!said) std::cerr << "iic: --threads " << t << " is more than the " << cores << " cores here; using " << cores << "\n";
+  said = true;
+  return cores;
+}
+
 void apply_runtime_options(const cxxopts::ParseResult& r) {
   if (r.count("quiet")) set_progress_quiet(true);
-  if (r.count("threads")) {
-    const int t = r["threads"].as<int>();
-    if (t < 1) throw InputError("--threads: must be >= 1, got " + std::to_string(t));
-    set_torch_threads(t);
-  }
+  if (const int t = threads_option(r)) set_torch_threads(t);
 }
 
 Config load_config(const cxxopts::ParseResult& r, const std::string& fallback) {
@@ -53,7 +64,7 @@ Config load_config(const cxxopts::ParseResult& r, const std::string& fallback) {
 
 void threads_to_config(const cxxopts::ParseResult& r, Config& c) {
   if (!r.count("threads")) return;
-  const std::string t = std::to_string(r["threads"].as<int>());
+  const std::string t = std::to_string(threads_option(r));
   c.set("dip.threads=" + t);
   c.set("hio.threads=" + t);
 }

@@ -18,6 +18,8 @@ namespace iic::cli {
 void add_common_options(cxxopts::Options& o, bool with_config = true);
 // Parses; cxxopts' errors become InputError (exit 2).
 cxxopts::ParseResult parse(cxxopts::Options& o, int argc, char** argv);
+// --threads (at least 1, at most the machine's cores; 0 where not given).
+int threads_option(const cxxopts::ParseResult& r);
 // --threads and --quiet.
 void apply_runtime_options(const cxxopts::ParseResult& r);
 // --config FILE (or `fallback_config` if given and no --config) plus every --set.

@@ -11,6 +11,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <thread>
 
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -70,6 +71,24 @@ TEST(Cli, VersionAndHelp) {
   EXPECT_NE(v.out.find("threads"), std::string::npos);
   EXPECT_EQ(iic_raw("--help").code, 0);
   EXPECT_EQ(iic_cmd("reconstruct --help").code, 0);
+}
+
+// More threads than cores are capped at the cores (with a note): a pool of
+// thousands only slows a run down.
+TEST(Cli, ThreadsAreAtLeastOneAndAtMostTheCores) {
+  TempDir d;
+  write_tiff_f32(d / "ac.tiff", autocorrelation(render_glyph("latin-F", 16)));
+  const std::string run = "reconstruct --autocorr " + (d / "ac.tiff") + " --method hio --set hio.iterations=20 --out ";
+  EXPECT_EQ(iic_cmd(run + (d / "zero") + " --threads 0").code, 2);
+  const Result r = iic_cmd(run + (d / "many") + " --threads 100000");
+  ASSERT_EQ(r.code, 0) << r.out;
+  const int cores = int(std::thread::hardware_concurrency());
+  const auto j = read_json(d / "many/summary.json");
+  if (cores > 0) {
+    EXPECT_EQ(j["versions"]["threads"].get<int>(), cores);
+    EXPECT_NE(r.out.find("--threads 100000 is more than the " + std::to_string(cores) + " cores"), std::string::npos)
+        << r.out;
+  }
 }
 
 TEST(Cli, ResolutionJsonHasTheDocumentedKeys) {
