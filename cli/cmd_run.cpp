@@ -74,10 +74,15 @@ void frames_stages(const Config& cfg, RunState& st) {
   if (in.has("roi")) roi = parse_roi(in.get_string("roi", ""));
   // A dark stack (or folder) is averaged; one dark frame is its own mean.
   if (in.has("dark")) fo.dark = mean_frame(FrameSource({in.get_string("dark", "")}, roi));
+  // The first frame's size is checked before the FrontEnd plans its transform.
   std::optional<FrameSource> measured;
-  if (!sim) {
+  if (sim) {
+    const SimulatorOptions& so = simulation->sim;
+    require_frame_fits(fo, cv::Size(so.tiles_x * so.subimage, so.tiles_y * so.subimage),
+                      "frontend.subimage: the simulated frame");
+  } else {
     measured.emplace(in.get_strings("frames", {}), roi);
-    require_frame_fits(fo, measured->frame_size(0), measured->name(0));  // before the FrontEnd plans the transform
+    require_frame_fits(fo, measured->frame_size(0), measured->name(0));
   }
   FrontEnd fe(fo);
   if (sim) {

@@ -9,6 +9,7 @@
 #endif
 #ifdef __linux__
 #include <sys/mman.h>
+#include <unistd.h>
 #endif
 
 #include <algorithm>
@@ -119,6 +120,11 @@ class HugePageMatAllocator final : public cv::MatAllocator {
 cv::MatAllocator* huge_page_allocator() {
   static HugePageMatAllocator allocator;
   return &allocator;
+}
+
+double physical_memory_bytes() {
+  const long pages = ::sysconf(_SC_PHYS_PAGES), page = ::sysconf(_SC_PAGESIZE);
+  return pages > 0 && page > 0 ? double(pages) * double(page) : 0.0;
 }
 
 }  // namespace iic

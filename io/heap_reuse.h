@@ -17,6 +17,10 @@ namespace iic {
 // returns false where the C library refused a setting (or is not glibc).
 bool keep_freed_memory_for_reuse();
 
+// The machine's physical memory in bytes (0 where the system does not say),
+// for checking a requested size up front instead of failing to allocate it.
+double physical_memory_bytes();
+
 // Memory for the front end's large buffers (camera frames, transform scratch,
 // sums), in whole 2 MiB pages aligned to 2 MiB, on which the kernel is asked
 // for transparent huge pages where it gives them on request (`madvise`,

@@ -1,10 +1,14 @@
 #include "physics/simulator.h"
 
 #include <algorithm>
+#include <climits>
 #include <cmath>
+#include <iomanip>
 #include <random>
+#include <sstream>
 
 #include "io/error.h"
+#include "io/heap_reuse.h"
 #include "physics/fftw_plan.h"
 
 namespace iic {
@@ -16,6 +20,17 @@ void SimulatorOptions::validate() const {
   if (photons < 0 || !std::isfinite(photons)) throw InputError("simulate.photons: must be >= 0 (0 = noiseless)");
   if (read_noise < 0 || !std::isfinite(read_noise)) throw InputError("simulate.read_noise: must be >= 0");
   if (bit_depth < 0 || bit_depth > 32) throw InputError("simulate.bit_depth: must be 0 (float) or 1..32");
+  // One frame (doubles) and two S x S complex buffers are held at a time:
+  // they must fit in memory (and the frame's sides in an int), or the run
+  // would only fail to allocate them.
+  const double rows = double(tiles_y) * subimage, cols = double(tiles_x) * subimage;
+  const double bytes = 8 * rows * cols + 32 * double(subimage) * subimage, memory = physical_memory_bytes();
+  if (rows > INT_MAX || cols > INT_MAX || (memory > 0 && bytes > memory / 2)) {
+    std::ostringstream m;
+    m << std::setprecision(3) << "simulate.subimage x simulate.tiles: a frame of " << int64_t(cols) << " x " << int64_t(rows)
+      << " px needs " << bytes / 1e9 << " GB, more than half of this machine's " << memory / 1e9 << " GB";
+    throw InputError(m.str());
+  }
 }
 
 void simulate_frames(const cv::Mat& object, const SimulatorOptions& opt,

@@ -373,6 +373,11 @@ TEST(StiffInputs, ASubImageOrDarkThatDoesNotFitFailsBeforeThePlanAndWritesNothin
   const Result run = iic_cmd("run --config " + cfg + " --out " + (d / "r"));
   EXPECT_EQ(run.code, 2) << run.out;
   EXPECT_NE(run.out.find("smaller than one 3001 x 3001 sub-image"), std::string::npos) << run.out;
+  const std::string sim = scene_file(d, "simulate: {object: latin-F, size: 16, subimage: 64, tiles: [2, 2], frames: 2}\n"
+                                        "frontend: {subimage: 3001}\nreconstruct: {methods: [hio]}\n");
+  const Result s = iic_cmd("run --config " + sim + " --out " + (d / "r"));
+  EXPECT_EQ(s.code, 2) << s.out;
+  EXPECT_NE(s.out.find("frontend.subimage: the simulated frame: 128 x 128 px is smaller"), std::string::npos) << s.out;
   EXPECT_FALSE(fs::exists(d / "o")) << "nothing may be written";
   EXPECT_FALSE(fs::exists(d / "r")) << "nothing may be written";
 }

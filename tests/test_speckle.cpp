@@ -420,4 +420,17 @@ TEST(Simulator, IsReproducibleAndValidatesItsInput) {
   EXPECT_THROW(simulate_frames(obj, so, [](int, const cv::Mat&) {}), InputError);
   so.subimage = 32;
   EXPECT_THROW(simulate_frames(cv::Mat::zeros(8, 8, CV_64F), so, [](int, const cv::Mat&) {}), InputError);
+  // A frame that cannot be held (or whose side overflows an int) is named
+  // before anything is allocated.
+  so.tiles_x = so.tiles_y = 100000000;
+  try {
+    so.validate();
+    ADD_FAILURE() << "a 3.2e9 px wide frame was accepted";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("simulate.subimage x simulate.tiles"), std::string::npos) << e.what();
+  }
+  so.tiles_x = so.tiles_y = 20000;  // 640000 px square: 3.3 TB of doubles
+  EXPECT_THROW(so.validate(), InputError);
+  so.tiles_x = so.tiles_y = 4;
+  EXPECT_NO_THROW(so.validate());
 }
