@@ -184,6 +184,8 @@ int cmd_map_points(int argc, char** argv) {
     std::string rest;
     if (is >> rest) throw InputError("--points: '" + item + "' has extra text");
     const Eigen::Vector2d uv = exact ? map_point_exact(s, x, y) : map_point_first_order(s, x, y);
+    if (!uv.allFinite())
+      throw InputError("--points: '" + item + "' has no finite place in the reconstruction (too far from the object centre)");
     out["points"].push_back({{"x", x}, {"y", y}, {"u", uv.x()}, {"v", uv.y()}});
   }
   if (out["points"].empty()) throw InputError("--points: no points given");

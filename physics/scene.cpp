@@ -19,6 +19,8 @@ void Scene::validate(const std::string& where) const {
     bad("sensor_extent", "both extents must be > 0 (metres)");
   if (subimage_px.minCoeff() <= 0) bad("subimage_px", "both pixel counts must be > 0");
   if (!t.allFinite()) bad("t", "must be finite");
+  // The operator's terms go up to |t|^3: past that, dx, dy and the map overflow.
+  if (!std::isfinite(t.squaredNorm() * t.norm())) bad("t", "|t| is too large to compute with (|t|^3 overflows)");
   if (t.norm() == 0.0) bad("t", "the object cannot sit at the VD centre (t = 0): |t| must be > 0");
   if (!(t.z() > 0)) bad("t", "t_z must be > 0: the object must be in front of the wall (+z into the hidden scene)");
   if (!R.allFinite()) bad("R", "must be finite");

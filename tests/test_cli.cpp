@@ -126,6 +126,14 @@ TEST(Cli, MapPointsJson) {
   EXPECT_NEAR(j["points"][0]["u"].get<double>(), 0.0, 1e-12);
   EXPECT_NEAR(j["points"][2]["v"].get<double>(), 11.6, 0.1);  // 11.6 px per mm vertically
   EXPECT_EQ(iic_cmd("map-points --config " + scene_file(d, kScene) + " --points \"1;2\"").code, 2);
+  // Nothing non-finite comes out: a point or an object position beyond what
+  // double arithmetic holds is an error, not an inf or NaN in the output.
+  const Result far = iic_cmd("map-points --config " + scene_file(d, kScene) + " --points \"1e308,1e308\" --json");
+  EXPECT_EQ(far.code, 2) << far.out;
+  EXPECT_NE(far.out.find("no finite place"), std::string::npos) << far.out;
+  const Result t = iic_cmd("resolution --config " + scene_file(d, kScene) + " --set scene.t=[1e300,0,1] --json");
+  EXPECT_EQ(t.code, 2) << t.out;
+  EXPECT_NE(t.out.find("scene.t"), std::string::npos) << t.out;
 }
 
 TEST(Cli, PredictWritesImagesAndExtents) {
