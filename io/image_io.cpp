@@ -85,10 +85,20 @@ bool is_tiff(const std::string& path) {
   return e == ".tif" || e == ".tiff";
 }
 
+// Where one image is asked for (an autocorrelation, a truth, an albedo), a
+// stack of camera frames would otherwise give its first page without a word.
+void require_one_page(const std::string& path) {
+  const size_t pages = TiffStack(path).pages();
+  if (pages > 1)
+    throw InputError(path + ": holds " + std::to_string(pages) +
+                     " pages; expected one image (camera frames go to `iic autocorr --frames`)");
+}
+
 }  // namespace
 
 cv::Mat read_image(const std::string& path, const std::optional<cv::Rect>& roi) {
   require_readable_file(path);
+  if (is_tiff(path)) require_one_page(path);
   return to_double(roi_view(decode_with_opencv(path), roi, path));
 }
 

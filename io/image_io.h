@@ -17,8 +17,9 @@ class TiffStack;
 
 // Reads one image (8/16-bit integer or 32/64-bit float; PNG, TIFF, ...) as
 // CV_64FC1 with its raw values (no rescaling), cropped to `roi` if given. A
-// colour image is converted to grey. Multi-page files give their first page.
-// Throws InputError naming the file for missing, corrupt or unsupported files.
+// colour image is converted to grey. Throws InputError naming the file for
+// missing, corrupt or unsupported files, and for a TIFF of several pages (a
+// stack of frames, which FrameSource reads).
 cv::Mat read_image(const std::string& path, const std::optional<cv::Rect>& roi = std::nullopt);
 
 // Throws InputError if a float `m` holds NaN or Inf, naming `what` and the

@@ -130,7 +130,16 @@ TEST(ImageIo, MultiPageStackStreamsEveryPage) {
     FrameSource src({d / f});
     ASSERT_EQ(src.size(), 3u) << f;
     for (size_t k = 0; k < 3; ++k) EXPECT_EQ(src.read(k).at<double>(2, 2), 100.0 * (k + 1)) << f;
+    // Where one image is expected, a stack is an error, not its first page.
+    try {
+      read_image(d / f);
+      ADD_FAILURE() << f << ": a 3-page stack was read as one image";
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find("holds 3 pages"), std::string::npos) << e.what();
+    }
   }
+  write_tiff_stack(d / "one.tiff", {pages[1]}, true);
+  EXPECT_EQ(read_image(d / "one.tiff").at<double>(2, 2), 200.0);
 }
 
 TEST(ImageIo, FolderOfFramesIsSortedAndEmptyFolderIsAnError) {
