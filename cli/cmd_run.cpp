@@ -13,6 +13,7 @@
 #include "io/atomic_file.h"
 #include "io/error.h"
 #include "io/image_io.h"
+#include "io/interrupt.h"
 #include "io/roi.h"
 #include "physics/autocorr.h"
 #include "physics/frontend.h"
@@ -103,6 +104,8 @@ void frames_stages(const Config& cfg, RunState& st) {
     fe.add_frames(measured->size(), frame_rows(*measured));
   }
   FrontEndResult res = fe.finish();
+  const std::string of_all =
+      measured && res.frames < long(measured->size()) ? " (interrupted: of " + std::to_string(measured->size()) + ")" : "";
   // No crop by default: conditioning finds the support, and it needs lags
   // beyond the support to tell the background and fixed-pattern lines apart.
   const int crop = int(fe_cfg.get_int("crop", 0));
@@ -113,8 +116,9 @@ void frames_stages(const Config& cfg, RunState& st) {
   PreviewOptions sq;
   sq.contrast = Contrast::kSqrt;
   write_png_preview(st.rec.path("autocorr.png"), st.autocorr, sq);
-  st.stages.push_back({"front end", true, std::to_string(res.frames) + " frames, " + std::to_string(res.subimages) +
-                                              " sub-images of " + std::to_string(fo.subimage) + " px"});
+  st.stages.push_back({"front end", true, std::to_string(res.frames) + " frames" + of_all + ", " +
+                                              std::to_string(res.subimages) + " sub-images of " +
+                                              std::to_string(fo.subimage) + " px"});
   st.summary()["frontend"] = {{"frames", res.frames}, {"subimages", res.subimages}, {"subimage", fo.subimage}};
 }
 
@@ -190,6 +194,8 @@ std::string report_markdown(const Config& cfg, RunState& st, const ReconstructOu
        << " (y).\n";
   }
   if (st.summary().contains("glint_readout")) md << "\n## Glint readout\n\n![glint readout](glint_readout.png)\n";
+  if (out.methods.empty() && out.interrupted)
+    md << "\n**Interrupted** in the front end: the autocorrelation is from the frames read before it.\n";
   if (out.methods.empty()) return md.str();
   md << "\n## Reconstruction\n\n| method | wall (s) | data error | registered error | registered SSIM |\n|---|---|---|---|---|\n";
   for (const auto& m : out.methods)
@@ -245,8 +251,14 @@ int cmd_run(int argc, char** argv) {
   else given_autocorrelation(in, st);
   require_finite(st.autocorr, "autocorrelation");
   if (!st.truth.empty()) require_finite(st.truth, "truth");
-  glint_stage(cfg.section("glint"), st);
-  const ReconstructOutcome out = reconstruct_stage(setup, st);
+  ReconstructOutcome out;
+  if (interrupted()) {  // Ctrl-C in the front end: what it read so far is written; nothing after it runs
+    st.stages.push_back({"reconstruct", false, "interrupted (Ctrl-C) in the front end"});
+    out.interrupted = true;
+  } else {
+    glint_stage(cfg.section("glint"), st);
+    out = reconstruct_stage(setup, st);
+  }
 
   write_text_atomically(rec.path("report.md"), report_markdown(cfg, st, out));
   nlohmann::json& summary = st.summary();

@@ -103,10 +103,13 @@ int cmd_autocorr(int argc, char** argv) {
   rec.summary()["frames_seconds"] = frames_seconds;
   rec.summary()["estimate_seconds"] = finish_seconds;
   rec.summary()["frames_per_second"] = frames_seconds > 0 ? double(res.frames) / frames_seconds : 0.0;
+  const bool stopped = res.frames < long(src.size());  // Ctrl-C: the estimates are from the frames before it
+  rec.summary()["interrupted"] = stopped;
   rec.finish(Config());
+  if (stopped) std::cout << "front end: interrupted after " << res.frames << " of " << src.size() << " frames\n";
   std::cout << "front end: " << res.frames << " frames, " << res.subimages << " sub-images of " << fo.subimage << " px -> "
             << rec.path("autocorr.tiff") << "\n";
-  return 0;
+  return stopped ? 130 : 0;
 }
 
 int cmd_condition(int argc, char** argv) {

@@ -11,6 +11,7 @@
 #include "io/error.h"
 #include "io/heap_reuse.h"
 #include "io/image_io.h"
+#include "io/interrupt.h"
 #include "io/progress.h"
 #include "physics/fftw_plan.h"
 
@@ -226,6 +227,7 @@ struct BandRing {
   std::mutex mutex;
   std::condition_variable changed;
   size_t published = 0;        // bands 0..published-1 are in their slots
+  size_t frames = 0;           // frames to transform: the count, or fewer after an interrupt
   std::vector<size_t> next;    // per worker: the first band it may still read
   std::exception_ptr error;    // the first error: everyone leaves
 
@@ -243,7 +245,7 @@ struct BandSlot {
   TileLoader load = nullptr;
 };
 
-struct Abandoned {};  // a worker leaves because another thread failed
+struct Abandoned {};  // a worker leaves: another thread failed, or the reading stopped
 
 // Slots in the ring: a worker's pair (tiles k and k + nw) spans up to
 // (tiles_x - 1 + nw) / tiles_x + 1 bands, all of which must fit beside the
@@ -284,7 +286,8 @@ void FrontEnd::add_frames(size_t count, const FrameRows& frames) {
             wi, l.workers, l.tiles,
             [&](int k) {
               std::unique_lock<std::mutex> lock(ring.mutex);
-              wait(lock, [&] { return ring.published > band_of(k); });
+              wait(lock, [&] { return ring.published > band_of(k) || i >= ring.frames; });
+              if (i >= ring.frames) throw Abandoned{};  // the reading stopped before this frame
             },
             [&](Worker& w, int k, int part) {
               const BandSlot& b = slots[band_of(k) % slots.size()];
@@ -322,8 +325,15 @@ void FrontEnd::add_frames(size_t count, const FrameRows& frames) {
     ring.published = q + 1;
     ring.changed.notify_all();
   };
+  ring.frames = count;
   try {
     for (size_t i = 0; i < count; ++i) {
+      if (i > 0 && interrupted()) {  // Ctrl-C: the estimate from the frames read so far
+        std::lock_guard<std::mutex> lock(ring.mutex);
+        ring.frames = i;
+        ring.changed.notify_all();
+        break;
+      }
       const std::string what = frames.name(i);
       const Layout frame = layout(frames.size(i), what);
       if (i == 0) {  // the first frame fixes the layout, and so the ring and the workers
@@ -341,7 +351,7 @@ void FrontEnd::add_frames(size_t count, const FrameRows& frames) {
   }
   {
     std::unique_lock<std::mutex> lock(ring.mutex);
-    while (!ring.error && ring.all_past() < count * bands) {
+    while (!ring.error && ring.all_past() < ring.frames * bands) {
       ring.changed.wait(lock);
       progress.update(long(ring.all_past() / bands));
     }

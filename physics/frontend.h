@@ -80,7 +80,10 @@ class FrontEnd {
   // count, and rows below the last whole row of tiles are never read. The
   // workers do not wait for each other between frames. Same result as
   // calling add_frame on each frame in turn, bit for bit; an exception from
-  // the reader propagates.
+  // the reader propagates. A Ctrl-C (io/interrupt.h) stops the reading at
+  // the next frame: the sums then hold the frames before it (at least the
+  // first), and finish() gives their estimate (FrontEndResult::frames says
+  // how many).
   void add_frames(size_t count, const FrameRows& frames);
   FrontEndResult finish() const;
   long subimages() const;

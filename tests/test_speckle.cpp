@@ -11,6 +11,7 @@
 
 #include "io/error.h"
 #include "io/image_io.h"
+#include "io/interrupt.h"
 #include "physics/autocorr.h"
 #include "physics/frontend.h"
 #include "physics/glyphs.h"
@@ -348,6 +349,45 @@ TEST(FrontEnd, ReadingAheadByBandsGivesTheSameResultAndPassesErrorsOn) {
     f.read = [&](size_t i, int row0, int rows, cv::Mat&) { return frames[i].rowRange(row0, row0 + rows - (i == 3)); };
     EXPECT_THROW(short_rows.add_frames(7, f), InputError);
   }
+}
+
+TEST(FrontEnd, ACtrlCStopsTheReadingAtTheNextFrameAndKeepsTheFramesBefore) {
+  // The interrupt comes while frame 2 is being read (its second band): frame
+  // 2 is finished, frame 3 is never read, and the sums are add_frame's of
+  // frames 0-2 bit for bit, whichever worker was where.
+  std::vector<cv::Mat> frames;
+  for (int k = 0; k < 7; ++k) frames.push_back(iic::test::random_image(30, 45, 40 + k));
+  for (int threads : {1, 2, 3}) {
+    FrontEndOptions fo;
+    fo.fft_plan = "estimate";
+    fo.subimage = 15;
+    fo.threads = threads;
+    FrontEnd first_three(fo), stopped(fo);
+    for (int k = 0; k < 3; ++k) first_three.add_frame(frames[size_t(k)]);
+    std::vector<std::array<int, 3>> asked;
+    FrameRows f = rows_of(frames, &asked);
+    const auto read = f.read;
+    f.read = [&, read](size_t i, int row0, int rows, cv::Mat& buffer) -> cv::Mat {
+      if (i == 2 && row0 == 15) request_interrupt();
+      return read(i, row0, rows, buffer);
+    };
+    stopped.add_frames(frames.size(), f);
+    clear_interrupt();
+    const FrontEndResult a = first_three.finish(), b = stopped.finish();
+    EXPECT_EQ(b.frames, 3) << threads;
+    EXPECT_EQ(asked.size(), 6u) << "frames 0-2, two bands each, and nothing of frame 3";
+    EXPECT_EQ(cv::norm(a.autocorr - b.autocorr, cv::NORM_INF), 0.0) << threads;
+    EXPECT_EQ(cv::norm(a.power_spectrum - b.power_spectrum, cv::NORM_INF), 0.0) << threads;
+  }
+  // Already interrupted before the first frame: that one frame is read.
+  FrontEndOptions fo;
+  fo.fft_plan = "estimate";
+  fo.subimage = 15;
+  FrontEnd early(fo);
+  request_interrupt();
+  early.add_frames(frames.size(), rows_of(frames));
+  clear_interrupt();
+  EXPECT_EQ(early.finish().frames, 1);
 }
 
 TEST(FrontEnd, PatientPlansAreCachedAndReproducible) {
