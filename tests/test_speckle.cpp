@@ -21,6 +21,25 @@
 using namespace iic;
 
 namespace {
+// The front end's options in these tests: FFTW's estimate planner (no
+// wisdom file from the tests), sub-image S, `threads` workers (0: all cores).
+FrontEndOptions test_options(int subimage, int threads = 0) {
+  FrontEndOptions fo;
+  fo.fft_plan = "estimate";
+  fo.subimage = subimage;
+  fo.threads = threads;
+  return fo;
+}
+
+// `count` random frames of `size`, seeds seed, seed + 1, ...
+std::vector<cv::Mat> random_frames(int count, cv::Size size, int seed) {
+  std::vector<cv::Mat> frames;
+  for (int k = 0; k < count; ++k) frames.push_back(iic::test::random_image(size.height, size.width, seed + k));
+  return frames;
+}
+}  // namespace
+
+namespace {
 double correlation(const cv::Mat& a, const cv::Mat& b) {
   cv::Scalar ma, sa, mb, sb;
   cv::meanStdDev(a, ma, sa);
@@ -39,9 +58,7 @@ cv::Mat estimate(const cv::Mat& obj, int realizations, uint64_t seed, int S = 64
   so.frames = realizations;
   so.bit_depth = 0;
   so.seed = seed;
-  FrontEndOptions fo;
-  fo.fft_plan = "estimate";  // no wisdom file from the tests
-  fo.subimage = S;
+  FrontEndOptions fo = test_options(S);
   FrontEnd fe(fo);
   simulate_frames(obj, so, [&](int, const cv::Mat& f) { fe.add_frame(f); });
   return crop_center(fe.finish().autocorr, 2 * obj.rows - 1, 2 * obj.cols - 1);
@@ -221,9 +238,7 @@ TEST(FrontEnd, ConvergesToTheExactAutocorrelationAsOneOverSqrtRealizations) {
 }
 
 TEST(FrontEnd, SplitsFramesIntoTilesAndDropsLeftovers) {
-  FrontEndOptions fo;
-  fo.fft_plan = "estimate";  // no wisdom file from the tests
-  fo.subimage = 10;
+  FrontEndOptions fo = test_options(10);
   FrontEnd fe(fo);
   fe.add_frame(iic::test::random_image(35, 47, 1));  // 3 x 4 tiles, leftovers dropped
   fe.add_frame(iic::test::random_image(35, 47, 2));
@@ -262,10 +277,7 @@ TEST(FrontEnd, MatchesAReferenceComputationAndIsThreadCountIndependent) {
   cv::split(F, ch);
   cv::Mat D = (meanP - (ch[0].mul(ch[0]) + ch[1].mul(ch[1]))) / double(S * S);
   for (int threads : {1, 2}) {
-    FrontEndOptions fo;
-    fo.fft_plan = "estimate";  // no wisdom file from the tests
-    fo.subimage = S;
-    fo.threads = threads;
+    FrontEndOptions fo = test_options(S, threads);
     FrontEnd fe(fo);
     for (const auto& f : frames) fe.add_frame(f);
     const FrontEndResult r = fe.finish();
@@ -297,14 +309,10 @@ TEST(FrontEnd, ReadingAheadByBandsGivesTheSameResultAndPassesErrorsOn) {
   // add_frame's sums bit for bit, each band read once, in order, and the
   // rows below the last whole row of tiles never.
   for (const cv::Size size : {cv::Size(45, 30), cv::Size(16, 64)}) {
-    std::vector<cv::Mat> frames;
-    for (int k = 0; k < 7; ++k) frames.push_back(iic::test::random_image(size.height, size.width, 20 + k));
+    const std::vector<cv::Mat> frames = random_frames(7, size, 20);
     const int S = 15, tiles = (size.width / S) * (size.height / S);
     for (int threads : {1, 2, 3}) {
-      FrontEndOptions fo;
-      fo.fft_plan = "estimate";
-      fo.subimage = S;
-      fo.threads = threads;
+      FrontEndOptions fo = test_options(S, threads);
       FrontEnd one_by_one(fo), ahead(fo);
       for (const auto& f : frames) one_by_one.add_frame(f);
       std::vector<std::array<int, 3>> asked;
@@ -322,13 +330,9 @@ TEST(FrontEnd, ReadingAheadByBandsGivesTheSameResultAndPassesErrorsOn) {
   }
   // A reader that fails on the first band, mid-frame, or after the ring has
   // wrapped; a frame of another size: the error comes out, nothing hangs.
-  std::vector<cv::Mat> frames;
-  for (int k = 0; k < 7; ++k) frames.push_back(iic::test::random_image(30, 45, 20 + k));
+  const std::vector<cv::Mat> frames = random_frames(7, cv::Size(45, 30), 20);
   for (int threads : {1, 2, 3}) {
-    FrontEndOptions fo;
-    fo.fft_plan = "estimate";
-    fo.subimage = 15;
-    fo.threads = threads;
+    FrontEndOptions fo = test_options(15, threads);
     for (const auto& [bad_frame, bad_row] : {std::pair{0, 0}, std::pair{2, 15}, std::pair{5, 0}}) {
       FrontEnd failing(fo);
       FrameRows f = rows_of(frames);
@@ -355,13 +359,9 @@ TEST(FrontEnd, ACtrlCStopsTheReadingAtTheNextFrameAndKeepsTheFramesBefore) {
   // The interrupt comes while frame 2 is being read (its second band): frame
   // 2 is finished, frame 3 is never read, and the sums are add_frame's of
   // frames 0-2 bit for bit, whichever worker was where.
-  std::vector<cv::Mat> frames;
-  for (int k = 0; k < 7; ++k) frames.push_back(iic::test::random_image(30, 45, 40 + k));
+  const std::vector<cv::Mat> frames = random_frames(7, cv::Size(45, 30), 40);
   for (int threads : {1, 2, 3}) {
-    FrontEndOptions fo;
-    fo.fft_plan = "estimate";
-    fo.subimage = 15;
-    fo.threads = threads;
+    FrontEndOptions fo = test_options(15, threads);
     FrontEnd first_three(fo), stopped(fo);
     for (int k = 0; k < 3; ++k) first_three.add_frame(frames[size_t(k)]);
     std::vector<std::array<int, 3>> asked;
@@ -380,9 +380,7 @@ TEST(FrontEnd, ACtrlCStopsTheReadingAtTheNextFrameAndKeepsTheFramesBefore) {
     EXPECT_EQ(cv::norm(a.power_spectrum - b.power_spectrum, cv::NORM_INF), 0.0) << threads;
   }
   // Already interrupted before the first frame: that one frame is read.
-  FrontEndOptions fo;
-  fo.fft_plan = "estimate";
-  fo.subimage = 15;
+  FrontEndOptions fo = test_options(15);
   FrontEnd early(fo);
   request_interrupt();
   early.add_frames(frames.size(), rows_of(frames));
@@ -429,9 +427,7 @@ TEST(FrontEnd, AcceptsEightSixteenBitAndFloatFrames) {
   write_tiff_f32(d / "af.tiff", base);
   std::vector<cv::Mat> results;
   for (const char* f : {"a8.png", "a16.tiff", "af.tiff"}) {
-    FrontEndOptions fo;
-    fo.fft_plan = "estimate";  // no wisdom file from the tests
-    fo.subimage = 10;
+    FrontEndOptions fo = test_options(10);
     FrontEnd fe(fo);
     FrameSource src({d / f});
     fe.add_frame(src.read(0));
