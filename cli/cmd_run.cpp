@@ -69,7 +69,7 @@ void frames_stages(const Config& cfg, RunState& st) {
   const std::optional<SimulationSetup> simulation =
       sim ? std::optional<SimulationSetup>(simulation_from_config(cfg)) : std::nullopt;
   FrontEndOptions fo;
-  fo.subimage = int(fe_cfg.get_int("subimage", simulation ? simulation->sim.subimage : 449));
+  fo.subimage = fe_cfg.get_int32("subimage", simulation ? simulation->sim.subimage : 449);
   fo.fft_plan = fe_cfg.get_string("fft_plan", fo.fft_plan);
   std::optional<cv::Rect> roi;
   if (in.has("roi")) roi = parse_roi(in.get_string("roi", ""));
@@ -108,7 +108,7 @@ void frames_stages(const Config& cfg, RunState& st) {
       measured && res.frames < long(measured->size()) ? " (interrupted: of " + std::to_string(measured->size()) + ")" : "";
   // No crop by default: conditioning finds the support, and it needs lags
   // beyond the support to tell the background and fixed-pattern lines apart.
-  const int crop = int(fe_cfg.get_int("crop", 0));
+  const int crop = fe_cfg.get_int32("crop", 0);
   if (crop < 0 || crop > res.autocorr.rows) fe_cfg.fail("crop", "0 (none) or a size up to the sub-image size");
   st.autocorr = crop > 0 ? crop_center(res.autocorr, crop, crop) : centered_odd_square(res.autocorr);
   write_tiff_f32(st.rec.path("autocorr.tiff"), st.autocorr);

@@ -19,17 +19,17 @@ SimulationSetup simulation_from_config(const Config& c) {
   s.check_keys(key_names(simulate_section().keys));
   SimulationSetup o;
   o.object = s.get_string("object", o.object);
-  o.size = int(s.get_int("size", o.size));
+  o.size = s.get_int32("size", o.size);
   if (o.size < 4) s.fail("size", "an integer >= 4");
   o.pitch = s.get_double("pitch", o.pitch);
   if (o.pitch < 0) s.fail("pitch", "a pitch >= 0 (metres; 0 = no imaging operator)");
-  o.sim.subimage = int(s.get_int("subimage", o.sim.subimage));
+  o.sim.subimage = s.get_int32("subimage", o.sim.subimage);
   const auto tiles = s.get_doubles("tiles", 2, {double(o.sim.tiles_x), double(o.sim.tiles_y)});
   o.sim.tiles_x = int(tiles[0]), o.sim.tiles_y = int(tiles[1]);
-  o.sim.frames = int(s.get_int("frames", o.sim.frames));
+  o.sim.frames = s.get_int32("frames", o.sim.frames);
   o.sim.photons = s.get_double("photons", o.sim.photons);
   o.sim.read_noise = s.get_double("read_noise", o.sim.read_noise);
-  o.sim.bit_depth = int(s.get_int("bit_depth", o.sim.bit_depth));
+  o.sim.bit_depth = s.get_int32("bit_depth", o.sim.bit_depth);
   o.sim.seed = uint64_t(s.get_int("seed", long(o.sim.seed)));
   try {
     o.sim.validate();

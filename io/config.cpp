@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <limits>
+#include <map>
 #include <sstream>
 
 #include "io/error.h"
@@ -32,6 +34,25 @@ int list_index(const std::string& part) {
   if (part == "z") return 2;
   if (!part.empty() && std::all_of(part.begin(), part.end(), ::isdigit)) return std::stoi(part);
   return -1;
+}
+
+// yaml-cpp keeps both entries of a key given twice and answers with the
+// first, so a file's later value would be ignored without a word.
+void reject_duplicate_keys(const YAML::Node& n, const std::string& path, const std::string& file) {
+  if (n.IsSequence())
+    for (const auto& item : n) reject_duplicate_keys(item, path, file);
+  if (!n.IsMap()) return;
+  std::map<std::string, int> line_of;
+  for (const auto& kv : n) {
+    if (!kv.first.IsScalar()) continue;
+    const std::string key = kv.first.Scalar(), full = path.empty() ? key : path + "." + key;
+    const int line = kv.first.Mark().line + 1;
+    const auto [it, fresh] = line_of.emplace(key, line);
+    if (!fresh)
+      throw InputError(file + ":" + std::to_string(line) + ": key '" + full + "' is given twice (first on line " +
+                       std::to_string(it->second) + ")");
+    reject_duplicate_keys(kv.second, full, file);
+  }
 }
 
 }  // namespace
@@ -68,6 +89,7 @@ Config Config::from_string(const std::string& yaml, const std::string& name) {
   }
   if (c.root_.IsNull()) c.root_ = YAML::Node(YAML::NodeType::Map);
   if (!c.root_.IsMap()) throw InputError(name + ": expected a mapping of sections at the top level");
+  reject_duplicate_keys(c.root_, "", name);
   return c;
 }
 
@@ -197,6 +219,14 @@ long ConfigSection::get_int(const std::string& key, long fallback) const {
   }
 }
 
+int ConfigSection::get_int32(const std::string& key, int fallback) const {
+  const long v = get_int(key, fallback);
+  if (v < std::numeric_limits<int>::min() || v > std::numeric_limits<int>::max())
+    fail(key, "an integer in [" + std::to_string(std::numeric_limits<int>::min()) + ", " +
+                  std::to_string(std::numeric_limits<int>::max()) + "]");
+  return int(v);
+}
+
 bool ConfigSection::get_bool(const std::string& key, bool fallback) const {
   if (!has(key)) return fallback;
   const YAML::Node v = value(key);
@@ -228,12 +258,14 @@ std::vector<double> ConfigSection::get_doubles(const std::string& key, size_t co
   if (!v.IsSequence() || (count > 0 && v.size() != count)) fail(key, expected);
   std::vector<double> out;
   for (const auto& e : v) {
+    // Which element is wrong: "1e999" (out of range) reads as well-formed.
+    const std::string bad = " (element " + std::to_string(out.size() + 1) + ", " + describe(e) + ", is not a finite number)";
     try {
       out.push_back(e.as<double>());
     } catch (const YAML::Exception&) {
-      fail(key, expected);
+      fail(key, expected + bad);
     }
-    if (!std::isfinite(out.back())) fail(key, expected + " (finite)");
+    if (!std::isfinite(out.back())) fail(key, expected + bad);
   }
   return out;
 }

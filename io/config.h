@@ -47,6 +47,9 @@ class ConfigSection {
   double get_double(const std::string& key, double fallback) const;
   double require_double(const std::string& key) const;
   long get_int(const std::string& key, long fallback) const;
+  // The same for an int field: a value outside int's range is an error (a
+  // narrowing cast would silently change it: 99999999999 -> 1215752191).
+  int get_int32(const std::string& key, int fallback) const;
   bool get_bool(const std::string& key, bool fallback) const;
   std::string get_string(const std::string& key, const std::string& fallback) const;
   std::string require_string(const std::string& key) const;

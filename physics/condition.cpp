@@ -356,12 +356,12 @@ ConditionOptions condition_options_from_config(const ConfigSection& s) {
   o.spike_factor = s.get_double("spike_factor", o.spike_factor);
   o.lines = s.get_bool("lines", o.lines);
   o.line_sigma = s.get_double("line_sigma", o.line_sigma);
-  o.line_halfwidth = int(s.get_int("line_halfwidth", o.line_halfwidth));
+  o.line_halfwidth = s.get_int32("line_halfwidth", o.line_halfwidth);
   o.support = s.get_bool("support", o.support);
   o.support_sigma = s.get_double("support_sigma", o.support_sigma);
   o.support_peak_sigma = s.get_double("support_peak_sigma", o.support_peak_sigma);
-  o.support_margin = int(s.get_int("support_margin", o.support_margin));
-  o.min_latent = int(s.get_int("min_latent", o.min_latent));
+  o.support_margin = s.get_int32("support_margin", o.support_margin);
+  o.min_latent = s.get_int32("min_latent", o.min_latent);
   o.support_slack = s.get_double("support_slack", o.support_slack);
   o.spectrum_floor = s.get_double("spectrum_floor", o.spectrum_floor);
   if (!(o.spectrum_floor >= 0 && o.spectrum_floor <= 100)) s.fail("spectrum_floor", "noise sigmas in [0, 100] (0: off)");

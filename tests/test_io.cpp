@@ -283,3 +283,37 @@ TEST(Config, SyntaxErrorsAndBadOverrides) {
   EXPECT_THROW(c.set("scene.t.w=1"), InputError);
   EXPECT_THROW(Config::load("/nonexistent/config.yaml"), InputError);
 }
+
+TEST(Config, AKeyGivenTwiceAndAnIntOutOfRangeAreErrors) {
+  // yaml-cpp would answer with the first of two values; a cast to int would
+  // wrap 99999999999 to 1215752191.
+  for (const std::string yaml : {"scene:\n  t: [0, 0, 1]\n  t: [0, 0, 2]\n", "scene: {t: [0, 0, 1]}\nscene: {t: [0, 0, 2]}\n",
+                                 "batch:\n  items:\n    - {a: 1, a: 2}\n"}) {
+    try {
+      Config::from_string(yaml, "dup.yaml");
+      ADD_FAILURE() << yaml;
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find("is given twice"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("dup.yaml:"), std::string::npos) << e.what();
+    }
+  }
+  EXPECT_NO_THROW(Config::from_string("a: {t: 1}\nb: {t: 1}\n"));  // the same key in two sections is fine
+  const Config c = Config::from_string("hio:\n  iterations: 99999999999\n  starts: -4\n", "big.yaml");
+  try {
+    c.section("hio").get_int32("iterations", 0);
+    ADD_FAILURE() << "99999999999 taken as an int";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("big.yaml:2"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("an integer in"), std::string::npos) << e.what();
+  }
+  EXPECT_EQ(c.section("hio").get_int("iterations", 0), 99999999999L);
+  EXPECT_EQ(c.section("hio").get_int32("starts", 0), -4);
+  EXPECT_EQ(c.section("hio").get_int32("absent", 7), 7);
+  const Config far = Config::from_string("scene:\n  t: [0, 0, 1e999]\n", "far.yaml");
+  try {
+    far.section("scene").get_doubles("t", 3, {});
+    ADD_FAILURE() << "1e999 taken as a number";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("element 3, '1e999', is not a finite number"), std::string::npos) << e.what();
+  }
+}
