@@ -52,7 +52,8 @@ std::string reference_markdown(const std::vector<SectionDoc>& sections) {
         "own key lists and defaults (a test fails when this file differs from what\n"
         "the code says). Any key can also be set on the command line with\n"
         "`--set SECTION.KEY=VALUE` (values are YAML: `--set scene.t=[-0.5,0,1]`).\n"
-        "A key not listed here is an error that names the closest valid key.\n";
+        "A key not listed here is an error that names the closest valid key, and\n"
+        "so is a key given twice.\n";
   for (const auto& s : sections) {
     md << "\n## `" << s.name << ":`\n\n" << s.summary << "\n\n";
     md << "| key | type | default | meaning |\n|---|---|---|---|\n";
