@@ -195,6 +195,7 @@ void DipOptions::validate(int M) const {
   if (support_rows < 0 || support_rows > N) bad("support_rows", "must be in [0, " + std::to_string(N) + "] (0 = N)");
   if (support_cols < 0 || support_cols > N) bad("support_cols", "must be in [0, " + std::to_string(N) + "] (0 = N)");
   if (iterations < 0) bad("iterations", "must be >= 0");
+  require_trace_fits(double(iterations) * std::max(ensemble, 1), "dip.iterations");
   if (!(lr > 0) || !std::isfinite(lr)) bad("lr", "must be > 0");
   if (lr_final < 0) bad("lr_final", "must be >= 0");
   find_loss(loss);

@@ -87,6 +87,7 @@ void HioOptions::validate(int M) const {
   if (2 * N - 1 > M) bad("size", "latent " + std::to_string(N) + " needs a " + std::to_string(2 * N - 1) + " x " +
                                      std::to_string(2 * N - 1) + " autocorrelation; this one is " + std::to_string(M));
   if (iterations < 0 || er_iterations < 0) bad("iterations", "must be >= 0");
+  require_trace_fits((double(iterations) + er_iterations) * std::max(starts, 1), "hio.iterations");
   if (!(noise_floor >= 0) || noise_floor > 100) bad("noise_floor", "must be in [0, 100] (noise standard deviations)");
   if (!(beta > 0) || beta > 2) bad("beta", "must be in (0, 2]");
   if (starts < 1) bad("starts", "must be >= 1");

@@ -2,9 +2,12 @@
 
 #include <algorithm>
 #include <cmath>
+#include <iomanip>
 #include <sstream>
 
 #include "io/atomic_file.h"
+#include "io/error.h"
+#include "io/heap_reuse.h"
 
 namespace iic {
 
@@ -22,6 +25,15 @@ void write_trace_csv(const std::string& path, const std::vector<IterationRecord>
     s << "\n";
   }
   write_text_atomically(path, s.str());
+}
+
+void require_trace_fits(double records, const std::string& key) {
+  const double bytes = records * sizeof(IterationRecord), memory = physical_memory_bytes();
+  if (memory <= 0 || bytes <= memory / 2) return;
+  std::ostringstream m;
+  m << std::setprecision(3) << key << ": " << records << " iterations' records (one per iteration) need " << bytes / 1e9
+    << " GB, more than half of this machine's " << memory / 1e9 << " GB";
+  throw InputError(m.str());
 }
 
 }  // namespace iic

@@ -21,4 +21,9 @@ struct IterationRecord {
 // last when any record has one); written atomically.
 void write_trace_csv(const std::string& path, const std::vector<IterationRecord>& records, bool with_image_error);
 
+// A solver keeps one record per iteration: `records` of them must fit in
+// half of the machine's memory, or InputError naming `key` (a run of 2e9
+// HIO iterations otherwise failed with bad_alloc, or ran out of memory late).
+void require_trace_fits(double records, const std::string& key);
+
 }  // namespace iic

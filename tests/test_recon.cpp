@@ -258,6 +258,21 @@ TEST(Hio, InvalidOptionsAreErrors) {
   EXPECT_THROW(solve_hio(ac, o), InputError);
   EXPECT_THROW(solve_hio(cv::Mat::zeros(31, 31, CV_64F), HioOptions()), InputError);  // nothing to retrieve
   EXPECT_THROW(solve_hio(cv::Mat::ones(30, 30, CV_64F), HioOptions()), InputError);   // even size
+  // A trace (one record per iteration) that cannot be held is named before
+  // the run, for both solvers: 2e9 iterations x 4 starts, x 2 members.
+  o = HioOptions();
+  o.iterations = 2000000000;
+  try {
+    o.validate(ac.rows);
+    ADD_FAILURE() << "a trace of 8e9 records was accepted";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("hio.iterations"), std::string::npos) << e.what();
+  }
+  DipOptions d;
+  d.iterations = 2000000000;
+  EXPECT_THROW(d.validate(ac.rows), InputError);
+  d.iterations = 1500;
+  EXPECT_NO_THROW(d.validate(ac.rows));
 }
 
 TEST(Hio, ZeroIterationsGiveTheStartingGuess) {
