@@ -104,8 +104,8 @@ void frames_stages(const Config& cfg, RunState& st) {
     fe.add_frames(measured->size(), frame_rows(*measured));
   }
   FrontEndResult res = fe.finish();
-  const std::string of_all =
-      measured && res.frames < long(measured->size()) ? " (interrupted: of " + std::to_string(measured->size()) + ")" : "";
+  const long asked = measured ? long(measured->size()) : long(simulation->sim.frames);
+  const std::string of_all = res.frames < asked ? " (interrupted: of " + std::to_string(asked) + ")" : "";
   // No crop by default: conditioning finds the support, and it needs lags
   // beyond the support to tell the background and fixed-pattern lines apart.
   const int crop = fe_cfg.get_int32("crop", 0);

@@ -5,8 +5,10 @@
 #include "cli/commands.h"
 #include "cli/common.h"
 #include "cli/simulation.h"
+#include "io/atomic_file.h"
 #include "io/error.h"
 #include "io/image_io.h"
+#include "io/tiff_stack.h"
 #include "physics/autocorr.h"
 #include "physics/condition.h"
 #include "physics/frontend.h"
@@ -27,9 +29,22 @@ int cmd_simulate(int argc, char** argv) {
   const cv::Mat truth = simulated_truth(cfg, s);
   RunRecord rec("simulate", argc, argv);
   rec.open(r["out"].as<std::string>());
-  std::vector<cv::Mat> frames;
-  simulate_frames(truth, s.sim, [&](int, const cv::Mat& f) { frames.push_back(f); });
-  write_tiff_stack(rec.path("frames.tiff"), frames, s.sim.bit_depth > 0 && s.sim.bit_depth <= 16);
+  // Each frame goes to the stack as it is made (a 200-frame 4000 x 3000
+  // simulation held whole would be 19 GB of doubles).
+  const bool as_u16 = s.sim.bit_depth > 0 && s.sim.bit_depth <= 16;
+  const double page_bytes = double(s.sim.tiles_x) * s.sim.subimage * s.sim.tiles_y * s.sim.subimage * (as_u16 ? 2 : 4);
+  int made = 0;
+  write_atomically(rec.path("frames.tiff"), [&](const std::string& tmp) {
+    TiffWriter stack(tmp, needs_bigtiff(page_bytes, size_t(s.sim.frames)));
+    made = simulate_frames(truth, s.sim, [&](int k, const cv::Mat& f) {
+      if (k == 0) write_png_preview(rec.path("frame0.png"), f);
+      cv::Mat page;
+      f.convertTo(page, as_u16 ? CV_16U : CV_32F);  // saturating, rounding
+      stack.write(page);
+    });
+    stack.close();
+  });
+  const bool stopped = made < s.sim.frames;  // Ctrl-C: the frames so far
   write_tiff_f32(rec.path("truth.tiff"), truth);
   write_png_preview(rec.path("truth.png"), truth);
   const cv::Mat ac = autocorrelation(truth);
@@ -37,15 +52,16 @@ int cmd_simulate(int argc, char** argv) {
   PreviewOptions sq;
   sq.contrast = Contrast::kSqrt;
   write_png_preview(rec.path("autocorr_true.png"), ac, sq);
-  write_png_preview(rec.path("frame0.png"), frames[0]);
-  rec.summary()["frames"] = s.sim.frames;
-  rec.summary()["subimages"] = s.sim.frames * s.sim.tiles_x * s.sim.tiles_y;
+  rec.summary()["frames"] = made;
+  rec.summary()["subimages"] = made * s.sim.tiles_x * s.sim.tiles_y;
   rec.summary()["seed"] = s.sim.seed;
   rec.summary()["truth_size"] = {truth.cols, truth.rows};
+  rec.summary()["interrupted"] = stopped;
   rec.finish(cfg);
-  std::cout << "wrote " << s.sim.frames << " frames (" << s.sim.frames * s.sim.tiles_x * s.sim.tiles_y
-            << " speckle realizations) to " << rec.path("frames.tiff") << "\n";
-  return 0;
+  if (stopped) std::cout << "simulate: interrupted after " << made << " of " << s.sim.frames << " frames\n";
+  std::cout << "wrote " << made << " frames (" << made * s.sim.tiles_x * s.sim.tiles_y << " speckle realizations) to "
+            << rec.path("frames.tiff") << "\n";
+  return stopped ? 130 : 0;
 }
 
 int cmd_autocorr(int argc, char** argv) {

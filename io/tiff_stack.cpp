@@ -317,13 +317,14 @@ void TiffWriter::close() {
   if (!last_error_.empty()) throw RunError("could not complete " + path_ + ": " + last_error_);
 }
 
+bool needs_bigtiff(double page_bytes, size_t count) { return page_bytes * double(count) > 3.9e9; }
+
 void write_tiff_pages(const std::string& path, size_t count, const std::function<cv::Mat(size_t)>& page, bool big) {
   write_atomically(path, [&](const std::string& tmp) {
     std::unique_ptr<TiffWriter> w;
     for (size_t k = 0; k < count; ++k) {
       const cv::Mat p = page(k);
-      // Classic TIFF's 32-bit offsets: past about 4 GB of pixels a BigTIFF is needed.
-      if (!w) w = std::make_unique<TiffWriter>(tmp, big || double(p.total() * p.elemSize()) * count > 3.9e9);
+      if (!w) w = std::make_unique<TiffWriter>(tmp, big || needs_bigtiff(double(p.total() * p.elemSize()), count));
       w->write(p);
     }
     if (!w) throw RunError("could not write " + path + ": no pages");

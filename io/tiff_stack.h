@@ -101,8 +101,12 @@ class TiffWriter {
   std::string last_error_;
 };
 
+// Whether `count` pages of `page_bytes` each need a BigTIFF: classic TIFF's
+// 32-bit offsets end at 4 GB (less a margin for the directories).
+bool needs_bigtiff(double page_bytes, size_t count);
+
 // Pages 0..count-1 from page(k), written atomically to `path`; BigTIFF when
-// the pixel data pass 4 GB minus a margin for the directories, or if `big`.
+// needs_bigtiff, or if `big`.
 void write_tiff_pages(const std::string& path, size_t count, const std::function<cv::Mat(size_t)>& page,
                       bool big = false);
 

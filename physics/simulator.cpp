@@ -9,6 +9,7 @@
 
 #include "io/error.h"
 #include "io/heap_reuse.h"
+#include "io/interrupt.h"
 #include "physics/fftw_plan.h"
 
 namespace iic {
@@ -33,8 +34,8 @@ void SimulatorOptions::validate() const {
   }
 }
 
-void simulate_frames(const cv::Mat& object, const SimulatorOptions& opt,
-                     const std::function<void(int, const cv::Mat&)>& on_frame) {
+int simulate_frames(const cv::Mat& object, const SimulatorOptions& opt,
+                    const std::function<void(int, const cv::Mat&)>& on_frame) {
   opt.validate();
   CV_Assert(object.type() == CV_64FC1);
   const int S = opt.subimage;
@@ -59,7 +60,9 @@ void simulate_frames(const cv::Mat& object, const SimulatorOptions& opt,
   const double level = opt.photons > 0 ? opt.photons : 1000.0;
   const double scale = level / total;
 
-  for (int f = 0; f < opt.frames; ++f) {
+  int f = 0;
+  for (; f < opt.frames; ++f) {
+    if (f > 0 && interrupted()) break;  // Ctrl-C: the frames so far
     cv::Mat frame(opt.tiles_y * S, opt.tiles_x * S, CV_64F);
     for (int ty = 0; ty < opt.tiles_y; ++ty)
       for (int tx = 0; tx < opt.tiles_x; ++tx) {
@@ -85,6 +88,7 @@ void simulate_frames(const cv::Mat& object, const SimulatorOptions& opt,
       }
     on_frame(f, frame);
   }
+  return f;
 }
 
 }  // namespace iic

@@ -25,8 +25,9 @@ struct SimulatorOptions {
 // Calls `on_frame(frame_index, frame)` for each frame (CV_64FC1,
 // tiles_y*S x tiles_x*S) as it is made, so frames can be streamed to disk or
 // straight into the front end. `object`: the intensity albedo on the
-// reconstruction grid (N x N, non-negative).
-void simulate_frames(const cv::Mat& object, const SimulatorOptions& opt,
-                     const std::function<void(int, const cv::Mat&)>& on_frame);
+// reconstruction grid (N x N, non-negative). Returns how many frames were
+// made: opt.frames, or fewer after a Ctrl-C (io/interrupt.h; at least one).
+int simulate_frames(const cv::Mat& object, const SimulatorOptions& opt,
+                    const std::function<void(int, const cv::Mat&)>& on_frame);
 
 }  // namespace iic

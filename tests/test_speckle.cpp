@@ -469,4 +469,19 @@ TEST(Simulator, IsReproducibleAndValidatesItsInput) {
   EXPECT_THROW(so.validate(), InputError);
   so.tiles_x = so.tiles_y = 4;
   EXPECT_NO_THROW(so.validate());
+  // Ctrl-C while frame 1 is handed over: frames 0 and 1 are made, the same
+  // as those of an uninterrupted run, and no more.
+  so.tiles_x = so.tiles_y = 2;
+  so.frames = 5;
+  std::vector<cv::Mat> stopped;
+  const int made = simulate_frames(obj, so, [&](int k, const cv::Mat& f) {
+    stopped.push_back(f.clone());
+    if (k == 1) request_interrupt();
+  });
+  clear_interrupt();
+  EXPECT_EQ(made, 2);
+  ASSERT_EQ(stopped.size(), 2u);
+  std::vector<cv::Mat> all;
+  EXPECT_EQ(simulate_frames(obj, so, [&](int, const cv::Mat& f) { all.push_back(f.clone()); }), 5);
+  EXPECT_EQ(cv::norm(all[1] - stopped[1], cv::NORM_INF), 0.0);
 }
