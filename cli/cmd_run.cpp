@@ -78,9 +78,7 @@ void frames_stages(const Config& cfg, RunState& st) {
   // The first frame's size is checked before the FrontEnd plans its transform.
   std::optional<FrameSource> measured;
   if (sim) {
-    const SimulatorOptions& so = simulation->sim;
-    require_frame_fits(fo, cv::Size(so.tiles_x * so.subimage, so.tiles_y * so.subimage),
-                      "frontend.subimage: the simulated frame");
+    require_frame_fits(fo, simulation->sim.frame_size(), "frontend.subimage: the simulated frame");
   } else {
     measured.emplace(in.get_strings("frames", {}), roi);
     require_frame_fits(fo, measured->frame_size(0), measured->name(0));

@@ -32,7 +32,8 @@ int cmd_simulate(int argc, char** argv) {
   // Each frame goes to the stack as it is made (a 200-frame 4000 x 3000
   // simulation held whole would be 19 GB of doubles).
   const bool as_u16 = s.sim.bit_depth > 0 && s.sim.bit_depth <= 16;
-  const double page_bytes = double(s.sim.tiles_x) * s.sim.subimage * s.sim.tiles_y * s.sim.subimage * (as_u16 ? 2 : 4);
+  const cv::Size frame = s.sim.frame_size();
+  const double page_bytes = double(frame.width) * frame.height * (as_u16 ? 2 : 4);
   int made = 0;
   write_atomically(rec.path("frames.tiff"), [&](const std::string& tmp) {
     TiffWriter stack(tmp, needs_bigtiff(page_bytes, size_t(s.sim.frames)));

@@ -16,8 +16,12 @@
 #include <cstdint>
 #include <cstdlib>
 #include <cstring>
+#include <iomanip>
+#include <sstream>
 
 #include <opencv2/core.hpp>
+
+#include "io/error.h"
 
 namespace iic {
 
@@ -122,9 +126,14 @@ cv::MatAllocator* huge_page_allocator() {
   return &allocator;
 }
 
-double physical_memory_bytes() {
+void require_fits_in_memory(double bytes, const std::string& what) {
   const long pages = ::sysconf(_SC_PHYS_PAGES), page = ::sysconf(_SC_PAGESIZE);
-  return pages > 0 && page > 0 ? double(pages) * double(page) : 0.0;
+  const double memory = pages > 0 && page > 0 ? double(pages) * double(page) : 0.0;
+  if (memory <= 0 || bytes <= memory / 2) return;
+  std::ostringstream m;
+  m << std::setprecision(3) << what << " needs " << bytes / 1e9 << " GB, more than half of this machine's "
+    << memory / 1e9 << " GB";
+  throw InputError(m.str());
 }
 
 }  // namespace iic

@@ -2,6 +2,7 @@
 // Keeping freed memory in the process for reuse (glibc malloc tuning), and
 // large buffers on huge pages.
 #include <cstddef>
+#include <string>
 
 namespace cv {
 class MatAllocator;
@@ -17,9 +18,11 @@ namespace iic {
 // returns false where the C library refused a setting (or is not glibc).
 bool keep_freed_memory_for_reuse();
 
-// The machine's physical memory in bytes (0 where the system does not say),
-// for checking a requested size up front instead of failing to allocate it.
-double physical_memory_bytes();
+// A requested size checked up front instead of failing to allocate it (or
+// running out of memory late): InputError "`what` needs X GB, more than half
+// of this machine's Y GB" where `bytes` exceed half the physical memory
+// (nothing where the system does not say how much there is).
+void require_fits_in_memory(double bytes, const std::string& what);
 
 // Memory for the front end's large buffers (camera frames, transform scratch,
 // sums), in whole 2 MiB pages aligned to 2 MiB, on which the kernel is asked

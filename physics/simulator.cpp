@@ -25,13 +25,10 @@ void SimulatorOptions::validate() const {
   // they must fit in memory (and the frame's sides in an int), or the run
   // would only fail to allocate them.
   const double rows = double(tiles_y) * subimage, cols = double(tiles_x) * subimage;
-  const double bytes = 8 * rows * cols + 32 * double(subimage) * subimage, memory = physical_memory_bytes();
-  if (rows > INT_MAX || cols > INT_MAX || (memory > 0 && bytes > memory / 2)) {
-    std::ostringstream m;
-    m << std::setprecision(3) << "simulate.subimage x simulate.tiles: a frame of " << int64_t(cols) << " x " << int64_t(rows)
-      << " px needs " << bytes / 1e9 << " GB, more than half of this machine's " << memory / 1e9 << " GB";
-    throw InputError(m.str());
-  }
+  std::ostringstream what;
+  what << std::setprecision(3) << "simulate.subimage x simulate.tiles: a frame of " << int64_t(cols) << " x " << int64_t(rows) << " px";
+  if (rows > INT_MAX || cols > INT_MAX) throw InputError(what.str() + " is larger than an image can be");
+  require_fits_in_memory(8 * rows * cols + 32 * double(subimage) * subimage, what.str());
 }
 
 int simulate_frames(const cv::Mat& object, const SimulatorOptions& opt,

@@ -20,6 +20,8 @@ struct SimulatorOptions {
   int bit_depth = 16;     // quantise and clip to [0, 2^bits - 1]; 0: keep floats
   uint64_t seed = 1;
   void validate() const;  // throws InputError
+  // A frame: tiles_x x tiles_y sub-images (validate() first: it checks the sides fit an int).
+  cv::Size frame_size() const { return {tiles_x * subimage, tiles_y * subimage}; }
 };
 
 // Calls `on_frame(frame_index, frame)` for each frame (CV_64FC1,

@@ -6,7 +6,6 @@
 #include <sstream>
 
 #include "io/atomic_file.h"
-#include "io/error.h"
 #include "io/heap_reuse.h"
 
 namespace iic {
@@ -28,12 +27,9 @@ void write_trace_csv(const std::string& path, const std::vector<IterationRecord>
 }
 
 void require_trace_fits(double records, const std::string& key) {
-  const double bytes = records * sizeof(IterationRecord), memory = physical_memory_bytes();
-  if (memory <= 0 || bytes <= memory / 2) return;
-  std::ostringstream m;
-  m << std::setprecision(3) << key << ": " << records << " iterations' records (one per iteration) need " << bytes / 1e9
-    << " GB, more than half of this machine's " << memory / 1e9 << " GB";
-  throw InputError(m.str());
+  std::ostringstream what;
+  what << std::setprecision(3) << key << ": the trace of " << records << " iterations (a record each)";
+  require_fits_in_memory(records * sizeof(IterationRecord), what.str());
 }
 
 }  // namespace iic
