@@ -9,6 +9,10 @@
 //   iic_bench hio [--size 64] [--iters 300]
 //   iic_bench dip [--size 64] [--iters 200] [--kernels both|iic|torch] [--pairs 2]
 //     (both: the two U-Net kernel sets alternately, side by side)
+//   iic_bench fma-peak   (one core's float32 peak: independent fused multiply-adds,
+//     AVX-512 where the CPU has it, else AVX2; against bench/dnnl_flops.py's rates)
+#include <immintrin.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -197,6 +201,57 @@ int dip(int argc, char** argv) {
   return 0;
 }
 
+// The number of float32 operations of twelve independent chains of fused
+// multiply-adds (more chains than the FMA units' latency x throughput), so
+// the loop runs at the units' peak. Each function is compiled for its
+// instruction set alone (no global flags).
+constexpr long kFmaRounds = 20000000;
+volatile float fma_sink;  // the chains' results go here, so the loops are kept
+__attribute__((target("avx512f"))) double fma_chains_avx512() {
+  __m512 a[12];
+  const __m512 b = _mm512_set1_ps(1.0000001f), c = _mm512_set1_ps(1e-7f);
+  for (int i = 0; i < 12; ++i) a[i] = _mm512_set1_ps(float(i));
+  for (long k = 0; k < kFmaRounds; ++k)
+    for (int i = 0; i < 12; ++i) a[i] = _mm512_fmadd_ps(a[i], b, c);
+  alignas(64) float lanes[16];
+  for (int i = 0; i < 12; ++i) {
+    _mm512_store_ps(lanes, a[i]);
+    fma_sink = fma_sink + lanes[0];
+  }
+  return 12.0 * kFmaRounds * 16 * 2;
+}
+__attribute__((target("avx2,fma"))) double fma_chains_avx2() {
+  __m256 a[12];
+  const __m256 b = _mm256_set1_ps(1.0000001f), c = _mm256_set1_ps(1e-7f);
+  for (int i = 0; i < 12; ++i) a[i] = _mm256_set1_ps(float(i));
+  for (long k = 0; k < kFmaRounds; ++k)
+    for (int i = 0; i < 12; ++i) a[i] = _mm256_fmadd_ps(a[i], b, c);
+  alignas(32) float lanes[8];
+  for (int i = 0; i < 12; ++i) {
+    _mm256_store_ps(lanes, a[i]);
+    fma_sink = fma_sink + lanes[0];
+  }
+  return 12.0 * kFmaRounds * 8 * 2;
+}
+
+int fma_peak() {
+  const bool avx512 = __builtin_cpu_supports("avx512f");
+  if (!avx512 && !(__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma"))) {
+    std::fprintf(stderr, "fma-peak: this CPU has neither AVX-512 nor AVX2 with FMA\n");
+    return 2;
+  }
+  std::vector<double> gflops;
+  for (int r = 0; r < 5; ++r) {
+    const auto t0 = clk::now();
+    const double flop = avx512 ? fma_chains_avx512() : fma_chains_avx2();
+    gflops.push_back(flop / std::chrono::duration<double>(clk::now() - t0).count() / 1e9);
+  }
+  std::printf("fma-peak (%s, one thread): median %.1f GFLOPS float32 (%.1f-%.1f over 5 runs)\n",
+              avx512 ? "AVX-512" : "AVX2", median(gflops), *std::min_element(gflops.begin(), gflops.end()),
+              *std::max_element(gflops.begin(), gflops.end()));
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -206,6 +261,7 @@ int main(int argc, char** argv) {
   if (what == "read-frames") return read_frames(argc, argv);
   if (what == "hio") return hio(argc, argv);
   if (what == "dip") return dip(argc, argv);
-  std::fprintf(stderr, "usage: iic_bench frontend|write-frames|read-frames|hio|dip [--size N] [--iters K] [--frames F] [--threads T]\n");
+  if (what == "fma-peak") return fma_peak();
+  std::fprintf(stderr, "usage: iic_bench frontend|write-frames|read-frames|hio|dip|fma-peak [--size N] [--iters K] [--frames F] [--threads T]\n");
   return 2;
 }
