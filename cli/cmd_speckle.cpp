@@ -39,9 +39,7 @@ int cmd_simulate(int argc, char** argv) {
     TiffWriter stack(tmp, needs_bigtiff(page_bytes, size_t(s.sim.frames)));
     made = simulate_frames(truth, s.sim, [&](int k, const cv::Mat& f) {
       if (k == 0) write_png_preview(rec.path("frame0.png"), f);
-      cv::Mat page;
-      f.convertTo(page, as_u16 ? CV_16U : CV_32F);  // saturating, rounding
-      stack.write(page);
+      stack.write(tiff_stack_page(f, as_u16));
     });
     stack.close();
   });

@@ -251,12 +251,14 @@ void write_tiff_f32(const std::string& path, const cv::Mat& m) {
   });
 }
 
+cv::Mat tiff_stack_page(const cv::Mat& frame, bool as_u16) {
+  cv::Mat page;
+  frame.convertTo(page, as_u16 ? CV_16U : CV_32F);  // saturating, rounding
+  return page;
+}
+
 void write_tiff_stack(const std::string& path, const std::vector<cv::Mat>& pages, bool as_u16) {
-  write_tiff_pages(path, pages.size(), [&](size_t k) {
-    cv::Mat page;
-    pages[k].convertTo(page, as_u16 ? CV_16U : CV_32F);  // saturating, rounding
-    return page;
-  });
+  write_tiff_pages(path, pages.size(), [&](size_t k) { return tiff_stack_page(pages[k], as_u16); });
 }
 
 Contrast parse_contrast(const std::string& name) {

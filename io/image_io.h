@@ -93,6 +93,9 @@ void write_tiff_f32(const std::string& path, const cv::Mat& m);
 // Multi-page TIFF (BigTIFF past 4 GB); 16-bit unsigned if `as_u16` (values
 // are rounded and clipped to 0..65535), float32 otherwise.
 void write_tiff_stack(const std::string& path, const std::vector<cv::Mat>& pages, bool as_u16);
+// One page of such a stack: `frame` as 16-bit unsigned (rounded, clipped)
+// or float32.
+cv::Mat tiff_stack_page(const cv::Mat& frame, bool as_u16);
 
 enum class Contrast { kLinear, kSqrt, kLog };
 Contrast parse_contrast(const std::string& name);  // "linear" | "sqrt" | "log"
