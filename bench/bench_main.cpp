@@ -11,7 +11,10 @@
 //     (both: the two U-Net kernel sets alternately, side by side)
 //   iic_bench fma-peak   (one core's float32 peak: independent fused multiply-adds,
 //     AVX-512 where the CPU has it, else AVX2; against bench/dnnl_flops.py's rates)
+#if defined(__x86_64__) || defined(__i386__)
 #include <immintrin.h>
+#define IIC_X86 1
+#endif
 
 #include <algorithm>
 #include <chrono>
@@ -205,6 +208,7 @@ int dip(int argc, char** argv) {
 // multiply-adds (more chains than the FMA units' latency x throughput), so
 // the loop runs at the units' peak. Each function is compiled for its
 // instruction set alone (no global flags).
+#ifdef IIC_X86
 constexpr long kFmaRounds = 20000000;
 volatile float fma_sink;  // the chains' results go here, so the loops are kept
 __attribute__((target("avx512f"))) double fma_chains_avx512() {
@@ -251,6 +255,12 @@ int fma_peak() {
               *std::max_element(gflops.begin(), gflops.end()));
   return 0;
 }
+#else
+int fma_peak() {
+  std::fprintf(stderr, "fma-peak: written for x86 (AVX-512 or AVX2); not available on this architecture\n");
+  return 2;
+}
+#endif
 
 }  // namespace
 
