@@ -204,9 +204,9 @@ int dip(int argc, char** argv) {
   return 0;
 }
 
-// The number of float32 operations of twelve independent chains of fused
-// multiply-adds (more chains than the FMA units' latency x throughput), so
-// the loop runs at the units' peak. Each function is compiled for its
+// Each runs twelve independent chains of fused multiply-adds (more chains
+// than the FMA units' latency x throughput, so the loop runs at the units'
+// peak) and returns the float32 operations done; each is compiled for its
 // instruction set alone (no global flags).
 #ifdef IIC_X86
 constexpr long kFmaRounds = 20000000;
