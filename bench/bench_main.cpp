@@ -1,6 +1,7 @@
 // iic_bench: speed of the hot paths, medians over repeats (these machines
 // are noisy; compare only figures from one run). Usage:
 //   iic_bench frontend [--frames 20] [--rows 3000 --cols 4000 --subimage 449] [--type f64|u16]
+//     [--distinct K]  (K different frames in turn; 1: the same frame each time)
 //     [--whole-pass]  (one timed pass from a fresh front end, as iic autocorr times a file)
 //   iic_bench write-frames --out PATH [--frames 8] [--rows 3000 --cols 4000] [--folder]
 //     (16-bit frames of 12-bit uniform noise, seeded by frame: one TIFF stack,

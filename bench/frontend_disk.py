@@ -6,7 +6,8 @@ side by side in one run and repeated (medians), per sub-image size:
   in memory   iic_bench frontend (double frames, and 16-bit frames: the median
               frame after a warm-up one; and --whole-pass: one pass from a
               fresh front end, its first frame included, as iic autocorr times
-              a file)
+              a file, over one frame 8 times and over 8 distinct frames, as
+              many as the files hold)
   from disk   iic autocorr on a multi-page TIFF and on a folder of TIFFs
               (frames/s from its summary.json: reading + decoding + transforms)
   numpy       bench/frontend_numpy.py --from FOLDER (PIL reads, rfft2)
@@ -47,6 +48,13 @@ def run(cmd, **kw):
 # The in-memory run the BigTIFF is compared with: 16-bit frames, 4 distinct
 # ones cycled (the cache sees new data, as it does from a file).
 DISTINCT_U16 = ("--type", "u16", "--distinct", "4")
+
+
+def distinct_pass(a):
+    """The whole pass over as many distinct 16-bit frames as the files hold:
+    the same amount of new data as the run from the files reads (one frame
+    passed 8 times is partly still in the caches)."""
+    return ("--type", "u16", "--whole-pass", "--distinct", str(a.frames))
 
 
 def rate_from(out):
@@ -97,9 +105,9 @@ def main():
     rows = []
     for S in a.sizes:
         autocorr(a, w("stack.tif"), S, w("out"))  # the first run measures the FFTW plan (wisdom)
-        r = {k: [] for k in ("mem64", "mem16", "mem16x4", "mem16pass", "stack", "folder", "numpy")}
+        r = {k: [] for k in ("mem64", "mem16", "mem16x4", "mem16pass", "mem16passx", "stack", "folder", "numpy")}
         if a.baseline_bench:
-            r["baseline64"] = []
+            r["baseline64"], r["baseline_passx"] = [], []
         if a.baseline_iic:
             r["baseline_stack"] = []
         rss = []
@@ -110,6 +118,9 @@ def main():
             r["mem16"].append(in_memory(a.bench, a, S, "--type", "u16"))
             r["mem16x4"].append(in_memory(a.bench, a, S, *DISTINCT_U16))
             r["mem16pass"].append(in_memory(a.bench, a, S, "--type", "u16", "--whole-pass"))
+            if a.baseline_bench:
+                r["baseline_passx"].append(in_memory(a.baseline_bench, a, S, *distinct_pass(a)))
+            r["mem16passx"].append(in_memory(a.bench, a, S, *distinct_pass(a)))
             if a.baseline_iic:
                 r["baseline_stack"].append(autocorr(a, w("stack.tif"), S, w("out"), a.baseline_iic)[0])
             fps, m = autocorr(a, w("stack.tif"), S, w("out"))
@@ -138,21 +149,25 @@ def main():
                 passes.append(fps)
                 big_rss.append(m)
             large[S] = (statistics.median(passes), max(big_rss), statistics.median(beside))
-    print("\n| S | in memory, double frames | in memory, 16-bit frames | in memory, 4 distinct 16-bit frames | in memory, 16-bit, whole pass | from a TIFF stack | from a folder of TIFFs |"
+    print("\n| S | in memory, double frames | in memory, 16-bit frames | in memory, 4 distinct 16-bit frames |"
+          f" in memory, whole pass, one 16-bit frame {a.frames} times | in memory, whole pass, {a.frames} distinct 16-bit frames |"
+          " from a TIFF stack | from a folder of TIFFs |"
           + (f" from a {a.large}-frame BigTIFF |" if a.large else "")
-          + " numpy rfft2 from the folder | stack / in memory (16-bit) | stack / in memory (whole pass) |"
+          + f" numpy rfft2 from the folder | stack / in memory (whole pass, {a.frames} distinct) | stack / in memory (whole pass, one frame) |"
           + (" BigTIFF / in memory beside it (16-bit, 4 distinct) |" if a.large else "") + " stack / numpy |")
-    print("|---" * (11 + 2 * bool(a.large)) + "|")
+    print("|---" * (12 + 2 * bool(a.large)) + "|")
     for S, m, _ in rows:
         big = f" {large[S][0]:.2f} |" if a.large else ""
         big_ratio = f" {large[S][0] / large[S][2]:.2f} |" if a.large else ""
-        print(f"| {S} | {m['mem64']:.2f} | {m['mem16']:.2f} | {m['mem16x4']:.2f} | {m['mem16pass']:.2f} | {m['stack']:.2f} | {m['folder']:.2f} |{big} {m['numpy']:.2f} | "
-              f"{m['stack'] / m['mem16']:.2f} | {m['stack'] / m['mem16pass']:.2f} |{big_ratio} {m['stack'] / m['numpy']:.1f}x |")
+        print(f"| {S} | {m['mem64']:.2f} | {m['mem16']:.2f} | {m['mem16x4']:.2f} | {m['mem16pass']:.2f} | {m['mem16passx']:.2f} | {m['stack']:.2f} | {m['folder']:.2f} |{big} {m['numpy']:.2f} | "
+              f"{m['stack'] / m['mem16passx']:.2f} | {m['stack'] / m['mem16pass']:.2f} |{big_ratio} {m['stack'] / m['numpy']:.1f}x |")
     print(f"\nframes/s: medians of {a.repeats} runs of {a.frames} frames (3000 x 4000, 16-bit) for the in-memory, stack, "
           f"folder and numpy columns; the BigTIFF column: medians of {a.large_repeats} passes over the whole stack, "
           "each after an in-memory run (4 distinct 16-bit frames) for its ratio")
     if a.baseline_bench:
         print("in memory, double frames, baseline build: " + ", ".join(f"S={S} {m['baseline64']:.2f}" for S, m, _ in rows))
+        print(f"in memory, whole pass over {a.frames} distinct 16-bit frames, baseline build: "
+              + ", ".join(f"S={S} {m['baseline_passx']:.2f}" for S, m, _ in rows))
     if a.baseline_iic:
         print("from the TIFF stack, baseline build: " + ", ".join(f"S={S} {m['baseline_stack']:.2f}" for S, m, _ in rows))
     if a.large:

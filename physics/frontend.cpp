@@ -18,7 +18,21 @@
 namespace iic {
 
 namespace {
-// One worker's scratch and partial sums; workers never share writable memory.
+// Two arrays of n T's in one block of whole huge pages (cheap first touches),
+// zero-filled; the second starts on a 64-byte boundary, FFTW's SIMD
+// alignment (the block itself is aligned to 2 MiB).
+template <typename T>
+class ArrayPair {
+ public:
+  explicit ArrayPair(size_t n) : stride_((n * sizeof(T) + 63) / 64 * 64), memory_(2 * stride_) {}
+  T* first() const { return static_cast<T*>(memory_.data()); }
+  T* second() const { return reinterpret_cast<T*>(static_cast<char*>(memory_.data()) + stride_); }
+
+ private:
+  size_t stride_;
+  HugePageBlock memory_;
+};
+
 // Tiles go through the transform two at a time, packed as z = a + i b into
 // one complex transform: with Z = F(z), |F a|^2 + |F b|^2 =
 // (|Z(k)|^2 + |Z(-k)|^2) / 2, so summing |Z|^2 over pairs and symmetrising
@@ -26,42 +40,41 @@ namespace {
 // (prime) FFTW's complex transform of a pair costs about what its real
 // transform of one tile does, so this halves the work. A tile without a
 // partner is paired with zeros, which the same identity covers exactly.
-struct Worker {
-  explicit Worker(int S)
-      : n(size_t(S) * S),
-        memory(offset(4)),
-        pair(at<fftw_complex>(0)),
-        spec(at<fftw_complex>(1)),
-        sum_i(at<double>(2)),
-        sum_p(at<double>(3)) {}
-  size_t n;              // S^2
-  HugePageBlock memory;  // the four arrays below, zero-filled, on huge pages (cheap first touches)
-  fftw_complex *pair, *spec;
-  double* sum_i;   // sum of the tiles
-  double* sum_p;   // sum over pairs of |F(a + i b)|^2, full S x S spectrum
-  long count = 0;  // tiles (not pairs)
-
- private:
-  // Where array k starts in the block (k = 4: the block's size): the two
-  // complex arrays, then the two real ones, each rounded up to 64 bytes, so
-  // that all start on FFTW's SIMD alignment (the block itself is aligned to
-  // 2 MiB) and both transform buffers share it.
-  size_t offset(int k) const {
-    const size_t bytes[4] = {n * sizeof(fftw_complex), n * sizeof(fftw_complex), n * sizeof(double), n * sizeof(double)};
-    size_t at = 0;
-    for (int i = 0; i < k; ++i) at += (bytes[i] + 63) / 64 * 64;
-    return at;
-  }
-  template <typename T>
-  T* at(int k) const { return reinterpret_cast<T*>(static_cast<char*>(memory.data()) + offset(k)); }
+//
+// A worker thread's scratch: the pair z (input) and its transform Z.
+struct Scratch {
+  explicit Scratch(size_t n) : arrays(n) {}
+  ArrayPair<fftw_complex> arrays;
+  fftw_complex* pair() const { return arrays.first(); }
+  fftw_complex* spec() const { return arrays.second(); }
 };
+
+// The sums of one lane: the pairs g with g mod lanes == l, in order of g.
+// Which thread transforms a pair does not matter: every pair goes to its
+// lane's sums in the same order, so the estimate does not depend on how the
+// threads were scheduled.
+struct Lane {
+  explicit Lane(size_t n) : arrays(n) {}
+  ArrayPair<double> arrays;
+  double* sum_i() const { return arrays.first(); }   // sum of the tiles
+  double* sum_p() const { return arrays.second(); }  // sum over pairs of |F(a + i b)|^2, full S x S spectrum
+  long count = 0;                                    // tiles (not pairs)
+};
+
+// More lanes than threads, so that a thread whose core was taken for a
+// while (on two cores, by the thread that reads the frames) does not hold
+// the others up: they go on with the pairs of the other lanes.
+int lanes_for(int threads) { return threads > 1 ? threads + 1 : 1; }
 }  // namespace
 
 struct FrontEnd::Impl {
   FrontEndOptions opt;
   int S;
   FftPlan2D plan;
-  std::vector<std::unique_ptr<Worker>> workers;
+  int threads;
+  std::vector<std::unique_ptr<Scratch>> scratch;  // per thread
+  std::vector<std::unique_ptr<Lane>> lanes;
+  long pairs = 0;  // pairs summed so far, all calls together: pair g of the next call is pair pairs + g of the run
   int frame_rows = -1, frame_cols = -1;
   long frames = 0;
 
@@ -69,40 +82,25 @@ struct FrontEnd::Impl {
       : opt(std::move(o)),
         S(opt.subimage),
         plan(FftPlan2D::Kind::kForwardC2C, opt.subimage, opt.subimage,
-             opt.fft_plan == "patient" ? FFTW_PATIENT : FFTW_ESTIMATE, opt.fft_plan == "patient") {
-    int t = opt.threads > 0 ? opt.threads : int(std::max(1u, std::thread::hardware_concurrency()));
-    for (int k = 0; k < t; ++k) workers.push_back(std::make_unique<Worker>(S));
-  }
-
-  // Worker wi's share of a frame of `tiles` tiles among nw workers: tiles
-  // wi, wi + nw, wi + 2 nw, ..., two per transform (k with k + nw). The
-  // share depends only on wi and the frame's size, so every tile lands in
-  // the same worker's sums whichever way the frames arrive. `load(k, part)`
-  // puts tile k into half `part` of the pair; `need(k)` comes first with the
-  // last tile the pair loads, `past(k)` after it with the first tile the
-  // worker will load next (or `tiles`).
-  template <class Need, class Load, class Past>
-  void transform_share(int wi, int nw, int tiles, Need need, Load load, Past past) {
-    Worker& w = *workers[size_t(wi)];
-    for (int k = wi; k < tiles; k += 2 * nw) {
-      const bool second = k + nw < tiles;
-      need(second ? k + nw : k);
-      load(w, k, 0);
-      if (second) load(w, k + nw, 1);
-      else
-        for (size_t i = 0; i < w.n; ++i) w.pair[i][1] = 0.0;
-      accumulate(w, second ? 2 : 1);
-      past(std::min(k + 2 * nw, tiles));
-    }
-  }
-
-  // Transform the pair in w.pair (`tiles` = 1 or 2 of them) and accumulate it.
-  void accumulate(Worker& w, int tiles) {
+             opt.fft_plan == "patient" ? FFTW_PATIENT : FFTW_ESTIMATE, opt.fft_plan == "patient"),
+        threads(opt.threads > 0 ? opt.threads : int(std::max(1u, std::thread::hardware_concurrency()))) {
     const size_t n = size_t(S) * S;
-    for (size_t i = 0; i < n; ++i) w.sum_i[i] += w.pair[i][0] + w.pair[i][1];
-    plan.c2c(w.pair, w.spec);
-    for (size_t i = 0; i < n; ++i) w.sum_p[i] += w.spec[i][0] * w.spec[i][0] + w.spec[i][1] * w.spec[i][1];
-    w.count += tiles;
+    for (int k = 0; k < threads; ++k) scratch.push_back(std::make_unique<Scratch>(n));
+    for (int k = 0; k < lanes_for(threads); ++k) lanes.push_back(std::make_unique<Lane>(n));
+  }
+
+  Lane& lane_of(long run_pair) { return *lanes[size_t(run_pair % long(lanes.size()))]; }
+
+  // Transform the pair in s.pair() (`tiles` = 1 or 2 of them) and add it to `lane`.
+  void accumulate(const Scratch& s, Lane& lane, int tiles) {
+    const size_t n = size_t(S) * S;
+    const fftw_complex* z = s.pair();
+    const fftw_complex* Z = s.spec();
+    double *sum_i = lane.sum_i(), *sum_p = lane.sum_p();
+    for (size_t i = 0; i < n; ++i) sum_i[i] += z[i][0] + z[i][1];
+    plan.c2c(s.pair(), s.spec());
+    for (size_t i = 0; i < n; ++i) sum_p[i] += Z[i][0] * Z[i][0] + Z[i][1] * Z[i][1];
+    lane.count += tiles;
   }
 };
 
@@ -116,7 +114,7 @@ FrontEnd::~FrontEnd() = default;
 
 long FrontEnd::subimages() const {
   long n = 0;
-  for (const auto& w : impl_->workers) n += w->count;
+  for (const auto& l : impl_->lanes) n += l->count;
   return n;
 }
 
@@ -155,10 +153,10 @@ TileLoader tile_loader(int depth, const std::string& what) {
 
 }  // namespace
 
-// Where a frame's tiles are (row-major, tiles_x to a row of S pixel rows)
-// and how many workers share them.
+// Where a frame's tiles are (row-major, tiles_x to a row of S pixel rows),
+// and how they pair up (tiles 2j and 2j + 1 are pair j).
 struct FrontEnd::Layout {
-  int tiles_x = 0, tiles_y = 0, tiles = 0, workers = 0;
+  int tiles_x = 0, tiles_y = 0, tiles = 0, pairs = 0;
 };
 
 void require_frame_fits(const FrontEndOptions& opt, cv::Size frame, const std::string& what) {
@@ -186,7 +184,7 @@ FrontEnd::Layout FrontEnd::layout(cv::Size frame, const std::string& what) {
   l.tiles_x = frame.width / S;
   l.tiles_y = frame.height / S;
   l.tiles = l.tiles_x * l.tiles_y;
-  l.workers = std::min<int>(int(m.workers.size()), l.tiles);
+  l.pairs = (l.tiles + 1) / 2;
   ++m.frames;
   return l;
 }
@@ -199,39 +197,32 @@ TileLoader checked_loader(const cv::Mat& pixels, const std::string& what) {
 }  // namespace
 
 void FrontEnd::add_frame(const cv::Mat& frame, const std::string& what) {
-  Impl& m = *impl_;
-  const TileLoader load_tile = checked_loader(frame, what);
-  const Layout l = layout(frame.size(), what);
-  const cv::Mat dark = m.opt.dark ? *m.opt.dark : cv::Mat();
-  const int S = m.S;
-  auto share = [&](int wi) {
-    m.transform_share(
-        wi, l.workers, l.tiles, [](int) {},
-        [&](Worker& w, int k, int part) {
-          load_tile(frame, dark, (k / l.tiles_x) * S, (k % l.tiles_x) * S, S, w.pair, part);
-        },
-        [](int) {});
-  };
-  std::vector<std::thread> pool;
-  for (int wi = 1; wi < l.workers; ++wi) pool.emplace_back(share, wi);
-  share(0);
-  for (auto& t : pool) t.join();
+  checked_loader(frame, what);  // a wrong pixel type fails before the frame is counted
+  FrameRows view;
+  view.size = [&](size_t) { return frame.size(); };
+  view.read = [&](size_t, int row0, int rows, cv::Mat&) { return frame.rowRange(row0, row0 + rows); };
+  view.name = [&](size_t) { return what; };
+  add_frames(1, view);
 }
 
 namespace {
 // The hand-over between the reading thread and the workers of add_frames.
 // Bands, one row of tiles of one frame (band frame x tiles_y + row), are
-// published into a ring of slots in order; a slot is refilled once every
-// worker has moved past the band in it.
+// published into a ring of slots in order; workers take the pairs of tiles
+// in order, each as soon as its bands are in and its lane has summed the
+// pair before it; a slot is refilled once every pair on the band in it is
+// summed.
 struct BandRing {
   std::mutex mutex;
   std::condition_variable changed;
-  size_t published = 0;        // bands 0..published-1 are in their slots
-  size_t frames = 0;           // frames to transform: the count, or fewer after an interrupt
-  std::vector<size_t> next;    // per worker: the first band it may still read
-  std::exception_ptr error;    // the first error: everyone leaves
+  size_t published = 0;          // bands 0..published-1 are in their slots
+  size_t frames = 0;             // frames to transform: the count, or fewer after an interrupt
+  size_t taken = 0;              // pairs 0..taken-1 have gone to workers
+  std::vector<size_t> lane_next; // per r < lanes: the next pair g of this call with g mod lanes == r to sum (one lane's)
+  std::exception_ptr error;      // the first error: everyone leaves
 
-  size_t all_past() const { return next.empty() ? 0 : *std::min_element(next.begin(), next.end()); }
+  // Every pair before this one is summed (a lane's next pair is its first not summed).
+  size_t summed() const { return *std::min_element(lane_next.begin(), lane_next.end()); }
   void fail(std::exception_ptr e) {
     std::lock_guard<std::mutex> lock(mutex);
     if (!error) error = e;
@@ -247,10 +238,12 @@ struct BandSlot {
 
 struct Abandoned {};  // a worker leaves: another thread failed, or the reading stopped
 
-// Slots in the ring: a worker's pair (tiles k and k + nw) spans up to
-// (tiles_x - 1 + nw) / tiles_x + 1 bands, all of which must fit beside the
-// band being read; two more let the reader run ahead of the slowest worker.
-size_t ring_slots(int tiles_x, int workers) { return size_t((tiles_x - 1 + workers) / tiles_x) + 3; }
+// Slots in the ring: the bands the pairs not yet summed can span (up to one
+// per lane, 2 x lanes tiles, from anywhere in a row of tiles), the band
+// being read and one more, so that the reader runs ahead of the workers. A
+// pair spans at most two bands, so the oldest band is always summed in the
+// end without the reader's next (no deadlock).
+size_t ring_slots(int tiles_x, int lanes) { return size_t((2 * lanes - 1 + tiles_x - 1) / tiles_x + 1) + 2; }
 }  // namespace
 
 void FrontEnd::add_frames(size_t count, const FrameRows& frames) {
@@ -260,44 +253,56 @@ void FrontEnd::add_frames(size_t count, const FrameRows& frames) {
   // into fresh memory, 2-10 ms into a used buffer), the first tiles are
   // transformed while the rest of the first frame is still being read, and
   // a band just read is still in cache when its tiles are loaded
-  // (docs/frames.md). Unlike add_frame, the workers do not wait for each
-  // other at the end of a frame: on two cores the reading thread takes its
-  // time from one worker at a time, and with a wait at every frame the
-  // other would idle that long too (200-frame BigTIFF at S = 448: 44.8-54.2
-  // -> 56.6-65.3 frames/s). Each worker still takes the same tiles of every
-  // frame in the same order, so the sums are add_frame's bit for bit.
+  // (docs/frames.md). Pairs rather than fixed shares: on two cores the
+  // reading thread takes its time from one worker at a time, and a worker
+  // with a fixed share of every frame would fall behind by all of it (8
+  // frames at S = 448: one worker 16.3 ms a frame, the other 12.9); the
+  // workers do not wait for each other at the end of a frame either. The
+  // sums go by lanes, so they are add_frame's bit for bit.
   Impl& m = *impl_;
   const int S = m.S;
+  const size_t lanes = m.lanes.size();
   BandRing ring;
   std::vector<BandSlot> slots;
   Layout l;
-  size_t bands = 0;  // per frame
+  size_t bands = 0, pairs = 0;  // per frame
+  // Pair g of this call: frame g / pairs, tiles 2j and 2j + 1 (j = g % pairs,
+  // the second only if there is one), on bands first_band(g)..last_band(g).
+  auto first_band = [&](size_t g) { return g / pairs * bands + size_t(2 * (g % pairs)) / size_t(l.tiles_x); };
+  auto last_band = [&](size_t g) {
+    return g / pairs * bands + std::min(size_t(2 * (g % pairs) + 1), size_t(l.tiles - 1)) / size_t(l.tiles_x);
+  };
   Progress progress("front end", long(count), "frames");
   auto wait = [&](std::unique_lock<std::mutex>& lock, auto ready) {
     ring.changed.wait(lock, [&] { return ring.error || ready(); });
     if (ring.error) throw Abandoned{};
   };
   auto work = [&](int wi) {
+    const Scratch& s = *m.scratch[size_t(wi)];
     try {
-      for (size_t i = 0; i < count; ++i) {
-        const size_t first = i * bands;
-        auto band_of = [&](int k) { return first + size_t(k / l.tiles_x); };
-        m.transform_share(
-            wi, l.workers, l.tiles,
-            [&](int k) {
-              std::unique_lock<std::mutex> lock(ring.mutex);
-              wait(lock, [&] { return ring.published > band_of(k) || i >= ring.frames; });
-              if (i >= ring.frames) throw Abandoned{};  // the reading stopped before this frame
-            },
-            [&](Worker& w, int k, int part) {
-              const BandSlot& b = slots[band_of(k) % slots.size()];
-              b.load(b.rows, b.dark, 0, (k % l.tiles_x) * S, S, w.pair, part);
-            },
-            [&](int k) {
-              std::lock_guard<std::mutex> lock(ring.mutex);
-              ring.next[size_t(wi)] = k < l.tiles ? band_of(k) : first + bands;
-              ring.changed.notify_all();
-            });
+      for (;;) {
+        size_t g;
+        {
+          std::unique_lock<std::mutex> lock(ring.mutex);
+          if (ring.error || ring.taken >= ring.frames * pairs) return;
+          g = ring.taken++;
+          wait(lock, [&] { return ring.published > last_band(g) || g / pairs >= ring.frames; });
+          if (g / pairs >= ring.frames) return;  // the reading stopped before this frame
+          wait(lock, [&] { return ring.lane_next[g % lanes] == g; });
+        }
+        const int k = int(2 * (g % pairs));
+        const bool second = k + 1 < l.tiles;
+        for (int part = 0; part < 1 + second; ++part) {
+          const int tile = k + part;
+          const BandSlot& b = slots[(g / pairs * bands + size_t(tile / l.tiles_x)) % slots.size()];
+          b.load(b.rows, b.dark, 0, (tile % l.tiles_x) * S, S, s.pair(), part);
+        }
+        if (!second)
+          for (size_t i = 0; i < size_t(S) * S; ++i) s.pair()[i][1] = 0.0;
+        m.accumulate(s, m.lane_of(m.pairs + long(g)), second ? 2 : 1);
+        std::lock_guard<std::mutex> lock(ring.mutex);
+        ring.lane_next[g % lanes] = g + lanes;
+        ring.changed.notify_all();
       }
     } catch (const Abandoned&) {
     } catch (...) {
@@ -308,10 +313,10 @@ void FrontEnd::add_frames(size_t count, const FrameRows& frames) {
   auto read_band = [&](size_t i, int b, const std::string& what) {
     const size_t q = i * bands + size_t(b);
     {
-      // The slot of band q held band q - slots: wait until every worker is past it.
+      // The slot of band q held band q - slots: wait until every pair on it is summed.
       std::unique_lock<std::mutex> lock(ring.mutex);
-      wait(lock, [&] { return ring.all_past() + slots.size() > q; });
-      progress.update(long(ring.all_past() / bands));
+      wait(lock, [&] { return first_band(ring.summed()) + slots.size() > q; });
+      progress.update(long(ring.summed() / pairs));
     }
     BandSlot& slot = slots[q % slots.size()];
     slot.rows = frames.read(i, b * S, S, slot.buffer);
@@ -339,9 +344,13 @@ void FrontEnd::add_frames(size_t count, const FrameRows& frames) {
       if (i == 0) {  // the first frame fixes the layout, and so the ring and the workers
         l = frame;
         bands = size_t(l.tiles_y);
-        slots.resize(ring_slots(l.tiles_x, l.workers));
-        ring.next.assign(size_t(l.workers), 0);
-        for (int wi = 0; wi < l.workers; ++wi) workers.emplace_back(work, wi);
+        pairs = size_t(l.pairs);
+        slots.resize(ring_slots(l.tiles_x, int(lanes)));
+        // Pairs g of this call with one g mod lanes go to one lane, (m.pairs + g) mod lanes.
+        ring.lane_next.resize(lanes);
+        for (size_t r = 0; r < lanes; ++r) ring.lane_next[r] = r;
+        const size_t threads = std::min(size_t(m.threads), pairs * count);
+        for (size_t wi = 0; wi < threads; ++wi) workers.emplace_back(work, int(wi));
       }
       for (int b = 0; b < l.tiles_y; ++b) read_band(i, b, what);
     }
@@ -351,12 +360,13 @@ void FrontEnd::add_frames(size_t count, const FrameRows& frames) {
   }
   {
     std::unique_lock<std::mutex> lock(ring.mutex);
-    while (!ring.error && ring.all_past() < ring.frames * bands) {
+    while (!ring.error && !ring.lane_next.empty() && ring.summed() < ring.frames * pairs) {
       ring.changed.wait(lock);
-      progress.update(long(ring.all_past() / bands));
+      progress.update(long(ring.summed() / pairs));
     }
   }
   for (auto& t : workers) t.join();
+  if (!ring.lane_next.empty()) m.pairs += long(std::min(ring.summed(), ring.frames * pairs));
   if (ring.error) std::rethrow_exception(ring.error);
 }
 
@@ -378,9 +388,9 @@ FrontEndResult FrontEnd::finish() const {
   const long K = subimages();
   if (K == 0) throw InputError("front end: no sub-images were accumulated");
   std::vector<double> mean_i(size_t(S) * S, 0.0), pair_p(size_t(S) * S, 0.0), mean_p(size_t(S) * Sh);
-  for (const auto& w : m.workers) {
-    for (size_t i = 0; i < mean_i.size(); ++i) mean_i[i] += w->sum_i[i];
-    for (size_t i = 0; i < pair_p.size(); ++i) pair_p[i] += w->sum_p[i];
+  for (const auto& lane : m.lanes) {
+    for (size_t i = 0; i < mean_i.size(); ++i) mean_i[i] += lane->sum_i()[i];
+    for (size_t i = 0; i < pair_p.size(); ++i) pair_p[i] += lane->sum_p()[i];
   }
   // Sum of the tiles' power spectra on the half spectrum: (P(k) + P(-k)) / 2.
   for (int r = 0; r < S; ++r)

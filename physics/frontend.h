@@ -78,8 +78,10 @@ class FrontEnd {
   // the bands already read, so reading overlaps the transforms from the
   // first band on, memory stays at a few bands whatever the frame size and
   // count, and rows below the last whole row of tiles are never read. The
-  // workers do not wait for each other between frames. Same result as
-  // calling add_frame on each frame in turn, bit for bit; an exception from
+  // workers take the pairs of tiles as they come free, without waiting for
+  // each other between frames; the sums do not depend on which worker took
+  // which (for a given thread count). Same result as calling add_frame on
+  // each frame in turn, bit for bit; an exception from
   // the reader propagates. A Ctrl-C (io/interrupt.h) stops the reading at
   // the next frame: the sums then hold the frames before it (at least the
   // first), and finish() gives their estimate (FrontEndResult::frames says

@@ -2,9 +2,11 @@
 #include <gtest/gtest.h>
 
 #include <array>
+#include <chrono>
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
+#include <thread>
 
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -352,6 +354,34 @@ TEST(FrontEnd, ReadingAheadByBandsGivesTheSameResultAndPassesErrorsOn) {
     f = rows_of(frames);
     f.read = [&](size_t i, int row0, int rows, cv::Mat&) { return frames[i].rowRange(row0, row0 + rows - (i == 3)); };
     EXPECT_THROW(short_rows.add_frames(7, f), InputError);
+  }
+}
+
+TEST(FrontEnd, TheSumsDoNotDependOnWhichWorkerTookWhichPair) {
+  // Workers take the pairs of tiles as they come free; a reader that stalls
+  // at random bands changes who takes what and in which order pairs finish.
+  // Nine tiles to a frame: pairs that span two bands and a last tile alone.
+  const std::vector<cv::Mat> frames = random_frames(10, cv::Size(45, 45), 50);
+  for (int threads : {2, 3}) {
+    FrontEndOptions fo = test_options(15, threads);
+    FrontEnd one_by_one(fo);
+    for (const auto& f : frames) one_by_one.add_frame(f);
+    const FrontEndResult a = one_by_one.finish();
+    for (int trial = 0; trial < 5; ++trial) {
+      FrontEnd stalling(fo);
+      FrameRows f = rows_of(frames);
+      const auto read = f.read;
+      cv::RNG rng(uint64_t(100 + trial));
+      f.read = [&, read](size_t i, int row0, int rows, cv::Mat& buffer) -> cv::Mat {
+        if (rng.uniform(0, 3) == 0) std::this_thread::sleep_for(std::chrono::microseconds(rng.uniform(0, 400)));
+        return read(i, row0, rows, buffer);
+      };
+      stalling.add_frames(frames.size(), f);
+      const FrontEndResult b = stalling.finish();
+      EXPECT_EQ(b.subimages, 90);
+      EXPECT_EQ(cv::norm(a.autocorr - b.autocorr, cv::NORM_INF), 0.0) << threads << " threads, trial " << trial;
+      EXPECT_EQ(cv::norm(a.power_spectrum - b.power_spectrum, cv::NORM_INF), 0.0) << threads << " threads, trial " << trial;
+    }
   }
 }
 
