@@ -52,7 +52,9 @@ struct Scratch {
 // The sums of one lane: the pairs g with g mod lanes == l, in order of g.
 // Which thread transforms a pair does not matter: every pair goes to its
 // lane's sums in the same order, so the estimate does not depend on how the
-// threads were scheduled.
+// threads were scheduled. Each worker owns a lane and takes its pairs, so
+// the sums mostly stay in its core's cache; a worker that is ahead takes
+// the next pair of the lane furthest behind.
 struct Lane {
   explicit Lane(size_t n) : arrays(n) {}
   ArrayPair<double> arrays;
@@ -61,10 +63,6 @@ struct Lane {
   long count = 0;                                    // tiles (not pairs)
 };
 
-// More lanes than threads, so that a thread whose core was taken for a
-// while (on two cores, by the thread that reads the frames) does not hold
-// the others up: they go on with the pairs of the other lanes.
-int lanes_for(int threads) { return threads > 1 ? threads + 1 : 1; }
 }  // namespace
 
 struct FrontEnd::Impl {
@@ -86,19 +84,19 @@ struct FrontEnd::Impl {
         threads(opt.threads > 0 ? opt.threads : int(std::max(1u, std::thread::hardware_concurrency()))) {
     const size_t n = size_t(S) * S;
     for (int k = 0; k < threads; ++k) scratch.push_back(std::make_unique<Scratch>(n));
-    for (int k = 0; k < lanes_for(threads); ++k) lanes.push_back(std::make_unique<Lane>(n));
+    for (int k = 0; k < threads; ++k) lanes.push_back(std::make_unique<Lane>(n));
   }
 
-  Lane& lane_of(long run_pair) { return *lanes[size_t(run_pair % long(lanes.size()))]; }
-
-  // Transform the pair in s.pair() (`tiles` = 1 or 2 of them) and add it to `lane`.
-  void accumulate(const Scratch& s, Lane& lane, int tiles) {
+  // Transforms the pair in s.pair() into s.spec() (the input is kept: an
+  // out-of-place complex FFTW plan preserves it).
+  void transform(const Scratch& s) { plan.c2c(s.pair(), s.spec()); }
+  // Adds the transformed pair (`tiles` = 1 or 2 of them) to `lane`.
+  void add(const Scratch& s, Lane& lane, int tiles) const {
     const size_t n = size_t(S) * S;
     const fftw_complex* z = s.pair();
     const fftw_complex* Z = s.spec();
     double *sum_i = lane.sum_i(), *sum_p = lane.sum_p();
     for (size_t i = 0; i < n; ++i) sum_i[i] += z[i][0] + z[i][1];
-    plan.c2c(s.pair(), s.spec());
     for (size_t i = 0; i < n; ++i) sum_p[i] += Z[i][0] * Z[i][0] + Z[i][1] * Z[i][1];
     lane.count += tiles;
   }
@@ -208,21 +206,35 @@ void FrontEnd::add_frame(const cv::Mat& frame, const std::string& what) {
 namespace {
 // The hand-over between the reading thread and the workers of add_frames.
 // Bands, one row of tiles of one frame (band frame x tiles_y + row), are
-// published into a ring of slots in order; workers take the pairs of tiles
-// in order, each as soon as its bands are in and its lane has summed the
-// pair before it; a slot is refilled once every pair on the band in it is
-// summed.
+// published into a ring of slots in order; a worker takes a pair of tiles
+// whose bands are in (the next of its own lane, or of the lane furthest
+// behind), transforms it, and adds it to the lane's sums once the lane's
+// pair before it is added; a slot is refilled once every pair on the band in
+// it is summed.
 struct BandRing {
   std::mutex mutex;
   std::condition_variable changed;
   size_t published = 0;          // bands 0..published-1 are in their slots
   size_t frames = 0;             // frames to transform: the count, or fewer after an interrupt
-  size_t taken = 0;              // pairs 0..taken-1 have gone to workers
-  std::vector<size_t> lane_next; // per r < lanes: the next pair g of this call with g mod lanes == r to sum (one lane's)
+  // Per lane v: its pairs of this call are first[v], first[v] + lanes, ...;
+  // the first taken[v] of them have gone to workers, the first added[v] are summed.
+  std::vector<size_t> first, taken, added;
   std::exception_ptr error;      // the first error: everyone leaves
 
-  // Every pair before this one is summed (a lane's next pair is its first not summed).
-  size_t summed() const { return *std::min_element(lane_next.begin(), lane_next.end()); }
+  size_t next_taken(size_t v) const { return first[v] + taken[v] * first.size(); }
+  size_t next_added(size_t v) const { return first[v] + added[v] * first.size(); }
+  size_t furthest_behind() const {  // the lane whose next pair to take comes first
+    size_t b = 0;
+    for (size_t v = 1; v < first.size(); ++v)
+      if (next_taken(v) < next_taken(b)) b = v;
+    return b;
+  }
+  // Every pair before this one is summed.
+  size_t summed() const {
+    size_t g = SIZE_MAX;
+    for (size_t v = 0; v < first.size(); ++v) g = std::min(g, next_added(v));
+    return g;
+  }
   void fail(std::exception_ptr e) {
     std::lock_guard<std::mutex> lock(mutex);
     if (!error) error = e;
@@ -238,12 +250,22 @@ struct BandSlot {
 
 struct Abandoned {};  // a worker leaves: another thread failed, or the reading stopped
 
-// Slots in the ring: the bands the pairs not yet summed can span (up to one
-// per lane, 2 x lanes tiles, from anywhere in a row of tiles), the band
-// being read and one more, so that the reader runs ahead of the workers. A
-// pair spans at most two bands, so the oldest band is always summed in the
-// end without the reader's next (no deadlock).
-size_t ring_slots(int tiles_x, int lanes) { return size_t((2 * lanes - 1 + tiles_x - 1) / tiles_x + 1) + 2; }
+// How far a worker's own lane may run ahead of the lane furthest behind, in
+// rounds of one pair per lane, before it takes that lane's pairs instead: a
+// little slack (a pair is about a millisecond at S = 448), so that a worker
+// whose core the reader took for a band's read is helped, and otherwise
+// every lane stays with its worker.
+constexpr size_t kRoundsAhead = 2;
+
+// Slots in the ring: the bands that pairs being transformed can span (about
+// kRoundsAhead rounds of pairs, from anywhere in a row of tiles), the band
+// being read and one more, so that the reader runs ahead of the workers.
+// Workers take only pairs whose bands are in, so the pairs on the oldest
+// band are always summed without the reader's next band (no deadlock).
+size_t ring_slots(int tiles_x, int lanes) {
+  const int tiles = 2 * int(kRoundsAhead) * lanes;
+  return size_t((tiles - 1 + tiles_x - 1) / tiles_x + 1) + 2;
+}
 }  // namespace
 
 void FrontEnd::add_frames(size_t count, const FrameRows& frames) {
@@ -253,12 +275,14 @@ void FrontEnd::add_frames(size_t count, const FrameRows& frames) {
   // into fresh memory, 2-10 ms into a used buffer), the first tiles are
   // transformed while the rest of the first frame is still being read, and
   // a band just read is still in cache when its tiles are loaded
-  // (docs/frames.md). Pairs rather than fixed shares: on two cores the
-  // reading thread takes its time from one worker at a time, and a worker
-  // with a fixed share of every frame would fall behind by all of it (8
-  // frames at S = 448: one worker 16.3 ms a frame, the other 12.9); the
-  // workers do not wait for each other at the end of a frame either. The
-  // sums go by lanes, so they are add_frame's bit for bit.
+  // (docs/frames.md). Fixed shares with help: each worker takes the pairs
+  // of its own lane, and the next pair of the lane furthest behind once it
+  // is kRoundsAhead rounds ahead of it. On two cores the reading thread
+  // takes its time from one worker at a time, and with fixed shares alone
+  // that worker fell behind by all of it (8 frames at S = 448: one worker
+  // 16.3 ms a frame, the other 12.9); the workers do not wait for each
+  // other at the end of a frame either. Every pair goes to its lane's sums
+  // in order, so the sums are add_frame's bit for bit.
   Impl& m = *impl_;
   const int S = m.S;
   const size_t lanes = m.lanes.size();
@@ -277,18 +301,40 @@ void FrontEnd::add_frames(size_t count, const FrameRows& frames) {
     ring.changed.wait(lock, [&] { return ring.error || ready(); });
     if (ring.error) throw Abandoned{};
   };
+  // Worker wi's next pair: the next of its own lane, unless that lane is
+  // kRoundsAhead rounds ahead of the lane furthest behind and nobody is
+  // working on that one (a pair taken from a lane in use would wait for it
+  // to be summed), whose next it then takes; the next of the lane furthest
+  // behind, too, where its own has none left. Only pairs whose bands are in.
+  // Returns the lane, or lanes where every pair is taken; waits while none
+  // is in.
+  auto take = [&](std::unique_lock<std::mutex>& lock, size_t own) {
+    for (;;) {
+      if (ring.error) throw Abandoned{};
+      const size_t total = ring.frames * pairs, behind = ring.furthest_behind();
+      const size_t mine = ring.next_taken(own), theirs = ring.next_taken(behind);
+      if (theirs >= total) return lanes;
+      auto in = [&](size_t g) { return g < total && ring.published > last_band(g); };
+      const bool idle = ring.taken[behind] == ring.added[behind];
+      if (in(theirs) && idle && mine >= theirs + kRoundsAhead * lanes) return behind;
+      if (in(mine)) return own;
+      if (in(theirs) && mine >= total) return behind;
+      ring.changed.wait(lock);
+    }
+  };
   auto work = [&](int wi) {
     const Scratch& s = *m.scratch[size_t(wi)];
+    // Worker wi's own lane is m.lanes[wi] in every call: ring index v holds lane (m.pairs + v) mod lanes.
+    const size_t own = (size_t(wi) + lanes - size_t(m.pairs) % lanes) % lanes;
     try {
       for (;;) {
-        size_t g;
+        size_t v, g;
         {
           std::unique_lock<std::mutex> lock(ring.mutex);
-          if (ring.error || ring.taken >= ring.frames * pairs) return;
-          g = ring.taken++;
-          wait(lock, [&] { return ring.published > last_band(g) || g / pairs >= ring.frames; });
-          if (g / pairs >= ring.frames) return;  // the reading stopped before this frame
-          wait(lock, [&] { return ring.lane_next[g % lanes] == g; });
+          v = take(lock, own);
+          if (v == lanes) return;
+          g = ring.next_taken(v);
+          ++ring.taken[v];
         }
         const int k = int(2 * (g % pairs));
         const bool second = k + 1 < l.tiles;
@@ -299,9 +345,14 @@ void FrontEnd::add_frames(size_t count, const FrameRows& frames) {
         }
         if (!second)
           for (size_t i = 0; i < size_t(S) * S; ++i) s.pair()[i][1] = 0.0;
-        m.accumulate(s, m.lane_of(m.pairs + long(g)), second ? 2 : 1);
+        m.transform(s);
+        {
+          std::unique_lock<std::mutex> lock(ring.mutex);
+          wait(lock, [&] { return ring.next_added(v) == g; });  // the lane's pairs in order
+        }
+        m.add(s, *m.lanes[(size_t(m.pairs) + v) % lanes], second ? 2 : 1);
         std::lock_guard<std::mutex> lock(ring.mutex);
-        ring.lane_next[g % lanes] = g + lanes;
+        ++ring.added[v];
         ring.changed.notify_all();
       }
     } catch (const Abandoned&) {
@@ -346,9 +397,12 @@ void FrontEnd::add_frames(size_t count, const FrameRows& frames) {
         bands = size_t(l.tiles_y);
         pairs = size_t(l.pairs);
         slots.resize(ring_slots(l.tiles_x, int(lanes)));
-        // Pairs g of this call with one g mod lanes go to one lane, (m.pairs + g) mod lanes.
-        ring.lane_next.resize(lanes);
-        for (size_t r = 0; r < lanes; ++r) ring.lane_next[r] = r;
+        // Pair g of this call is pair m.pairs + g of the run: its lane is
+        // (m.pairs + g) mod lanes, the lane of ring index g mod lanes.
+        ring.first.resize(lanes);
+        for (size_t v = 0; v < lanes; ++v) ring.first[v] = v;
+        ring.taken.assign(lanes, 0);
+        ring.added.assign(lanes, 0);
         const size_t threads = std::min(size_t(m.threads), pairs * count);
         for (size_t wi = 0; wi < threads; ++wi) workers.emplace_back(work, int(wi));
       }
@@ -360,13 +414,13 @@ void FrontEnd::add_frames(size_t count, const FrameRows& frames) {
   }
   {
     std::unique_lock<std::mutex> lock(ring.mutex);
-    while (!ring.error && !ring.lane_next.empty() && ring.summed() < ring.frames * pairs) {
+    while (!ring.error && !ring.first.empty() && ring.summed() < ring.frames * pairs) {
       ring.changed.wait(lock);
       progress.update(long(ring.summed() / pairs));
     }
   }
   for (auto& t : workers) t.join();
-  if (!ring.lane_next.empty()) m.pairs += long(std::min(ring.summed(), ring.frames * pairs));
+  if (!ring.first.empty()) m.pairs += long(std::min(ring.summed(), ring.frames * pairs));
   if (ring.error) std::rethrow_exception(ring.error);
 }
 
