@@ -2,6 +2,7 @@
 
 #include <fftw3.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <iostream>
 #include <thread>
@@ -48,9 +49,20 @@ int threads_option(const cxxopts::ParseResult& r) {
   return cores;
 }
 
+namespace {
+bool command_uses_torch = true;
+int command_threads = 0;  // --threads, 0 where not given
+}  // namespace
+
+void set_command_uses_torch(bool uses) {
+  command_uses_torch = uses;
+  if (uses) set_torch_threads(int(std::max(1u, std::thread::hardware_concurrency())));
+}
+
 void apply_runtime_options(const cxxopts::ParseResult& r) {
   if (r.count("quiet")) set_progress_quiet(true);
-  if (const int t = threads_option(r)) set_torch_threads(t);
+  command_threads = threads_option(r);
+  if (command_threads && command_uses_torch) set_torch_threads(command_threads);
 }
 
 Config load_config(const cxxopts::ParseResult& r, const std::string& fallback) {
@@ -80,7 +92,9 @@ nlohmann::json version_info() {
           {"opencv", CV_VERSION},
           {"fftw", std::string(fftw_version)},
           {"onednn", onednn_version()},
-          {"threads", torch_threads()},
+          {"threads", command_uses_torch ? torch_threads()
+                                         : command_threads ? command_threads
+                                                           : int(std::max(1u, std::thread::hardware_concurrency()))},
           {"hardware_threads", std::thread::hardware_concurrency()}};
 }
 

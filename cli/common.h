@@ -20,7 +20,14 @@ void add_common_options(cxxopts::Options& o, bool with_config = true);
 cxxopts::ParseResult parse(cxxopts::Options& o, int argc, char** argv);
 // --threads (at least 1, at most the machine's cores; 0 where not given).
 int threads_option(const cxxopts::ParseResult& r);
-// --threads and --quiet.
+// Whether the subcommand about to run uses LibTorch (main sets it from its
+// table): LibTorch's thread pool, sized to the cores (Debian's LibTorch
+// starts with one thread), is started only then, because its threads spin
+// for about 20 ms of CPU as they start, time a front end run on two cores
+// pays for (docs/frames.md).
+void set_command_uses_torch(bool uses);
+// --threads and --quiet; --threads also sizes LibTorch's pool where the
+// command uses LibTorch.
 void apply_runtime_options(const cxxopts::ParseResult& r);
 // --config FILE (or `fallback_config` if given and no --config) plus every --set.
 Config load_config(const cxxopts::ParseResult& r, const std::string& fallback_config = "");

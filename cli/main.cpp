@@ -4,7 +4,6 @@
 #include <cstring>
 #include <iostream>
 #include <string>
-#include <thread>
 #include <vector>
 
 #include <cxxopts.hpp>
@@ -15,7 +14,6 @@
 #include "io/error.h"
 #include "io/heap_reuse.h"
 #include "io/interrupt.h"
-#include "recon/dip.h"
 
 namespace {
 
@@ -23,25 +21,26 @@ struct Subcommand {
   const char* name;
   int (*run)(int, char**);
   const char* summary;
+  bool torch = true;  // runs LibTorch (false: its thread pool is never started)
 };
 
 const std::vector<Subcommand>& table() {
   using namespace iic::cli;
   static const std::vector<Subcommand> t = {
       {"run", cmd_run, "the main job: a whole scene end to end (simulate / front end / reconstruct / report)"},
-      {"resolution", cmd_resolution, "resolution dx, dy and cutoffs of a scene (Eqs. 11-12); --sweep for a plot"},
-      {"map-points", cmd_map_points, "where object points land in the reconstruction (Eqs. 4-10)"},
-      {"predict", cmd_predict, "the predicted (foreshortened) image of an albedo and its autocorrelation"},
-      {"simulate", cmd_simulate, "speckle frames of a known object"},
-      {"autocorr", cmd_autocorr, "front end: camera frames -> autocorrelation and power spectrum"},
-      {"condition", cmd_condition, "condition a measured autocorrelation (background, zero lag, lines, support)"},
+      {"resolution", cmd_resolution, "resolution dx, dy and cutoffs of a scene (Eqs. 11-12); --sweep for a plot", false},
+      {"map-points", cmd_map_points, "where object points land in the reconstruction (Eqs. 4-10)", false},
+      {"predict", cmd_predict, "the predicted (foreshortened) image of an albedo and its autocorrelation", false},
+      {"simulate", cmd_simulate, "speckle frames of a known object", false},
+      {"autocorr", cmd_autocorr, "front end: camera frames -> autocorrelation and power spectrum", false},
+      {"condition", cmd_condition, "condition a measured autocorrelation (background, zero lag, lines, support)", false},
       {"reconstruct", cmd_reconstruct, "phase retrieval from an autocorrelation: --method hio|dip|both"},
       {"batch", cmd_batch, "many runs from a manifest or globs, resumable, sharded over a Slurm array; batch collect DIR: one table"},
       {"compare-losses", cmd_compare_losses, "the self-supervised reconstruction once per loss"},
       {"metrics", cmd_metrics, "registered error and SSIM of a reconstruction against a truth"},
       {"ssim", cmd_ssim, "SSIM of two images (Wang et al. 2004)"},
       {"net", cmd_net, "the U-Net's layer table and parameter count"},
-      {"config", cmd_config, "the scene/run file reference: every key, its type, default and meaning"},
+      {"config", cmd_config, "the scene/run file reference: every key, its type, default and meaning", false},
   };
   return t;
 }
@@ -72,8 +71,6 @@ void print_version() {
 int main(int argc, char** argv) {
   // Freed buffers stay in the heap: a U-Net step reuses them (README, "Runtime set-up").
   iic::keep_freed_memory_for_reuse();
-  // Debian's LibTorch starts with one thread: use the cores (--threads overrides).
-  iic::set_torch_threads(int(std::max(1u, std::thread::hardware_concurrency())));
   iic::install_interrupt_handler();
 
   if (argc < 2) {
@@ -86,6 +83,7 @@ int main(int argc, char** argv) {
     return 0;
   }
   if (first == "--version" || first == "version") {
+    iic::cli::set_command_uses_torch(true);
     print_version();
     return 0;
   }
@@ -95,6 +93,8 @@ int main(int argc, char** argv) {
     std::vector<char*> args(argv + 1, argv + argc);
     args[0] = prog.data();
     try {
+      // LibTorch's pool sized to the cores (--threads overrides), only where the command uses it.
+      iic::cli::set_command_uses_torch(s.torch);
       return s.run(int(args.size()), args.data());
     } catch (const iic::InputError& e) {
       std::cerr << "iic " << s.name << ": error: " << e.what() << "\n";
