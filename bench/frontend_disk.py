@@ -93,7 +93,7 @@ def main():
     p.add_argument("--iic", default=os.path.join(ROOT, "build/bin/iic"))
     p.add_argument("--bench", default=os.path.join(ROOT, "build/bin/iic_bench"))
     p.add_argument("--baseline-bench", help="another build's iic_bench: its in-memory rate beside this build's")
-    p.add_argument("--baseline-iic", help="another build's iic: its rate from the TIFF stack beside this build's")
+    p.add_argument("--baseline-iic", help="another build's iic, with --baseline-bench: that build's whole pass in memory and its run from the TIFF stack, paired, beside this build's")
     a = p.parse_args()
     os.makedirs(a.workdir, exist_ok=True)
     w = lambda *n: os.path.join(a.workdir, *n)
@@ -107,9 +107,9 @@ def main():
         autocorr(a, w("stack.tif"), S, w("out"))  # the first run measures the FFTW plan (wisdom)
         r = {k: [] for k in ("mem64", "mem16", "mem16x4", "mem16pass", "mem16passx", "stack", "folder", "numpy")}
         if a.baseline_bench:
-            r["baseline64"], r["baseline_passx"] = [], []
-        if a.baseline_iic:
-            r["baseline_stack"] = []
+            r["baseline64"] = []
+        if a.baseline_bench and a.baseline_iic:
+            r["baseline_passx"], r["baseline_stack"] = [], []
         rss = []
         for _ in range(a.repeats):
             if a.baseline_bench:
@@ -118,17 +118,23 @@ def main():
             r["mem16"].append(in_memory(a.bench, a, S, "--type", "u16"))
             r["mem16x4"].append(in_memory(a.bench, a, S, *DISTINCT_U16))
             r["mem16pass"].append(in_memory(a.bench, a, S, "--type", "u16", "--whole-pass"))
-            if a.baseline_bench:
+            # Each run from the stack right after the whole pass over the same
+            # frames in memory: their ratio is taken round by round (paired),
+            # which the machine's wandering speed disturbs less than a ratio of
+            # medians.
+            if a.baseline_bench and a.baseline_iic:
                 r["baseline_passx"].append(in_memory(a.baseline_bench, a, S, *distinct_pass(a)))
-            r["mem16passx"].append(in_memory(a.bench, a, S, *distinct_pass(a)))
-            if a.baseline_iic:
                 r["baseline_stack"].append(autocorr(a, w("stack.tif"), S, w("out"), a.baseline_iic)[0])
+            r["mem16passx"].append(in_memory(a.bench, a, S, *distinct_pass(a)))
             fps, m = autocorr(a, w("stack.tif"), S, w("out"))
             r["stack"].append(fps)
             rss.append(m)
             r["folder"].append(autocorr(a, w("folder"), S, w("out"))[0])
             r["numpy"].append(rate_from(run(["/usr/bin/python3", os.path.join(HERE, "frontend_numpy.py"), "--from", w("folder"), "--subimage", str(S)])[0]))
         med = {k: statistics.median(v) for k, v in r.items()}
+        med["paired"] = statistics.median(x / y for x, y in zip(r["stack"], r["mem16passx"]))
+        if r.get("baseline_stack") and r.get("baseline_passx"):
+            med["baseline_paired"] = statistics.median(x / y for x, y in zip(r["baseline_stack"], r["baseline_passx"]))
         rows.append((S, med, statistics.median(rss)))
         print(f"S={S}: " + ", ".join(f"{k} {v:.2f}" for k, v in med.items()) + " frames/s", flush=True)
         print(f"S={S} ranges: " + ", ".join(f"{k} {min(v):.2f}-{max(v):.2f}" for k, v in r.items()), flush=True)
@@ -153,23 +159,24 @@ def main():
           f" in memory, whole pass, one 16-bit frame {a.frames} times | in memory, whole pass, {a.frames} distinct 16-bit frames |"
           " from a TIFF stack | from a folder of TIFFs |"
           + (f" from a {a.large}-frame BigTIFF |" if a.large else "")
-          + f" numpy rfft2 from the folder | stack / in memory (whole pass, {a.frames} distinct) | stack / in memory (whole pass, one frame) |"
+          + f" numpy rfft2 from the folder | stack / in memory (whole pass, {a.frames} distinct; median of the rounds' ratios) | stack / in memory (whole pass, one frame) |"
           + (" BigTIFF / in memory beside it (16-bit, 4 distinct) |" if a.large else "") + " stack / numpy |")
     print("|---" * (12 + 2 * bool(a.large)) + "|")
     for S, m, _ in rows:
         big = f" {large[S][0]:.2f} |" if a.large else ""
         big_ratio = f" {large[S][0] / large[S][2]:.2f} |" if a.large else ""
         print(f"| {S} | {m['mem64']:.2f} | {m['mem16']:.2f} | {m['mem16x4']:.2f} | {m['mem16pass']:.2f} | {m['mem16passx']:.2f} | {m['stack']:.2f} | {m['folder']:.2f} |{big} {m['numpy']:.2f} | "
-              f"{m['stack'] / m['mem16passx']:.2f} | {m['stack'] / m['mem16pass']:.2f} |{big_ratio} {m['stack'] / m['numpy']:.1f}x |")
+              f"{m['paired']:.2f} | {m['stack'] / m['mem16pass']:.2f} |{big_ratio} {m['stack'] / m['numpy']:.1f}x |")
     print(f"\nframes/s: medians of {a.repeats} runs of {a.frames} frames (3000 x 4000, 16-bit) for the in-memory, stack, "
           f"folder and numpy columns; the BigTIFF column: medians of {a.large_repeats} passes over the whole stack, "
           "each after an in-memory run (4 distinct 16-bit frames) for its ratio")
     if a.baseline_bench:
         print("in memory, double frames, baseline build: " + ", ".join(f"S={S} {m['baseline64']:.2f}" for S, m, _ in rows))
-        print(f"in memory, whole pass over {a.frames} distinct 16-bit frames, baseline build: "
-              + ", ".join(f"S={S} {m['baseline_passx']:.2f}" for S, m, _ in rows))
-    if a.baseline_iic:
-        print("from the TIFF stack, baseline build: " + ", ".join(f"S={S} {m['baseline_stack']:.2f}" for S, m, _ in rows))
+
+    if a.baseline_bench and a.baseline_iic:
+        print(f"baseline build, whole pass over {a.frames} distinct 16-bit frames in memory / from the TIFF stack / "
+              "their ratio (median of the rounds'): "
+              + ", ".join(f"S={S} {m['baseline_passx']:.2f} / {m['baseline_stack']:.2f} / {m['baseline_paired']:.2f}" for S, m, _ in rows))
     if a.large:
         size_gb = os.path.getsize(w("large.tif")) / 1e9
         print(f"decoding alone (iic_bench read-frames, the BigTIFF): {decode:.1f} frames/s")
