@@ -52,11 +52,12 @@ int threads_option(const cxxopts::ParseResult& r) {
 namespace {
 bool command_uses_torch = true;
 int command_threads = 0;  // --threads, 0 where not given
+int all_cores() { return int(std::max(1u, std::thread::hardware_concurrency())); }
 }  // namespace
 
 void set_command_uses_torch(bool uses) {
   command_uses_torch = uses;
-  if (uses) set_torch_threads(int(std::max(1u, std::thread::hardware_concurrency())));
+  if (uses) set_torch_threads(all_cores());
 }
 
 void apply_runtime_options(const cxxopts::ParseResult& r) {
@@ -92,9 +93,7 @@ nlohmann::json version_info() {
           {"opencv", CV_VERSION},
           {"fftw", std::string(fftw_version)},
           {"onednn", onednn_version()},
-          {"threads", command_uses_torch ? torch_threads()
-                                         : command_threads ? command_threads
-                                                           : int(std::max(1u, std::thread::hardware_concurrency()))},
+          {"threads", command_uses_torch ? torch_threads() : command_threads ? command_threads : all_cores()},
           {"hardware_threads", std::thread::hardware_concurrency()}};
 }
 

@@ -216,23 +216,27 @@ struct BandRing {
   std::condition_variable changed;
   size_t published = 0;          // bands 0..published-1 are in their slots
   size_t frames = 0;             // frames to transform: the count, or fewer after an interrupt
-  // Per lane v: its pairs of this call are first[v], first[v] + lanes, ...;
+  // Pair g of this call is pair done + g of the run, in lane (done + g) mod
+  // lanes: lane v's pairs of this call are first(v), first(v) + lanes, ...;
   // the first taken[v] of them have gone to workers, the first added[v] are summed.
-  std::vector<size_t> first, taken, added;
-  std::exception_ptr error;      // the first error: everyone leaves
+  size_t done = 0;
+  std::vector<size_t> taken, added;  // per lane; empty until the first frame's layout
+  std::exception_ptr error;          // the first error: everyone leaves
 
-  size_t next_taken(size_t v) const { return first[v] + taken[v] * first.size(); }
-  size_t next_added(size_t v) const { return first[v] + added[v] * first.size(); }
+  size_t lanes() const { return taken.size(); }
+  size_t first(size_t v) const { return (v + lanes() - done % lanes()) % lanes(); }
+  size_t next_taken(size_t v) const { return first(v) + taken[v] * lanes(); }
+  size_t next_added(size_t v) const { return first(v) + added[v] * lanes(); }
   size_t furthest_behind() const {  // the lane whose next pair to take comes first
     size_t b = 0;
-    for (size_t v = 1; v < first.size(); ++v)
+    for (size_t v = 1; v < lanes(); ++v)
       if (next_taken(v) < next_taken(b)) b = v;
     return b;
   }
   // Every pair before this one is summed.
   size_t summed() const {
     size_t g = SIZE_MAX;
-    for (size_t v = 0; v < first.size(); ++v) g = std::min(g, next_added(v));
+    for (size_t v = 0; v < lanes(); ++v) g = std::min(g, next_added(v));
     return g;
   }
   void fail(std::exception_ptr e) {
@@ -324,8 +328,7 @@ void FrontEnd::add_frames(size_t count, const FrameRows& frames) {
   };
   auto work = [&](int wi) {
     const Scratch& s = *m.scratch[size_t(wi)];
-    // Worker wi's own lane is m.lanes[wi] in every call: ring index v holds lane (m.pairs + v) mod lanes.
-    const size_t own = (size_t(wi) + lanes - size_t(m.pairs) % lanes) % lanes;
+    const size_t own = size_t(wi);  // worker wi's lane, in every call
     try {
       for (;;) {
         size_t v, g;
@@ -350,7 +353,7 @@ void FrontEnd::add_frames(size_t count, const FrameRows& frames) {
           std::unique_lock<std::mutex> lock(ring.mutex);
           wait(lock, [&] { return ring.next_added(v) == g; });  // the lane's pairs in order
         }
-        m.add(s, *m.lanes[(size_t(m.pairs) + v) % lanes], second ? 2 : 1);
+        m.add(s, *m.lanes[v], second ? 2 : 1);
         std::lock_guard<std::mutex> lock(ring.mutex);
         ++ring.added[v];
         ring.changed.notify_all();
@@ -397,10 +400,7 @@ void FrontEnd::add_frames(size_t count, const FrameRows& frames) {
         bands = size_t(l.tiles_y);
         pairs = size_t(l.pairs);
         slots.resize(ring_slots(l.tiles_x, int(lanes)));
-        // Pair g of this call is pair m.pairs + g of the run: its lane is
-        // (m.pairs + g) mod lanes, the lane of ring index g mod lanes.
-        ring.first.resize(lanes);
-        for (size_t v = 0; v < lanes; ++v) ring.first[v] = v;
+        ring.done = size_t(m.pairs);
         ring.taken.assign(lanes, 0);
         ring.added.assign(lanes, 0);
         const size_t threads = std::min(size_t(m.threads), pairs * count);
@@ -414,13 +414,13 @@ void FrontEnd::add_frames(size_t count, const FrameRows& frames) {
   }
   {
     std::unique_lock<std::mutex> lock(ring.mutex);
-    while (!ring.error && !ring.first.empty() && ring.summed() < ring.frames * pairs) {
+    while (!ring.error && !ring.taken.empty() && ring.summed() < ring.frames * pairs) {
       ring.changed.wait(lock);
       progress.update(long(ring.summed() / pairs));
     }
   }
   for (auto& t : workers) t.join();
-  if (!ring.first.empty()) m.pairs += long(std::min(ring.summed(), ring.frames * pairs));
+  if (!ring.taken.empty()) m.pairs += long(std::min(ring.summed(), ring.frames * pairs));
   if (ring.error) std::rethrow_exception(ring.error);
 }
 
