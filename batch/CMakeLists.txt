@@ -1,5 +1,7 @@
 add_library(iic_batch
+  claim.cpp
   collect.cpp
+  item_folder.cpp
   manifest.cpp
   runner.cpp
   shard.cpp

@@ -2,6 +2,7 @@
 
 #include <filesystem>
 #include <map>
+#include <set>
 
 #include "io/natural_sort.h"
 #include "io/config.h"
@@ -15,7 +16,21 @@ std::string item_name_from(const std::string& path) {
   std::string stem = fs::path(path).stem().string();
   for (char& c : stem)
     if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '.' || c == '-' || c == '_')) c = '_';
+  if (stem.size() > kMaxItemName - 10) stem.resize(kMaxItemName - 10);
+  if (!stem.empty() && stem[0] == '.') stem[0] = '_';  // "..", ".hidden"
   return stem.empty() ? std::string("item") : stem;
+}
+
+std::string unsafe_name_reason(const std::string& name) {
+  if (name.empty()) return "it is empty";
+  if (name.size() > kMaxItemName) return "it is " + std::to_string(name.size()) + " bytes long (at most " +
+                                         std::to_string(kMaxItemName) + ")";
+  if (name.find('/') != std::string::npos || name.find('\\') != std::string::npos) return "it holds a path separator";
+  if (name.find("..") != std::string::npos) return "it holds '..'";
+  if (name[0] == '.') return "it starts with a dot";
+  for (const char c : name)
+    if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f) return "it holds a control character";
+  return "";
 }
 
 namespace {
@@ -25,12 +40,26 @@ std::string resolve(const std::string& path, const fs::path& dir) {
   return p.is_absolute() || dir.empty() ? path : (dir / p).string();
 }
 
+// A manifest's own name, checked: the item's folder must stay inside the batch's.
+std::string checked_name(const ConfigSection& e) {
+  const std::string name = e.get_string("name", "");
+  const std::string why = unsafe_name_reason(name);
+  if (!why.empty())
+    e.fail("name", "a plain folder name (no '/', no '..', no leading dot or control character, at most " +
+                       std::to_string(kMaxItemName) + " bytes); '" + name + "' is refused: " + why);
+  return name;
+}
+
 // Unique names: a second "F" becomes "F-2".
 void make_names_unique(std::vector<BatchItem>& items) {
   std::map<std::string, int> seen;
+  std::set<std::string> taken;
   for (auto& it : items) {
-    const int k = ++seen[it.name];
-    if (k > 1) it.name += "-" + std::to_string(k);
+    const std::string base = it.name;
+    int& k = seen[base];
+    std::string name = ++k == 1 ? base : base + "-" + std::to_string(k);
+    while (!taken.insert(name).second) name = base + "-" + std::to_string(++k);  // an explicit "F-2" exists
+    it.name = name;
   }
 }
 
@@ -57,7 +86,7 @@ void add_entry(const ConfigSection& e, const fs::path& dir, const std::vector<st
     proto.kind = "frames";
     for (const auto& p : strings_of(e, "frames"))
       for (const auto& f : expand_glob(resolve(p, dir))) proto.inputs.push_back(f);
-    proto.name = e.get_string("name", item_name_from(proto.inputs.front()));
+    proto.name = e.has("name") ? checked_name(e) : item_name_from(proto.inputs.front());
     items.push_back(proto);
     return;
   }
@@ -67,7 +96,7 @@ void add_entry(const ConfigSection& e, const fs::path& dir, const std::vector<st
   for (const auto& f : files) {
     BatchItem it = proto;
     it.inputs = {f};
-    it.name = e.get_string("name", item_name_from(f));
+    it.name = e.has("name") ? checked_name(e) : item_name_from(f);
     items.push_back(it);
   }
 }

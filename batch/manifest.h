@@ -45,7 +45,16 @@ Manifest manifest_from_inputs(const std::vector<std::string>& patterns, const st
                               const std::vector<std::string>& sets, YAML::Node base);
 
 // A folder name from a path: its file name without extension, characters
-// other than letters, digits, '.', '-' and '_' replaced by '_'.
+// other than letters, digits, '.', '-' and '_' replaced by '_', a leading
+// dot by '_', at most kMaxItemName - 10 bytes (room for a "-2" suffix).
+// Always a name that unsafe_name_reason accepts.
 std::string item_name_from(const std::string& path);
+
+// Why `name` cannot name an item's folder, or "" if it can: empty, a path
+// separator, "..", a leading dot, a control character, more than
+// kMaxItemName bytes. A manifest's own `name:` that fails is an error naming
+// its line; names made from file names are made safe (item_name_from).
+std::string unsafe_name_reason(const std::string& name);
+inline constexpr size_t kMaxItemName = 200;
 
 }  // namespace iic

@@ -12,7 +12,10 @@
 #include <fstream>
 #include <iostream>
 #include <sstream>
+#include <thread>
 
+#include "batch/claim.h"
+#include "batch/item_folder.h"
 #include "io/atomic_file.h"
 #include "io/error.h"
 #include "io/interrupt.h"
@@ -83,9 +86,13 @@ std::string tail_of_file(const std::string& path, size_t max_chars) {
 }
 
 // fork + exec: the child's output goes to `log`, and it is killed when the
-// batch dies (PR_SET_PDEATHSIG), so no orphan finishes an item later.
-// Returns the exit status (128 + signal when killed), -1 if it could not start.
-int run_child(const std::string& exe, const std::vector<std::string>& args, const std::string& log) {
+// batch dies (PR_SET_PDEATHSIG), so no orphan finishes an item later. While
+// it runs, `alive` is called every ItemClaim::kHeartbeatSeconds; a stop
+// asked of the batch (Ctrl-C, SIGTERM from Slurm) is passed on to the child,
+// which keeps its best result. Returns the exit status (128 + signal when
+// killed), -1 if it could not start.
+int run_child(const std::string& exe, const std::vector<std::string>& args, const std::string& log,
+              const std::function<void()>& alive) {
   std::vector<std::string> argv_s{exe};
   argv_s.insert(argv_s.end(), args.begin(), args.end());
   std::vector<char*> argv;  // made before fork: the child only calls exec
@@ -105,8 +112,20 @@ int run_child(const std::string& exe, const std::vector<std::string>& args, cons
   ::close(fd);
   if (pid < 0) return -1;
   int st = 0;
-  while (waitpid(pid, &st, 0) < 0)
-    if (errno != EINTR) return -1;
+  bool passed_on = false;
+  auto last_beat = std::chrono::steady_clock::now();
+  for (;;) {
+    const pid_t r = waitpid(pid, &st, WNOHANG);
+    if (r == pid) break;
+    if (r < 0 && errno != EINTR) return -1;
+    // Ctrl-C reaches the child from the terminal; SIGTERM sent to the batch alone is passed on.
+    if (terminated() && !passed_on) kill(pid, SIGINT), passed_on = true;
+    if (std::chrono::steady_clock::now() - last_beat > std::chrono::duration<double>(ItemClaim::kHeartbeatSeconds)) {
+      alive();
+      last_beat = std::chrono::steady_clock::now();
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
   return WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
 }
 
@@ -160,6 +179,91 @@ std::vector<std::string> item_arguments(const std::string& batch_dir, const Batc
   return a;
 }
 
+namespace {
+
+struct ItemOutcome {
+  enum Kind { kDone, kFailed, kRefused, kClaimed, kAlreadyDone, kInterrupted } kind;
+  int status = 0;
+  std::string note;  // the holder of a claim, a refusal's reason, a takeover
+};
+
+void record_failure(const fs::path& dir, int status, const std::string& error) {
+  const nlohmann::json f = {{"exit_status", status}, {"error", error}};
+  write_text_atomically((dir / "failed.json").string(), f.dump(2) + "\n");
+}
+
+// One item under its claim: skipped if another process holds it or it was
+// finished meanwhile; else its folder is made (or cleaned of an earlier
+// attempt) and `iic run` runs into it.
+ItemOutcome run_item(const std::string& batch_dir, const BatchItem& it, const BatchOptions& opt) {
+  ItemOutcome out{ItemOutcome::kFailed};
+  fs::path dir;
+  try {
+    dir = checked_item_dir(batch_dir, it.name);
+  } catch (const FolderRefused& e) {
+    return {ItemOutcome::kRefused, 0, e.what()};
+  }
+  ItemClaim claim;
+  ItemClaim::Attempt a;
+  try {
+    a = ItemClaim::try_take(batch_dir, it.name, claim, opt.stale_claim_seconds);
+  } catch (const RunError& e) {  // the claims folder cannot be written (full disk, read-only)
+    return {ItemOutcome::kFailed, -1, e.what()};
+  }
+  if (!a.taken) return {ItemOutcome::kClaimed, 0, a.held_by};
+  if (!a.took_over.empty()) out.note = "took over the claim of " + a.took_over;
+  if (item_status(batch_dir, it) == ItemStatus::kDone) return {ItemOutcome::kAlreadyDone, 0, out.note};
+  try {
+    prepare_item_folder(dir.string());
+  } catch (const FolderRefused& e) {
+    return {ItemOutcome::kRefused, 0, e.what()};
+  } catch (const RunError& e) {
+    return {ItemOutcome::kFailed, -1, e.what()};
+  }
+  const std::string log = (dir / "log.txt").string();
+  out.status = run_child(opt.iic, item_arguments(batch_dir, it, dir.string(), opt.threads), log,
+                         [&] { claim.heartbeat(); });
+  if (out.status == 130 || interrupted()) return {ItemOutcome::kInterrupted, out.status, out.note};
+  if (out.status == 0 && item_status(batch_dir, it) == ItemStatus::kDone) return {ItemOutcome::kDone, 0, out.note};
+  const std::string error = out.status < 0 ? "could not start " + opt.iic + " or write " + log : tail_of_file(log, 2000);
+  try {
+    record_failure(dir, out.status, error);
+  } catch (const std::exception& e) {  // a full disk: said on the console, the claim still released
+    out.note += (out.note.empty() ? "" : "; ") + std::string("failed.json not written: ") + e.what();
+  }
+  return out;
+}
+
+void report_progress(const BatchSummary& sum, const BatchItem& it, const ItemOutcome& o, double elapsed, size_t k,
+                     size_t todo) {
+  std::string what;
+  switch (o.kind) {
+    case ItemOutcome::kDone: what = " done"; break;
+    case ItemOutcome::kAlreadyDone: what = " done by another process"; break;
+    case ItemOutcome::kClaimed: what = " skipped: claimed by " + o.note; break;
+    case ItemOutcome::kRefused: what = " REFUSED: " + o.note; break;
+    case ItemOutcome::kInterrupted: what = " interrupted"; break;
+    default: what = " FAILED (exit " + std::to_string(o.status) + (o.status >= 0 ? "; see its failed.json)" : ")");
+  }
+  if (!o.note.empty() && o.kind != ItemOutcome::kClaimed && o.kind != ItemOutcome::kRefused) what += ": " + o.note;
+  const double left = elapsed / double(k + 1) * double(todo - k - 1);
+  std::cerr << "batch: " << (sum.skipped_done + sum.done) << "/" << sum.in_shard << " done, " << sum.failed
+            << " failed; " << it.name << what << "; " << duration_text(left) << " left\n";
+}
+
+void count(BatchSummary& sum, const ItemOutcome& o) {
+  switch (o.kind) {
+    case ItemOutcome::kDone: ++sum.done; break;
+    case ItemOutcome::kAlreadyDone: ++sum.skipped_done; break;
+    case ItemOutcome::kClaimed: ++sum.claimed_elsewhere; break;
+    case ItemOutcome::kRefused: ++sum.refused, ++sum.failed; break;
+    case ItemOutcome::kInterrupted: sum.interrupted = true; break;
+    default: ++sum.failed;
+  }
+}
+
+}  // namespace
+
 BatchSummary run_batch(const std::string& batch_dir, const Manifest& m, const BatchOptions& opt) {
   BatchSummary sum;
   std::vector<const BatchItem*> todo;
@@ -170,36 +274,33 @@ BatchSummary run_batch(const std::string& batch_dir, const Manifest& m, const Ba
     else todo.push_back(&m.items[k]);
   }
   const auto t0 = std::chrono::steady_clock::now();
-  for (size_t k = 0; k < todo.size(); ++k) {
+  std::vector<const BatchItem*> claimed;
+  for (size_t k = 0; k < todo.size() && !sum.interrupted; ++k) {
     if (interrupted()) {
       sum.interrupted = true;
       break;
     }
-    const BatchItem& it = *todo[k];
-    const fs::path dir = item_dir(batch_dir, it);
-    fs::remove_all(dir);  // a partial or failed folder is redone from scratch
-    fs::create_directories(dir);
-    const std::string log = (dir / "log.txt").string();
-    const int status = run_child(opt.iic, item_arguments(batch_dir, it, dir.string(), opt.threads), log);
-    if (status == 130 || interrupted()) {  // Ctrl-C: the item is not done, and the batch stops
-      sum.interrupted = true;
-      break;
-    }
-    if (status == 0 && item_status(batch_dir, it) == ItemStatus::kDone) {
-      ++sum.done;
-    } else {
-      ++sum.failed;
-      const nlohmann::json f = {{"exit_status", status}, {"error", tail_of_file(log, 2000)}};
-      write_text_atomically((dir / "failed.json").string(), f.dump(2) + "\n");
-    }
-    if (!opt.quiet) {
-      const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-      const double left = s / double(k + 1) * double(todo.size() - k - 1);
-      std::cerr << "batch: " << (sum.skipped_done + sum.done) << "/" << sum.in_shard << " done, " << sum.failed
-                << " failed; " << it.name << (status == 0 ? " done" : " FAILED (exit " + std::to_string(status) + ")")
-                << "; " << duration_text(left) << " left\n";
-    }
+    const ItemOutcome o = run_item(batch_dir, *todo[k], opt);
+    count(sum, o);
+    if (o.kind == ItemOutcome::kClaimed) claimed.push_back(todo[k]);
+    if (!opt.quiet || o.kind == ItemOutcome::kRefused || (o.kind == ItemOutcome::kFailed && o.status < 0))
+      report_progress(sum, *todo[k], o, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(),
+                      k, todo.size());
   }
+  // --wait: the items another process held are waited for, and run here if it let them go unfinished.
+  while (opt.wait && !claimed.empty() && !sum.interrupted && !interrupted()) {
+    std::this_thread::sleep_for(std::chrono::duration<double>(opt.wait_poll_seconds));
+    std::vector<const BatchItem*> still;
+    for (const BatchItem* it : claimed) {
+      --sum.claimed_elsewhere;
+      const ItemOutcome o = run_item(batch_dir, *it, opt);
+      count(sum, o);
+      if (o.kind == ItemOutcome::kClaimed) still.push_back(it);
+      else if (!opt.quiet) report_progress(sum, *it, o, 0, 0, 1);
+    }
+    claimed.swap(still);
+  }
+  if (interrupted()) sum.interrupted = true;
   return sum;
 }
 

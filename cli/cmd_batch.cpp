@@ -13,6 +13,7 @@
 #include "cli/commands.h"
 #include "cli/common.h"
 #include "io/error.h"
+#include "io/interrupt.h"
 
 namespace iic::cli {
 
@@ -79,6 +80,7 @@ int cmd_batch(int argc, char** argv) {
       "config", "with --inputs: a base run file without a source", cxxopts::value<std::string>())(
       "out", "the batch folder", cxxopts::value<std::string>())(
       "shard", "run part I of N (0 <= I < N); default: the Slurm array task, else all", cxxopts::value<std::string>())(
+      "wait", "wait for items another process is running (and run them if it stops without finishing)")(
       "dry-run", "list this shard's items and their status; run nothing");
   add_common_options(o, false);
   o.parse_positional({"inputs"});  // --inputs data/*.png, expanded by the shell, gives many
@@ -95,17 +97,21 @@ int cmd_batch(int argc, char** argv) {
   else opt.threads = slurm_cpus_per_task(env).value_or(0);
   if (opt.threads < 0) throw InputError("--threads: must be >= 1");
   opt.quiet = r.count("quiet") > 0;
+  opt.wait = r.count("wait") > 0;
   if (r.count("dry-run")) {
     for (size_t k = 0; k < m.items.size(); ++k)
       if (opt.shard.contains(k)) std::cout << m.items[k].name << " " << status_name(item_status(dir, m.items[k])) << "\n";
     return 0;
   }
+  install_termination_handler();  // Slurm's SIGTERM (requeue, scancel): stop the item, release its claim
   write_batch_plan(dir, m);
   const BatchSummary s = run_batch(dir, m, opt);
   std::cout << "batch shard " << opt.shard.index << "/" << opt.shard.count << ": " << s.in_shard << " items, "
-            << s.skipped_done << " already done, " << s.done << " done now, " << s.failed << " failed"
-            << (s.interrupted ? " (interrupted)" : "") << "; table: iic batch collect " << dir << "\n";
-  if (s.interrupted) return 130;
+            << s.skipped_done << " already done, " << s.done << " done now, " << s.failed << " failed";
+  if (s.refused) std::cout << " (" << s.refused << " refused: their folders are not iic's)";
+  if (s.claimed_elsewhere) std::cout << ", " << s.claimed_elsewhere << " running in another process (--wait waits)";
+  std::cout << (s.interrupted ? " (interrupted)" : "") << "; table: iic batch collect " << dir << "\n";
+  if (s.interrupted) return terminated() ? 143 : 130;
   return s.failed > 0 ? 1 : 0;
 }
 

@@ -6,6 +6,11 @@
 namespace iic {
 
 void install_interrupt_handler();
+// SIGTERM (what Slurm sends on scancel, requeue and time-out) as a clean stop
+// too: for `iic batch`, which then passes it on to the item running and
+// releases its claim.
+void install_termination_handler();
+bool terminated();  // the stop came from SIGTERM
 bool interrupted();
 void clear_interrupt();   // for tests
 void request_interrupt(); // for tests and callers that want a clean stop

@@ -11,11 +11,15 @@
 #include <filesystem>
 #include <fstream>
 #include <set>
+#include <sstream>
 #include <thread>
 
 #include <nlohmann/json.hpp>
 
+#include "batch/claim.h"
+#include "batch/item_folder.h"
 #include "batch/manifest.h"
+#include "batch/runner.h"
 #include "io/natural_sort.h"
 #include "batch/shard.h"
 #include "io/error.h"
@@ -196,5 +200,236 @@ TEST(Batch, ResumesAfterSigkillWithNothingHalfDoneLookingDone) {
   ASSERT_EQ(run_iic("batch collect " + out, &log), 0) << log;
   table = read_json(out + "/batch.json");
   EXPECT_EQ(table["done"], 3);
+  EXPECT_EQ(table["pending"], 0);
+}
+
+// ---- Names and folders: a batch never writes outside DIR/items, never deletes what it did not write.
+
+TEST(BatchSafety, ManifestNamesThatLeaveTheFolderAreErrorsNamingTheLine) {
+  TempDir d;
+  const std::string long_name(201, 'x');
+  for (const std::string& bad : std::vector<std::string>{"../../victim", "a/b", ".hidden", "..", std::string("ctl\x01x"), long_name, std::string("")}) {
+    const std::string m = write(d, "m.yaml", "items:\n  - autocorr: a.tiff\n  - autocorr: b.tiff\n    name: \"" +
+                                                 (bad == "ctl\x01x" ? std::string("ctl\\x01x") : bad) + "\"\n");
+    try {
+      load_manifest(m);
+      ADD_FAILURE() << "accepted the name '" << bad << "'";
+    } catch (const InputError& e) {
+      const std::string what = e.what();
+      EXPECT_NE(what.find("m.yaml:4"), std::string::npos) << what;  // the line of the name
+      EXPECT_NE(what.find("name"), std::string::npos) << what;
+    }
+  }
+  // Names made from file names are always safe, and stay distinct.
+  for (const std::string& path : std::vector<std::string>{"/x/..", "/x/.hidden.png", "/x/" + std::string(300, 'y') + ".png", "/x/a b\tc.png", "/x/..png"}) {
+    const std::string n = item_name_from(path);
+    EXPECT_EQ(unsafe_name_reason(n), "") << path << " -> " << n;
+  }
+  const Manifest m = load_manifest(write(d, "ok.yaml", "items:\n  - autocorr: F.tiff\n    name: F-2\n"
+                                                       "  - autocorr: x/F.tiff\n    name: F\n  - autocorr: y/F.tiff\n"));
+  EXPECT_EQ(m.items[0].name, "F-2");
+  EXPECT_EQ(m.items[1].name, "F");
+  EXPECT_EQ(m.items[2].name, "F-3");  // "F-2" is taken by the first
+}
+
+namespace {
+
+// A batch of one quick HIO item named NAME, run by the real iic.
+int run_one_item_batch(const TempDir& d, const std::string& name, const std::string& out, std::string* log) {
+  const std::string a = autocorr_file(d, "latin-F", 16);
+  const std::string manifest = write(d, "one.yaml", "set: ['reconstruct.methods=[hio]', hio.iterations=30, hio.starts=1]\n"
+                                                    "items:\n  - autocorr: " + a + "\n    name: " + name + "\n");
+  return run_iic("batch --manifest " + manifest + " --out " + out + " --threads 1 --quiet", log);
+}
+
+std::set<std::string> names_in(const std::string& dir) {
+  std::set<std::string> s;
+  for (const auto& e : fs::directory_iterator(dir)) s.insert(e.path().filename().string());
+  return s;
+}
+
+}  // namespace
+
+TEST(BatchSafety, APlantedLinkOrAForeignFolderIsRefusedAndLeftAlone) {
+  TempDir d;
+  const std::string out = d / "batch", victim = d / "victim";
+  fs::create_directories(out + "/items");
+  fs::create_directories(victim);
+  iic::test::write_file(victim + "/precious.png", "mine");
+  // A link where the item's folder would be.
+  fs::create_directory_symlink(victim, out + "/items/F");
+  std::string log;
+  EXPECT_EQ(run_one_item_batch(d, "F", out, &log), 1) << log;
+  EXPECT_NE(log.find("is a link"), std::string::npos) << log;
+  EXPECT_EQ(names_in(victim), std::set<std::string>{"precious.png"});
+  EXPECT_EQ(iic::test::read_file(victim + "/precious.png"), "mine");
+  // A folder someone else made there, holding files with iic's own names.
+  fs::remove(out + "/items/F");
+  fs::create_directories(out + "/items/F");
+  iic::test::write_file(out + "/items/F/recon_hio.tiff", "theirs");
+  EXPECT_EQ(run_one_item_batch(d, "F", out, &log), 1) << log;
+  EXPECT_NE(log.find("not made by iic batch"), std::string::npos) << log;
+  EXPECT_EQ(names_in(out + "/items/F"), std::set<std::string>{"recon_hio.tiff"});
+  EXPECT_EQ(iic::test::read_file(out + "/items/F/recon_hio.tiff"), "theirs");
+}
+
+TEST(BatchSafety, RedoingAnUnfinishedItemRemovesOnlyWhatIicWrites) {
+  TempDir d;
+  const std::string out = d / "batch";
+  std::string log;
+  ASSERT_EQ(run_one_item_batch(d, "F", out, &log), 0) << log;
+  const std::string item = out + "/items/F";
+  // Make it look unfinished, with a user's file and subfolder beside the outputs.
+  fs::remove(item + "/summary.json");
+  iic::test::write_file(item + "/.tmp-123-0-recon_hio.tiff", "half");
+  iic::test::write_file(item + "/notes.dat", "keep me");
+  fs::create_directories(item + "/mine");
+  iic::test::write_file(item + "/mine/a.png", "keep me too");
+  ASSERT_EQ(run_one_item_batch(d, "F", out, &log), 0) << log;
+  EXPECT_TRUE(fs::exists(item + "/summary.json"));
+  EXPECT_FALSE(fs::exists(item + "/.tmp-123-0-recon_hio.tiff"));
+  EXPECT_EQ(iic::test::read_file(item + "/notes.dat"), "keep me");
+  EXPECT_EQ(iic::test::read_file(item + "/mine/a.png"), "keep me too");
+}
+
+TEST(BatchSafety, CheckedItemDirRefusesEveryWayOut) {
+  TempDir d;
+  fs::create_directories(d / "b/items");
+  for (const char* bad : {"../x", "..", ".", "a/b", ".x"}) EXPECT_THROW(checked_item_dir(d / "b", bad), FolderRefused) << bad;
+  EXPECT_EQ(checked_item_dir(d / "b", "ok"), d / "b/items/ok");
+  fs::create_directory_symlink(d.str(), d / "b/items/link");
+  EXPECT_THROW(checked_item_dir(d / "b", "link"), FolderRefused);
+  EXPECT_TRUE(is_tool_output("recon_dip.tiff") && is_tool_output(".tmp-1-2-summary.json") && is_tool_output("log.txt"));
+  EXPECT_FALSE(is_tool_output("notes.dat") || is_tool_output(kItemMark) || is_tool_output("data.npy"));
+}
+
+// ---- Claims.
+
+TEST(BatchClaims, OneHolderAtATimeAndAGoneHolderIsTakenOver) {
+  TempDir d;
+  ItemClaim a, b;
+  ASSERT_TRUE(ItemClaim::try_take(d.str(), "F", a).taken);
+  const auto second = ItemClaim::try_take(d.str(), "F", b);  // this process is alive: held
+  EXPECT_FALSE(second.taken);
+  EXPECT_NE(second.held_by.find(":" + std::to_string(getpid()) + " "), std::string::npos) << second.held_by;
+  a.release();
+  EXPECT_FALSE(fs::exists(d / "claims/F"));
+  ASSERT_TRUE(ItemClaim::try_take(d.str(), "F", b).taken);
+  b.release();
+
+  // A holder on this host whose process has ended.
+  const pid_t child = fork();
+  if (child == 0) _exit(0);
+  waitpid(child, nullptr, 0);
+  ClaimHolder gone = this_process_holder();
+  gone.pid = child;
+  EXPECT_FALSE(holder_alive_here(gone));
+  nlohmann::json j = {{"host", gone.host}, {"boot_id", gone.boot_id}, {"pid", gone.pid}, {"start_ticks", gone.start_ticks},
+                      {"started", gone.started}};
+  iic::test::write_file(d / "claims/F", j.dump());
+  auto t = ItemClaim::try_take(d.str(), "F", a);
+  EXPECT_TRUE(t.taken);
+  EXPECT_NE(t.took_over.find("no longer runs"), std::string::npos) << t.took_over;
+  a.release();
+
+  // Another host: alive while its heartbeat is fresh, taken over when it is stale.
+  j["host"] = "node-elsewhere";
+  iic::test::write_file(d / "claims/F", j.dump());
+  EXPECT_FALSE(ItemClaim::try_take(d.str(), "F", a, 300).taken);
+  const auto old = fs::file_time_type::clock::now() - std::chrono::hours(1);
+  fs::last_write_time(d / "claims/F", old);
+  t = ItemClaim::try_take(d.str(), "F", a, 300);
+  EXPECT_TRUE(t.taken);
+  EXPECT_NE(t.took_over.find("no heartbeat"), std::string::npos) << t.took_over;
+  a.heartbeat();
+  EXPECT_GT(fs::last_write_time(d / "claims/F"), old + std::chrono::minutes(59));
+}
+
+namespace {
+
+// A stand-in for iic that records each run it is given (one line in
+// RUNS), takes a moment, and finishes the item as iic run does.
+std::string counting_runner(const TempDir& d, const std::string& runs) {
+  const std::string path = d / "fake-iic.sh";
+  iic::test::write_file(path, "#!/bin/sh\n# run --quiet --out DIR ...\nout=$4\necho \"$out\" >> " + runs +
+                                  "\nsleep 0.2\necho '{}' > \"$out/summary.json\"\n");
+  fs::permissions(path, fs::perms::owner_all);
+  return path;
+}
+
+Manifest items_named(int n) {
+  Manifest m;
+  for (int k = 0; k < n; ++k) {
+    BatchItem it;
+    it.kind = "autocorr", it.inputs = {"x.tiff"}, it.name = "item" + std::to_string(k);
+    m.items.push_back(it);
+  }
+  return m;
+}
+
+}  // namespace
+
+TEST(BatchClaims, SeveralProcessesOnOneFolderRunEveryItemExactlyOnce) {
+  for (const int processes : {2, 3, 5}) {
+    TempDir d;
+    const std::string runs = d / "runs.txt", out = d / "batch";
+    const Manifest m = items_named(8);
+    write_batch_plan(out, m);
+    BatchOptions opt;
+    opt.iic = counting_runner(d, runs);
+    opt.quiet = true;
+    opt.wait = true, opt.wait_poll_seconds = 0.05;
+    std::vector<pid_t> pids;
+    for (int p = 0; p < processes; ++p) {
+      const pid_t pid = fork();
+      if (pid == 0) {
+        const BatchSummary s = run_batch(out, m, opt);
+        _exit(s.failed == 0 && s.claimed_elsewhere == 0 && s.done + s.skipped_done == 8 ? 0 : 1);
+      }
+      pids.push_back(pid);
+    }
+    for (pid_t pid : pids) {
+      int st = 0;
+      waitpid(pid, &st, 0);
+      EXPECT_TRUE(WIFEXITED(st) && WEXITSTATUS(st) == 0) << processes << " processes";
+    }
+    std::multiset<std::string> ran;
+    std::istringstream lines(iic::test::read_file(runs));
+    for (std::string l; std::getline(lines, l);) ran.insert(fs::path(l).filename().string());
+    EXPECT_EQ(ran.size(), 8u) << processes << " processes: " << iic::test::read_file(runs);
+    for (const auto& it : m.items) {
+      EXPECT_EQ(ran.count(it.name), 1u) << it.name << " with " << processes << " processes";
+      EXPECT_EQ(item_status(out, it), ItemStatus::kDone);
+    }
+    EXPECT_TRUE(fs::is_empty(out + "/claims")) << "claims left behind";
+  }
+}
+
+TEST(BatchClaims, TwoRealBatchesAtOnceDoEachItemOnceAndCollectShowsAllDone) {
+  TempDir d;
+  std::string items;
+  for (const char* g : {"latin-F", "cjk-wang", "greek-lambda", "latin-N"}) items += "  - autocorr: " + autocorr_file(d, g, 16) + "\n";
+  const std::string manifest =
+      write(d, "m.yaml", "set: ['reconstruct.methods=[hio]', hio.iterations=200, hio.starts=2]\nitems:\n" + items);
+  const std::string out = d / "batch";
+  const std::string cmd = std::string(IIC_BINARY) + " batch --manifest " + manifest + " --out " + out + " --threads 1 --quiet --wait";
+  std::vector<FILE*> procs;
+  for (int p = 0; p < 3; ++p) procs.push_back(popen((cmd + " 2>&1").c_str(), "r"));
+  int done_now = 0;
+  for (FILE* f : procs) {
+    std::string text;
+    char buf[4096];
+    while (fgets(buf, sizeof buf, f)) text += buf;
+    const int st = pclose(f);
+    EXPECT_TRUE(WIFEXITED(st) && WEXITSTATUS(st) == 0) << text;
+    const size_t at = text.find(" done now");
+    ASSERT_NE(at, std::string::npos) << text;
+    done_now += std::stoi(text.substr(text.rfind(' ', at - 1) + 1));
+  }
+  EXPECT_EQ(done_now, 4);  // between them, each item once
+  std::string log;
+  ASSERT_EQ(run_iic("batch collect " + out, &log), 0) << log;
+  const auto table = read_json(out + "/batch.json");
+  EXPECT_EQ(table["done"], 4);
   EXPECT_EQ(table["pending"], 0);
 }
