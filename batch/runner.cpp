@@ -1,6 +1,7 @@
 #include "batch/runner.h"
 
 #include <fcntl.h>
+#include <poll.h>
 #include <signal.h>
 #include <sys/prctl.h>
 #include <sys/wait.h>
@@ -77,56 +78,73 @@ std::string yaml_scalar(const std::string& v) {
   return e.c_str();
 }
 
-std::string tail_of_file(const std::string& path, size_t max_chars) {
-  std::ifstream f(path);
-  std::stringstream s;
-  s << f.rdbuf();
-  const std::string t = s.str();
-  return t.size() > max_chars ? t.substr(t.size() - max_chars) : t;
+struct ChildResult {
+  int status = -1;    // the exit status (128 + signal when killed), -1 if it could not start
+  std::string tail;   // the end of its output, kept here too: a full disk may have lost the log
+};
+
+// Moves what the child wrote to the log file and the tail; false at its end.
+bool drain(int from, int log_fd, std::string& tail, size_t max_tail) {
+  char buf[4096];
+  const ssize_t n = ::read(from, buf, sizeof buf);
+  if (n <= 0) return n < 0 && errno == EINTR;
+  if (log_fd >= 0 && ::write(log_fd, buf, size_t(n)) < 0) {}  // a full disk: the tail still has it
+  tail.append(buf, size_t(n));
+  if (tail.size() > 2 * max_tail) tail.erase(0, tail.size() - max_tail);
+  return true;
 }
 
-// fork + exec: the child's output goes to `log`, and it is killed when the
-// batch dies (PR_SET_PDEATHSIG), so no orphan finishes an item later. While
-// it runs, `alive` is called every ItemClaim::kHeartbeatSeconds; a stop
-// asked of the batch (Ctrl-C, SIGTERM from Slurm) is passed on to the child,
-// which keeps its best result. Returns the exit status (128 + signal when
-// killed), -1 if it could not start.
-int run_child(const std::string& exe, const std::vector<std::string>& args, const std::string& log,
-              const std::function<void()>& alive) {
+// fork + exec: the child's output goes through a pipe to `log` and to the
+// result's tail, and it is killed when the batch dies (PR_SET_PDEATHSIG), so
+// no orphan finishes an item later. While it runs, `alive` is called every
+// ItemClaim::kHeartbeatSeconds; a SIGTERM sent to the batch alone (Slurm's
+// requeue or scancel) is passed on as Ctrl-C, so the child keeps its best.
+ChildResult run_child(const std::string& exe, const std::vector<std::string>& args, const std::string& log,
+                      const std::function<void()>& alive) {
+  constexpr size_t kTail = 2000;
   std::vector<std::string> argv_s{exe};
   argv_s.insert(argv_s.end(), args.begin(), args.end());
   std::vector<char*> argv;  // made before fork: the child only calls exec
   for (auto& a : argv_s) argv.push_back(a.data());
   argv.push_back(nullptr);
-  const int fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd < 0) return -1;
+  ChildResult res;
+  int out[2];
+  if (::pipe2(out, O_CLOEXEC) != 0) return res;
+  const int log_fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
   const pid_t parent = getpid();
   const pid_t pid = fork();
   if (pid == 0) {
     prctl(PR_SET_PDEATHSIG, SIGKILL);
     if (getppid() != parent) _exit(127);  // the batch died before prctl
-    dup2(fd, 1), dup2(fd, 2);
+    dup2(out[1], 1), dup2(out[1], 2);
     execv(exe.c_str(), argv.data());
     _exit(127);
   }
-  ::close(fd);
-  if (pid < 0) return -1;
-  int st = 0;
+  ::close(out[1]);
+  if (pid < 0) {
+    ::close(out[0]);
+    if (log_fd >= 0) ::close(log_fd);
+    return res;
+  }
   bool passed_on = false;
   auto last_beat = std::chrono::steady_clock::now();
-  for (;;) {
-    const pid_t r = waitpid(pid, &st, WNOHANG);
-    if (r == pid) break;
-    if (r < 0 && errno != EINTR) return -1;
-    // Ctrl-C reaches the child from the terminal; SIGTERM sent to the batch alone is passed on.
+  for (bool open = true; open;) {
+    pollfd p{out[0], POLLIN, 0};
+    if (::poll(&p, 1, 200) > 0) open = drain(out[0], log_fd, res.tail, kTail);
     if (terminated() && !passed_on) kill(pid, SIGINT), passed_on = true;
     if (std::chrono::steady_clock::now() - last_beat > std::chrono::duration<double>(ItemClaim::kHeartbeatSeconds)) {
       alive();
       last_beat = std::chrono::steady_clock::now();
     }
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
-  return WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
+  ::close(out[0]);
+  if (log_fd >= 0) ::close(log_fd);
+  int st = 0;
+  while (waitpid(pid, &st, 0) < 0)
+    if (errno != EINTR) return res;
+  if (res.tail.size() > kTail) res.tail.erase(0, res.tail.size() - kTail);
+  res.status = WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
+  return res;
 }
 
 std::string duration_text(double s) {
@@ -182,10 +200,20 @@ std::vector<std::string> item_arguments(const std::string& batch_dir, const Batc
 namespace {
 
 struct ItemOutcome {
-  enum Kind { kDone, kFailed, kRefused, kClaimed, kAlreadyDone, kInterrupted } kind;
-  int status = 0;
-  std::string note;  // the holder of a claim, a refusal's reason, a takeover
+  enum Kind { kDone, kFailed, kRefused, kClaimed, kAlreadyDone, kInterrupted };
+  ItemOutcome(Kind k, int s = 0, std::string n = "") : kind(k), status(s), note(std::move(n)) {}
+  Kind kind;
+  int status;
+  std::string note;    // the holder of a claim, a refusal's reason, a takeover
+  std::string reason;  // a failed run's last line (its error)
 };
+
+std::string last_line_of(const std::string& text) {
+  size_t end = text.find_last_not_of("\n ");
+  if (end == std::string::npos) return "";
+  const size_t start = text.rfind('\n', end);
+  return text.substr(start == std::string::npos ? 0 : start + 1, end - (start == std::string::npos ? 0 : start + 1) + 1);
+}
 
 void record_failure(const fs::path& dir, int status, const std::string& error) {
   const nlohmann::json f = {{"exit_status", status}, {"error", error}};
@@ -221,11 +249,13 @@ ItemOutcome run_item(const std::string& batch_dir, const BatchItem& it, const Ba
     return {ItemOutcome::kFailed, -1, e.what()};
   }
   const std::string log = (dir / "log.txt").string();
-  out.status = run_child(opt.iic, item_arguments(batch_dir, it, dir.string(), opt.threads), log,
-                         [&] { claim.heartbeat(); });
+  const ChildResult child = run_child(opt.iic, item_arguments(batch_dir, it, dir.string(), opt.threads), log,
+                                     [&] { claim.heartbeat(); });
+  out.status = child.status;
   if (out.status == 130 || interrupted()) return {ItemOutcome::kInterrupted, out.status, out.note};
   if (out.status == 0 && item_status(batch_dir, it) == ItemStatus::kDone) return {ItemOutcome::kDone, 0, out.note};
-  const std::string error = out.status < 0 ? "could not start " + opt.iic + " or write " + log : tail_of_file(log, 2000);
+  const std::string error = out.status < 0 ? "could not start " + opt.iic : child.tail;
+  out.reason = last_line_of(error);
   try {
     record_failure(dir, out.status, error);
   } catch (const std::exception& e) {  // a full disk: said on the console, the claim still released
@@ -243,7 +273,8 @@ void report_progress(const BatchSummary& sum, const BatchItem& it, const ItemOut
     case ItemOutcome::kClaimed: what = " skipped: claimed by " + o.note; break;
     case ItemOutcome::kRefused: what = " REFUSED: " + o.note; break;
     case ItemOutcome::kInterrupted: what = " interrupted"; break;
-    default: what = " FAILED (exit " + std::to_string(o.status) + (o.status >= 0 ? "; see its failed.json)" : ")");
+    default:
+      what = " FAILED (exit " + std::to_string(o.status) + ")" + (o.reason.empty() ? "" : ": " + o.reason);
   }
   if (!o.note.empty() && o.kind != ItemOutcome::kClaimed && o.kind != ItemOutcome::kRefused) what += ": " + o.note;
   const double left = elapsed / double(k + 1) * double(todo - k - 1);

@@ -105,9 +105,14 @@ FftPlan2D::FftPlan2D(Kind kind, int rows, int cols, unsigned flags, bool use_wis
   if (!plan_) throw std::runtime_error("FFTW could not make a plan");
   cache.emplace(key, plan_);
   if (!wisdom.empty()) {
-    // Write beside and rename, so concurrent runs never read a torn file.
-    const std::string tmp = wisdom + ".tmp" + std::to_string(::getpid());
-    if (fftw_export_wisdom_to_filename(tmp.c_str())) std::rename(tmp.c_str(), wisdom.c_str());
+    // Write beside and rename, so concurrent runs (on several hosts, over a
+    // shared home) never read a torn file; a write that fails (full disk)
+    // leaves the old file and no temporary.
+    char host[64] = {};
+    ::gethostname(host, sizeof host - 1);
+    const std::string tmp = wisdom + ".tmp-" + host + "-" + std::to_string(::getpid());
+    if (!fftw_export_wisdom_to_filename(tmp.c_str()) || std::rename(tmp.c_str(), wisdom.c_str()) != 0)
+      std::remove(tmp.c_str());
   }
 }
 

@@ -14,6 +14,7 @@
 #include <sstream>
 #include <thread>
 
+#include <fftw3.h>
 #include <nlohmann/json.hpp>
 
 #include "batch/claim.h"
@@ -432,4 +433,112 @@ TEST(BatchClaims, TwoRealBatchesAtOnceDoEachItemOnceAndCollectShowsAllDone) {
   const auto table = read_json(out + "/batch.json");
   EXPECT_EQ(table["done"], 4);
   EXPECT_EQ(table["pending"], 0);
+}
+
+// ---- Full disks and shared files.
+
+namespace {
+
+// A real, small file system (tmpfs of `kib` KiB) at DIR, unmounted at scope
+// exit; mounted() is false where this process may not mount (not root, or
+// in a container without the right): the tests then skip, saying why.
+class SmallFileSystem {
+ public:
+  SmallFileSystem(const std::string& dir, int kib) : dir_(dir) {
+    fs::create_directories(dir);
+    mounted_ = std::system(("mount -t tmpfs -o size=" + std::to_string(kib) + "k iic-test " + dir + " 2>/dev/null").c_str()) == 0;
+  }
+  ~SmallFileSystem() {
+    if (mounted_) std::system(("umount " + dir_).c_str());
+  }
+  bool mounted() const { return mounted_; }
+  // Fills it to within `leave_kib` KiB of full.
+  void fill_leaving(int leave_kib) const {
+    std::system(("head -c $(( $(df -k --output=avail " + dir_ + " | tail -1) * 1024 - " + std::to_string(leave_kib) +
+                 " * 1024 )) /dev/zero > " + dir_ + "/filler 2>/dev/null").c_str());
+  }
+  void make_read_only() const { std::system(("mount -o remount,ro " + dir_).c_str()); }
+
+ private:
+  std::string dir_;
+  bool mounted_ = false;
+};
+
+// Every file under `dir` whose name marks a half-written temporary.
+std::vector<std::string> temporaries_under(const std::string& dir) {
+  std::vector<std::string> t;
+  for (const auto& e : fs::recursive_directory_iterator(dir))
+    if (e.path().filename().string().find(".tmp") != std::string::npos) t.push_back(e.path().string());
+  return t;
+}
+
+}  // namespace
+
+TEST(BatchSafety, AFullDiskFailsTheItemClearlyLeavesNothingHalfWrittenAndTheBatchGoesOn) {
+  TempDir d;
+  const SmallFileSystem small(d / "small", 256);
+  if (!small.mounted()) GTEST_SKIP() << "cannot mount a tmpfs here (needs root): the full-disk test did not run";
+  std::string items;
+  for (const char* g : {"latin-F", "cjk-wang"}) items += "  - autocorr: " + autocorr_file(d, g, 32) + "\n";
+  const std::string manifest =
+      write(d, "m.yaml", "set: ['reconstruct.methods=[hio]', hio.iterations=30, hio.starts=1]\nitems:\n" + items);
+  const std::string out = d / "small/batch";
+  std::string log;
+  // The plan is written, then the disk fills: each item's outputs cannot all be written.
+  ASSERT_EQ(run_iic("batch --manifest " + manifest + " --out " + out + " --dry-run", &log), 0) << log;
+  fs::create_directories(out);
+  small.fill_leaving(24);
+  EXPECT_EQ(run_iic("batch --manifest " + manifest + " --out " + out + " --threads 1", &log), 1) << log;
+  EXPECT_NE(log.find("latin-F FAILED"), std::string::npos) << log;  // both items tried: the batch went on
+  EXPECT_NE(log.find("cjk-wang FAILED"), std::string::npos) << log;
+  EXPECT_NE(log.find("2 failed"), std::string::npos) << log;
+  EXPECT_EQ(temporaries_under(d / "small"), std::vector<std::string>{});
+  EXPECT_TRUE(!fs::exists(out + "/claims") || fs::is_empty(out + "/claims")) << "a claim left behind";
+  for (const char* g : {"latin-F", "cjk-wang"}) EXPECT_FALSE(fs::exists(out + "/items/" + g + "/summary.json")) << g;
+  // The error names the file it could not write (in the item's log, or on the console when even that failed).
+  const std::string item_log = iic::test::read_file(out + "/items/latin-F/log.txt") + log;
+  EXPECT_NE(item_log.find(out + "/items/latin-F/"), std::string::npos) << item_log;
+
+  // iic run and iic reconstruct on the full disk: exit 1, the file named, nothing half-written.
+  for (const std::string& cmd : std::vector<std::string>{"reconstruct --autocorr " + d / "latin-F.tiff" + " --method hio --iters 30 --out " + d / "small/rec",
+                                "run --config " + std::string(IIC_SOURCE_DIR) + "/configs/default.yaml --set 'reconstruct.methods=[hio]' --out " + d / "small/run"}) {
+    EXPECT_EQ(run_iic(cmd + " --threads 1", &log), 1) << cmd << "\n" << log;
+    EXPECT_NE(log.find("could not write " + d / "small/"), std::string::npos) << cmd << "\n" << log;
+    EXPECT_EQ(temporaries_under(d / "small"), std::vector<std::string>{}) << cmd;
+  }
+  // A read-only folder: a clear error naming the file, nothing written.
+  small.make_read_only();
+  EXPECT_NE(run_iic("batch --manifest " + manifest + " --out " + d / "small/other --threads 1", &log), 0) << log;
+  EXPECT_NE(log.find(d / "small/other"), std::string::npos) << log;
+  EXPECT_FALSE(fs::exists(d / "small/other"));
+}
+
+TEST(BatchSafety, TheFftWisdomWrittenByManyProcessesAtOnceStaysReadable) {
+  TempDir d;
+  const std::string sim = write(d, "sim.yaml", "simulate: {object: latin-F, size: 16, subimage: 96, tiles: [2, 2], frames: 1, photons: 100, seed: 1}\n");
+  std::string log;
+  ASSERT_EQ(run_iic("simulate --config " + sim + " --out " + d / "sim", &log), 0) << log;
+  const std::string wisdom = d / "fftw-wisdom";
+  std::vector<FILE*> procs;
+  for (int size : {40, 44, 48, 54, 60, 64}) {  // measured plans, each process adding its own
+    const std::string cmd = "env -u IIC_FFTW_PLANNER IIC_FFTW_WISDOM=" + wisdom + " " + IIC_BINARY + " autocorr --frames " +
+                            d / "sim/frames.tiff" + " --subimage " + std::to_string(size) + " --out " + d / ("fe" + std::to_string(size)) + " 2>&1";
+    procs.push_back(popen(cmd.c_str(), "r"));
+  }
+  for (FILE* f : procs) {
+    std::string text;
+    char buf[4096];
+    while (fgets(buf, sizeof buf, f)) text += buf;
+    EXPECT_EQ(pclose(f), 0) << text;
+  }
+  ASSERT_TRUE(fs::exists(wisdom));
+  EXPECT_EQ(temporaries_under(d.str()), std::vector<std::string>{});
+  // Readable by FFTW itself (its parser rejects a torn file), and by iic again.
+  const std::string text = iic::test::read_file(wisdom);
+  EXPECT_EQ(text.rfind("(fftw-3", 0), 0u) << text.substr(0, 80);
+  EXPECT_EQ(fftw_import_wisdom_from_filename(wisdom.c_str()), 1);
+  const auto again = iic::test::run_iic_env("IIC_FFTW_PLANNER= IIC_FFTW_WISDOM=" + wisdom,
+                                            "autocorr --frames " + d / "sim/frames.tiff" + " --subimage 64 --out " + d / "again");
+  EXPECT_EQ(again.code, 0) << again.out;
+  EXPECT_EQ(again.out.find("measuring the FFT plan"), std::string::npos) << "the wisdom was not used: " << again.out;
 }

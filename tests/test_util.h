@@ -22,14 +22,21 @@ struct CommandResult {
 };
 
 // Runs `iic ARGS` (the binary under test), stderr folded into the output.
-inline CommandResult run_iic(const std::string& args) {
-  const std::string cmd = std::string(IIC_BINARY) + " " + args + " 2>&1";
+inline CommandResult run_iic_command(const std::string& command) {
+  const std::string cmd = command + " 2>&1";
   FILE* p = popen(cmd.c_str(), "r");
   std::string out;
   char buf[4096];
   while (p && fgets(buf, sizeof buf, p)) out += buf;
   const int st = p ? pclose(p) : -1;
   return {WIFEXITED(st) ? WEXITSTATUS(st) : -1, out};
+}
+
+inline CommandResult run_iic(const std::string& args) { return run_iic_command(std::string(IIC_BINARY) + " " + args); }
+
+// The same with environment assignments before it ("A=1 B=").
+inline CommandResult run_iic_env(const std::string& env, const std::string& args) {
+  return run_iic_command("env " + env + " " + std::string(IIC_BINARY) + " " + args);
 }
 
 // A fresh folder under the system temp dir, removed at scope exit.
