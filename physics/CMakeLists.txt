@@ -1,6 +1,7 @@
 add_library(iic_physics
   autocorr.cpp
   condition.cpp
+  drawn_objects.cpp
   fftw_plan.cpp
   frontend.cpp
   glint.cpp

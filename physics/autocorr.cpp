@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 
 #include "physics/fftw_plan.h"
@@ -134,6 +135,26 @@ FlooredSpectrum floor_power_spectrum(const cv::Mat& a, double k) {
     for (int q = 0; q < M; ++q)
       out.autocorr.at<double>(r, q) = buf[size_t((r - c + P) % P) * P + size_t((q - c + P) % P)] * norm;
   return out;
+}
+
+bool is_exact_autocorrelation(const cv::Mat& a, double tolerance) {
+  const int M = a.rows, c = M / 2;
+  const double peak = std::abs(a.at<double>(c, c));
+  if (!(peak > 0)) return false;
+  double ring_min = std::numeric_limits<double>::infinity();
+  for (int k = 0; k < M; ++k)
+    ring_min = std::min({ring_min, std::abs(a.at<double>(0, k)), std::abs(a.at<double>(M - 1, k)),
+                         std::abs(a.at<double>(k, 0)), std::abs(a.at<double>(k, M - 1))});
+  if (ring_min > tolerance * peak) return false;
+  const MeasuredSpectrum m(a);
+  double smax = 0, smin = 0;
+  for (double v : m.S) smax = std::max(smax, v), smin = std::min(smin, v);
+  return smax > 0 && smin >= -tolerance * smax;
+}
+
+double spectrum_pedestal(const cv::Mat& a) {
+  const MeasuredSpectrum m(a);
+  return std::max(0.0, *std::min_element(m.S.begin(), m.S.end()));
 }
 
 double noise_fourier_error(const cv::Mat& a) {

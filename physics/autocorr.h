@@ -36,6 +36,23 @@ double power_spectrum_noise_sigma(const double* S, size_t n);
 void autocorr_power_spectrum(const cv::Mat& ac, const FftPlan2D& fwd, RealBuffer& buf, ComplexBuffer& spec,
                              std::vector<double>& S);
 
+// Whether a centred, odd-sized autocorrelation is exact: noise-free, whole
+// and without offset, as the autocorrelation of a known object is. Its power
+// spectrum (on a grid >= 2M) is >= 0 to within `tolerance` of its largest
+// value (float32 storage rounds at ~1e-7; an estimate from noisy frames,
+// an 8-bit quantised one or one cropped inside its support has negative
+// bins orders of magnitude larger), and some lag of its outer ring is 0 to
+// within `tolerance` of the peak (an offset lifts them all; the spectrum
+// cannot show it, as an offset only adds to its zero frequency).
+bool is_exact_autocorrelation(const cv::Mat& autocorr, double tolerance = 1e-6);
+
+// The largest constant the power spectrum of a centred, odd-sized
+// autocorrelation holds at every frequency (its minimum, >= 0): what a
+// spike on the zero lag adds. An object's own zero lag carries none (its
+// spectrum |L(k)|^2 comes close to 0 somewhere); a few points of unequal
+// brightness carry one inherently.
+double spectrum_pedestal(const cv::Mat& autocorr);
+
 // A centred, odd-sized autocorrelation with its power spectrum floored:
 // F^-1 max(0, F A - k sigma) on a zero-padded grid (>= 2M, so no wrap),
 // cropped back to M x M. Noise-only bins go to zero instead of carrying

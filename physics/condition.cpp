@@ -17,6 +17,10 @@ namespace iic {
 
 namespace {
 
+// Round-off of an exact autocorrelation, relative to its largest value:
+// float32 files round at ~1e-7 (is_exact_autocorrelation).
+constexpr double kExactTolerance = 1e-6;
+
 double median_of(std::vector<double> v) {
   if (v.empty()) return 0.0;
   const size_t k = v.size() / 2;
@@ -124,8 +128,8 @@ void symmetrize_step(Conditioned& out) {
 void background_step(Conditioned& out, const ConditionOptions& opt) {
   ConditionReport& rep = out.report;
   const BackgroundStats bg = background_stats(out.autocorr, opt.background_radius);
-  rep.noise_sigma = bg.sigma;
-  if (!opt.background) return;
+  rep.noise_sigma = rep.exact ? 0.0 : bg.sigma;
+  if (!opt.background || rep.exact) return;
   const double standard_error = 1.2533 * bg.sigma / std::sqrt(std::max(1.0, bg.count / 9.0));
   if (!(std::abs(bg.median) > 3 * standard_error)) {
     rep.steps.push_back("no background: corner median " + fmt(bg.median) + " within 3 standard errors (" +
@@ -275,9 +279,12 @@ void support_step(Conditioned& out, const ConditionOptions& opt) {
   cv::GaussianBlur(a, smooth, cv::Size(5, 5), 1.0, 1.0, cv::BORDER_REFLECT);
   const double sig_s = background_stats(smooth, opt.background_radius).sigma;
   const double peak = smooth.at<double>(c, c);
-  const double thr = std::max(opt.support_sigma * sig_s, 1e-3 * std::abs(peak));
-  const double peak_thr = std::max(opt.support_peak_sigma * sig_s, 1e-3 * std::abs(peak));
-  auto [hr, hc] = support_half_extent(smooth, thr, peak_thr);
+  double thr = std::max(opt.support_sigma * sig_s, 1e-3 * std::abs(peak));
+  double peak_thr = std::max(opt.support_peak_sigma * sig_s, 1e-3 * std::abs(peak));
+  // Exact: every lag above round-off is the object's (a faint far glint
+  // too), and the unsmoothed lags say where.
+  if (rep.exact) thr = peak_thr = kExactTolerance * std::abs(a.at<double>(c, c));
+  auto [hr, hc] = support_half_extent(rep.exact ? cv::Mat(cv::abs(a)) : smooth, thr, peak_thr);
   hr += opt.support_margin, hc += opt.support_margin;
   rep.support_half_rows = std::min(hr, c);
   rep.support_half_cols = std::min(hc, c);
@@ -298,6 +305,29 @@ void support_step(Conditioned& out, const ConditionOptions& opt) {
                       std::to_string(rep.support_half_rows) + " lags (threshold " + fmt(thr) + "); cropped to " +
                       std::to_string(2 * N - 1) + " x " + std::to_string(2 * N - 1) + " (latent " + std::to_string(N) +
                       ")");
+}
+
+// An exact autocorrelation has no defect to find, and every test for one
+// would take an unusual object (sparse, bright, with faint far glints) for
+// a defect. Exact: noise-free, whole, no offset (is_exact_autocorrelation),
+// and no pedestal under its spectrum beyond 1 % of its zero lag (a spike
+// added to the zero lag is one; a genuine object's spectrum comes near 0),
+// or else a sparse object's (whose few unequal points carry one).
+void exactness_step(Conditioned& out, const ConditionOptions& opt) {
+  const cv::Mat& a = out.autocorr;
+  ConditionReport& rep = out.report;
+  if (!is_exact_autocorrelation(a, kExactTolerance)) return;
+  const int c = a.rows / 2;
+  const double pedestal = spectrum_pedestal(a), zero_lag = a.at<double>(c, c);
+  const bool sparse = off_centre_peak_sharpness(a, 0) > opt.spike_factor;
+  if (pedestal > 0.01 * zero_lag && !sparse) {
+    rep.steps.push_back("noise-free, but its spectrum stands on a pedestal of " + fmt(pedestal) + " (" +
+                        fmt(100 * pedestal / zero_lag) + " % of the zero lag): a spike, checked below");
+    return;
+  }
+  rep.exact = true;
+  rep.steps.push_back("exact autocorrelation (power spectrum >= 0 and an outer lag 0, to round-off): no noise, offset, "
+                      "spike or line to remove; kept as it is");
 }
 
 void spectrum_floor_step(Conditioned& out, const ConditionOptions& opt) {
@@ -387,12 +417,13 @@ Conditioned condition_autocorr(const cv::Mat& input, const ConditionOptions& opt
                         " (odd, square, centred)");
   out.mask = cv::Mat::ones(out.autocorr.size(), CV_64F);
   if (opt.symmetrize) symmetrize_step(out);
+  exactness_step(out, opt);
   background_step(out, opt);
-  if (opt.zero_lag) zero_lag_step(out, opt);
-  if (opt.lines && out.autocorr.rows >= 7) lines_step(out, opt);
+  if (opt.zero_lag && !rep.exact) zero_lag_step(out, opt);
+  if (opt.lines && out.autocorr.rows >= 7 && !rep.exact) lines_step(out, opt);
   if (opt.support) support_step(out, opt);
   else rep.latent_size = out.autocorr.rows / 2 + 1;
-  if (opt.spectrum_floor > 0) spectrum_floor_step(out, opt);
+  if (opt.spectrum_floor > 0 && !rep.exact) spectrum_floor_step(out, opt);
   const cv::Mat& a = out.autocorr;
   rep.peak = a.at<double>(a.rows / 2, a.cols / 2);
   rep.snr = rep.noise_sigma > 0 ? rep.peak / rep.noise_sigma : 0.0;

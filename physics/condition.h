@@ -56,6 +56,10 @@ ConditionOptions condition_options_from_config(const ConfigSection& s);
 
 struct ConditionReport {
   std::vector<std::string> steps;  // what was done, in order, in words
+  // An exact autocorrelation (is_exact_autocorrelation: noise-free, whole,
+  // no offset) has no defect to remove: it is kept as it is, cropped only
+  // outside its own nonzero lags.
+  bool exact = false;
   double asymmetry = 0;            // ||A - A(-x)|| / ||A|| of the input
   bool symmetrized = false;
   double background = 0;           // subtracted offset

@@ -6,6 +6,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "io/error.h"
+#include "physics/drawn_objects.h"
 
 namespace iic {
 
@@ -80,6 +81,9 @@ const std::vector<std::string>& glyph_names() {
 
 cv::Mat render_glyph(const std::string& name, int size, double fill) {
   if (size < 4) throw InputError("glyph size must be >= 4 pixels, got " + std::to_string(size));
+  std::string family;
+  uint64_t seed = 0;
+  if (parse_drawn_name(name, family, seed)) return draw_object(family, seed, size);
   cv::Mat img = cv::Mat::zeros(size, size, CV_64F);
   // With a glint the letter sits in the far corner, half the grid wide, so its
   // holographic copy lands clear of the letter's own autocorrelation.
@@ -98,7 +102,7 @@ cv::Mat render_glyph(const std::string& name, int size, double fill) {
   if (strokes.empty()) {
     std::string all;
     for (const auto& n : glyph_names()) all += (all.empty() ? "" : ", ") + n;
-    throw InputError("unknown glyph '" + name + "' (known: " + all + ")");
+    throw InputError("unknown glyph '" + name + "' (known: " + all + ", or drawn-FAMILY-SEED with FAMILY one of glyph, points, texture, bars, glints, parts)");
   }
   // Draw at 8x with anti-aliasing, then area-average down: smooth strokes.
   const int up = 8, big = size * up;

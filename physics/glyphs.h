@@ -12,7 +12,8 @@ namespace iic {
 // cyrillic-zhe, cjk-wang, cjk-zhong, hebrew-shin, two-points, N-glint (an
 // 'N' with a point glint, after the paper's Fig. 6), points-12 (a cloud of
 // twelve points), grey-disc (a grey, smoothly textured disc) and F-glints (a
-// binary 'F' with two glints of its own brightness in the corners).
+// binary 'F' with two glints of its own brightness in the corners), and
+// drawn-FAMILY-SEED, an object drawn by family and seed (drawn_objects.h).
 // The glyph fills about `fill` of the grid; values 0..1 (CV_64FC1).
 cv::Mat render_glyph(const std::string& name, int size, double fill = 0.7);
 const std::vector<std::string>& glyph_names();

@@ -9,6 +9,7 @@
 #include "io/error.h"
 #include "physics/autocorr.h"
 #include "physics/condition.h"
+#include "physics/drawn_objects.h"
 #include "physics/glint.h"
 #include "physics/glyphs.h"
 #include "recon/metrics.h"
@@ -89,7 +90,8 @@ TEST(Condition, SpectrumFloorIsReportedAndOffOnExactData) {
   opt.spectrum_floor = 2;
   const Conditioned exact = condition_autocorr(clean, opt);
   EXPECT_EQ(exact.report.spectrum_sigma, 0.0);
-  EXPECT_EQ(exact.report.steps.back(), "power spectrum has no negative frequencies: no floor");
+  EXPECT_TRUE(exact.report.exact);  // nothing to floor: the step does not run
+  EXPECT_EQ(exact.report.spectrum_floor, 0.0);
   EXPECT_LT(iic::test::max_abs_diff(exact.autocorr, clean), 1e-12);
   const double s = 0.01;
   const cv::Mat noisy = clean + test::centrosymmetric_noise(clean.rows, s, 4);
@@ -117,11 +119,21 @@ TEST(Condition, KeepsASparseObjectsZeroLagAndFindsItsWholeSupport) {
   // isolated peaks, not one region around the centre.
   const int N = 32;
   const cv::Mat obj = render_glyph("points-12", N);
-  cv::Mat a = autocorrelation(obj);
+  const cv::Mat a = autocorrelation(obj);
   const int c = a.rows / 2;
   const Conditioned out = condition_autocorr(a);
-  EXPECT_EQ(out.report.zero_lag, "sparse");
-  EXPECT_GT(out.report.peak_sharpness, 1e6);
+  EXPECT_TRUE(out.report.exact);  // an exact autocorrelation: its zero lag is kept without a test
+  EXPECT_EQ(out.report.zero_lag, "none");
+  // Two points of unequal brightness: their spectrum stands on a pedestal
+  // ((a - b)^2) as a spike's would, but their peaks are as sharp as the
+  // zero lag: exact, kept.
+  cv::Mat two = cv::Mat::zeros(16, 16, CV_64F);
+  two.at<double>(3, 4) = 1.0, two.at<double>(11, 12) = 0.5;
+  const cv::Mat pa = autocorrelation(two);
+  const Conditioned pair = condition_autocorr(pa);
+  EXPECT_TRUE(pair.report.exact);
+  EXPECT_NEAR(pair.autocorr.at<double>(pair.autocorr.rows / 2, pair.autocorr.cols / 2), 1.25, 1e-12);
+  EXPECT_EQ(pair.mask.at<double>(pair.mask.rows / 2, pair.mask.cols / 2), 1.0);
   EXPECT_EQ(out.mask.at<double>(out.mask.rows / 2, out.mask.cols / 2), 1.0);
   EXPECT_DOUBLE_EQ(out.report.peak, a.at<double>(c, c));
   cv::Mat nz;
@@ -144,7 +156,7 @@ TEST(Condition, ExactDataAreNeitherSymmetrizedNorOffset) {
   EXPECT_EQ(exact.report.background, 0.0);
   EXPECT_EQ(exact.report.zero_lag, "none");
   EXPECT_NE(exact.report.steps[0].find("already centrosymmetric"), std::string::npos) << exact.report.steps[0];
-  EXPECT_NE(exact.report.steps[1].find("no background"), std::string::npos) << exact.report.steps[1];
+  EXPECT_NE(exact.report.steps[1].find("exact autocorrelation"), std::string::npos) << exact.report.steps[1];
   // An offset of 20 noise sigmas is found and removed.
   const double sigma = 1e-3;
   const Conditioned offset = condition_autocorr(clean + 20 * sigma + test::gaussian_noise(clean.rows, sigma, 3));
@@ -253,4 +265,58 @@ TEST(Glint, ReadsTheObjectOutWithoutPhaseRetrieval) {
     EXPECT_LT(register_to_truth(r.image, letter).error, 0.3) << (given ? "given" : "detected");
   }
   EXPECT_THROW(glint_readout(ac, cv::Point(N, 0)), InputError);
+}
+
+// Conditioning never damages an exact autocorrelation: over hundreds of
+// objects drawn by family and seed (sparse, bright, textured, with faint far
+// glints, in pieces), the conditioned estimate keeps every lag above
+// round-off, equal to the input, unmasked; stored as float32 (as iic's
+// TIFFs are) too.
+TEST(Condition, NeverDamagesAnExactAutocorrelationOfAnyDrawnObject) {
+  int objects = 0;
+  for (const std::string& family : drawn_families())
+    for (uint64_t seed = 0; seed < 50; ++seed) {
+      const int n = 16 + int(seed % 5) * 8;  // 16..48 px
+      const cv::Mat obj = draw_object(family, seed, n);
+      cv::Mat a = autocorrelation(obj);
+      const int pad = int(seed % 3) * 8;  // an estimate may hold more lags than the object needs
+      cv::copyMakeBorder(a, a, pad, pad, pad, pad, cv::BORDER_CONSTANT, 0);
+      const bool as_float = seed % 2 == 1;
+      if (as_float) a.convertTo(a, CV_32F), a.convertTo(a, CV_64F);
+      const Conditioned out = condition_autocorr(a);
+      const std::string what = family + " seed " + std::to_string(seed) + (as_float ? " (float32)" : "");
+      ASSERT_TRUE(out.report.exact) << what << ": " << out.report.steps.back();
+      const int c = a.rows / 2, h = out.autocorr.rows / 2;
+      const double peak = a.at<double>(c, c), tol = (as_float ? 1e-6 : 1e-12) * peak;
+      double worst = 0;
+      for (int r = 0; r < a.rows; ++r)
+        for (int q = 0; q < a.cols; ++q) {
+          const double v = a.at<double>(r, q);
+          const int rr = r - c + h, qq = q - c + h;
+          const bool inside = rr >= 0 && qq >= 0 && rr < out.autocorr.rows && qq < out.autocorr.cols;
+          if (!inside) {
+            ASSERT_LE(std::abs(v), tol) << what << ": lag (" << r - c << ", " << q - c << ") = " << v << " cropped";
+            continue;
+          }
+          worst = std::max(worst, std::abs(out.autocorr.at<double>(rr, qq) - v));
+          ASSERT_EQ(out.mask.at<double>(rr, qq), 1.0) << what << ": lag (" << r - c << ", " << q - c << ") masked";
+        }
+      EXPECT_LE(worst, tol) << what;
+      ++objects;
+    }
+  EXPECT_EQ(objects, 300);
+}
+
+// The same objects, measured (noise on every lag, or a zeroed zero lag):
+// not exact, so conditioning's defect tests run.
+TEST(Condition, ANoisyOrZeroedEstimateOfADrawnObjectIsNotExact) {
+  for (const std::string& family : drawn_families()) {
+    const cv::Mat a = autocorrelation(draw_object(family, 3, 32));
+    const double peak = a.at<double>(a.rows / 2, a.cols / 2);
+    EXPECT_FALSE(is_exact_autocorrelation(a + test::centrosymmetric_noise(a.rows, 1e-3 * peak, 5))) << family;
+    cv::Mat zeroed = a.clone();
+    zeroed.at<double>(a.rows / 2, a.cols / 2) = 0;
+    EXPECT_FALSE(is_exact_autocorrelation(zeroed)) << family;
+    EXPECT_FALSE(is_exact_autocorrelation(a + 0.01 * peak)) << family << " with an offset";
+  }
 }
