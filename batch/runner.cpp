@@ -9,6 +9,7 @@
 
 #include <chrono>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -118,6 +119,8 @@ ChildResult run_child(const std::string& exe, const std::vector<std::string>& ar
     if (getppid() != parent) _exit(127);  // the batch died before prctl
     dup2(out[1], 1), dup2(out[1], 2);
     execv(exe.c_str(), argv.data());
+    const std::string why = "iic batch: cannot run " + exe + ": " + std::strerror(errno) + "\n";
+    if (::write(2, why.data(), why.size()) < 0) {}
     _exit(127);
   }
   ::close(out[1]);

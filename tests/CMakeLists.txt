@@ -43,7 +43,7 @@ add_dependencies(test_batch iic)
 # (tests/slurm/slurm_e2e.sh; skipped, exit 77, where Slurm is not installed).
 if(NOT IIC_SANITIZE)
   add_test(NAME slurm_e2e COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/slurm/slurm_e2e.sh $<TARGET_FILE:iic>)
-  set_tests_properties(slurm_e2e PROPERTIES TIMEOUT 400 LABELS "slow" SKIP_RETURN_CODE 77
+  set_tests_properties(slurm_e2e PROPERTIES TIMEOUT 600 LABELS "slow" SKIP_RETURN_CODE 77
                        ENVIRONMENT "${IIC_TEST_ENVIRONMENT}")
 endif()
 

@@ -123,4 +123,58 @@ for a in 1 2 3; do
     fail "task $a: $(cat "$T/out/task-$a.txt")"
   grep -q '"threads": 1' "$T/batch/items/"*/summary.json || true
 done
-echo "ok: 3 items over a 3-task Slurm array, each done once; collected"
+
+# The same array submitted twice at once: the claims let each item run once
+# between the two (what a resubmitted array or a second user does).
+sed "s|$T/batch\"|$T/twice\"|; s|task-%a|twice-%A-%a|" "$T/array.sbatch" > "$T/twice.sbatch"
+first=$(sbatch --parsable "$T/twice.sbatch") || fail "sbatch (first of two)"
+timeout 300 sbatch --wait --parsable "$T/twice.sbatch" > /dev/null 2>&1 || fail "the second of two arrays failed"
+for _ in $(seq 300); do squeue -h -j "${first%%;*}" 2> /dev/null | grep -q . || break; sleep 0.5; done
+"$IIC" batch collect "$T/twice" > /dev/null || fail "collect (twice) failed"
+[ "$(grep -o '"done": [0-9]*' "$T/twice/batch.json" | head -1 | grep -o '[0-9]*$')" = 3 ] || fail "twice: not all done"
+runs=$(cat "$T"/out/twice-*.txt | grep -o '[0-9]* done now' | awk '{s += $1} END {print s}')
+[ "$runs" = 3 ] || fail "two arrays at once ran $runs items, not 3: $(cat "$T"/out/twice-*.txt)"
+[ -z "$(ls -A "$T/twice/claims")" ] || fail "claims left behind: $(ls "$T/twice/claims")"
+
+# A requeued task: one task with a quick item and a slow one, requeued
+# (SIGTERM, then the job runs again) while the slow one runs. The quick one
+# is not redone, the slow one is finished by the requeued run, and never
+# two copies at once.
+cat > "$T/requeue.yaml" << YAML
+items:
+  - autocorr: $T/sim/latin-F/autocorr_true.tiff
+    name: quick
+    set: ['reconstruct.methods=[hio]', hio.iterations=50, hio.starts=1]
+  - autocorr: $T/sim/cjk-wang/autocorr_true.tiff
+    name: slow
+    set: ['reconstruct.methods=[dip]', dip.iterations=3000, dip.patience=0, dip.ensemble=1, dip.polish_iterations=0]
+YAML
+cat > "$T/requeue.sbatch" << SBATCH
+#!/bin/bash
+#SBATCH --cpus-per-task=1
+#SBATCH --requeue
+#SBATCH --open-mode=append
+#SBATCH --output=$T/out/requeue.txt
+"$IIC" batch --manifest "$T/requeue.yaml" --out "$T/requeue" --threads 1 --quiet
+SBATCH
+job=$(sbatch --parsable "$T/requeue.sbatch") || fail "sbatch (requeue)"
+for _ in $(seq 600); do
+  [ -f "$T/requeue/items/quick/summary.json" ] && [ -f "$T/requeue/claims/slow" ] && break
+  sleep 0.2
+done
+[ -f "$T/requeue/claims/slow" ] || fail "the slow item never started"
+quick_before=$(md5sum < "$T/requeue/items/quick/summary.json")
+sleep 2
+scontrol requeue "$job" || fail "scontrol requeue $job"
+for _ in $(seq 900); do
+  [ -f "$T/requeue/items/slow/summary.json" ] && ! grep -q '"interrupted": true' "$T/requeue/items/slow/summary.json" &&
+    ! squeue -h -j "$job" 2> /dev/null | grep -q . && break
+  sleep 0.2
+done
+grep -q "(interrupted)" "$T/out/requeue.txt" || fail "the first run was not stopped by the requeue: $(cat "$T/out/requeue.txt")"
+grep -q "2 items, 1 already done, 1 done now, 0 failed" "$T/out/requeue.txt" ||
+  fail "the requeued run did not finish the slow item alone: $(cat "$T/out/requeue.txt")"
+[ "$(md5sum < "$T/requeue/items/quick/summary.json")" = "$quick_before" ] ||
+  fail "the quick item was redone"
+[ -z "$(ls -A "$T/requeue/claims")" ] || fail "claims left behind after the requeue: $(ls "$T/requeue/claims")"
+echo "ok: 3 items over a 3-task Slurm array, each done once; two arrays at once ran each item once; a requeued task finished its slow item without redoing the quick one"
