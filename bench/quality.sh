@@ -6,7 +6,7 @@
 #
 #   bench/quality.sh OUT_DIR [-- EXTRA_RECONSTRUCT_OPTIONS...]
 #
-# Environment: SEEDS (default "0 1 2"), SIZE (object pixels, default 32),
+# Environment: OBJECT_SET (fixed, pick or report; below), SEEDS (default "0 1 2"), SIZE (object pixels, default 32),
 # JOBS (parallel one-thread runs, default 2), OBJECTS, LEVELS (subsets),
 # IIC (the iic binary, default build/bin/iic: two builds side by side),
 # METHOD (default auto: HIO, DIP and the choice; both: without the choice).
@@ -26,7 +26,22 @@ EXTRA=("$@")
 SEEDS=${SEEDS:-0 1 2}
 SIZE=${SIZE:-32}
 JOBS=${JOBS:-2}
-OBJECTS=${OBJECTS:-latin-F greek-lambda cyrillic-zhe cjk-wang hebrew-shin points-12 grey-disc F-glints}
+# OBJECT_SET: "fixed" (the regression set below), or objects drawn by family
+# and seed (drawn-FAMILY-SEED: glyph, points, texture, bars, glints, parts):
+# "pick" (seeds 1 and 2 of each family: where recipes are chosen) or
+# "report" (seeds 1001 and 1002: where they are reported, never chosen on).
+drawn_set() {
+  local out=""
+  for f in glyph points texture bars glints parts; do for s in "$@"; do out+="drawn-$f-$s "; done; done
+  echo "$out"
+}
+case ${OBJECT_SET:-fixed} in
+  fixed)  DEFAULT_OBJECTS="latin-F greek-lambda cyrillic-zhe cjk-wang hebrew-shin points-12 grey-disc F-glints" ;;
+  pick)   DEFAULT_OBJECTS=$(drawn_set 1 2) ;;
+  report) DEFAULT_OBJECTS=$(drawn_set 1001 1002) ;;
+  *) echo "OBJECT_SET: fixed, pick or report, not '$OBJECT_SET'" >&2; exit 2 ;;
+esac
+OBJECTS=${OBJECTS:-$DEFAULT_OBJECTS}
 LEVELS=${LEVELS:-clean r256 r32 r8 photon}
 export IIC_FFTW_PLANNER=estimate
 mkdir -p "$O/runs"

@@ -1,0 +1,46 @@
+#!/usr/bin/env bash
+# The exposure-series benchmark (docs/real-data.md, "Exposure series"): every
+# real short-exposure estimate in ../shared/data/metzler/ShortExposureData
+# (one character, 2 frames x 64 patches, 7.8 ms to 1.5 s) and a simulated
+# series of the same shape (bench/series/sim_series.yaml; two glyphs, the
+# photon count falling like the exposure: 2 photons per pixel per second, so
+# that the 125 ms estimate has the real one's SNR, about 16),
+# each reconstructed with --method auto (HIO, DIP and the choice) as one
+# `iic batch` (two one-thread shards side by side; a rerun resumes). Then
+# bench/exposure_report.py prints the consistency table and draws the
+# labelled montage.
+# usage: [SERIES=both|real|sim] [GLYPHS="latin-5 latin-R"] bench/exposure_series.sh OUT_DIR [--set KEY=VALUE]...
+# (about 15 min on 2 cores for both series)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+OUT=${1:?usage: bench/exposure_series.sh OUT_DIR [--set KEY=VALUE]...}
+shift
+IIC=${IIC:-build/bin/iic}
+mkdir -p "$OUT"
+manifest=$OUT/manifest.yaml
+here=$(pwd)
+{
+  echo "items:"
+  if [ "${SERIES:-both}" = sim ]; then
+    :
+  elif [ -d ../shared/data/metzler/ShortExposureData ]; then
+    echo "  - autocorr: $here/../shared/data/metzler/ShortExposureData/*.png"
+    echo "    roi: 0,0,127,127"
+  else
+    echo "exposure_series: ../shared/data/metzler/ShortExposureData is absent: simulated series only" >&2
+  fi
+  [ "${SERIES:-both}" = real ] && GLYPHS=""
+  for glyph in ${GLYPHS-latin-5 latin-R}; do
+    for ms in 1500 1000 500 250 125 62.5 31.25 15.625 7.8125; do
+      photons=$(python3 -c "print(round($ms * 0.002, 6))")  # 2 photons / px / s: the real 125 ms SNR (about 16)
+      echo "  - config: $here/bench/series/sim_series.yaml"
+      echo "    name: sim_${glyph}_${ms}ms"
+      echo "    set: [simulate.object=$glyph, simulate.photons=$photons]"
+    done
+  done
+} > "$manifest"
+for shard in 0/2 1/2; do
+  "$IIC" batch --manifest "$manifest" --out "$OUT" --shard $shard --threads 1 --quiet --set 'reconstruct.methods=[auto]' "$@" &
+done
+wait
+IIC=$IIC /usr/bin/python3 bench/exposure_report.py "$OUT"
