@@ -212,11 +212,8 @@ std::string report_markdown(const Config& cfg, RunState& st, const ReconstructOu
   return md.str();
 }
 
-// Every key of the file is known, and exactly one source of data is given.
+// Every key of the file is known (its sections: load_config), and exactly one source of data is given.
 void check_run_file(const Config& cfg) {
-  std::vector<std::string> sections;
-  for (const auto& sec : run_file_sections()) sections.push_back(sec.name);
-  cfg.root().check_keys(sections);
   cfg.section("input").check_keys(key_names(input_section().keys));
   cfg.section("frontend").check_keys(key_names(frontend_section().keys));
   cfg.section("glint").check_keys(key_names(glint_section().keys));

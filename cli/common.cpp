@@ -9,7 +9,9 @@
 
 #include <opencv2/core/version.hpp>
 
+#include "cli/run_keys.h"
 #include "io/atomic_file.h"
+#include "io/config.h"
 #include "io/error.h"
 #include "io/progress.h"
 #include "io/roi.h"
@@ -70,8 +72,22 @@ Config load_config(const cxxopts::ParseResult& r, const std::string& fallback) {
   Config c;
   if (r.count("config")) c = Config::load(r["config"].as<std::string>());
   else if (!fallback.empty()) c = Config::load(fallback);
+  // A section no command knows (a typo: scnee.t.x) is an error, not ignored:
+  // the file's, then each --set's, named where it was given.
+  std::vector<std::string> sections;
+  for (const auto& sec : run_file_sections()) sections.push_back(sec.name);
+  c.root().check_keys(sections);
   if (r.count("set"))
-    for (const auto& s : r["set"].as<std::vector<std::string>>()) c.set(s);
+    for (const auto& s : r["set"].as<std::vector<std::string>>()) {
+      const std::string section = s.substr(0, s.find_first_of(".="));
+      if (std::find(sections.begin(), sections.end(), section) == sections.end()) {
+        std::string closest = sections.front();
+        for (const auto& name : sections)
+          if (edit_distance(section, name) < edit_distance(section, closest)) closest = name;
+        throw InputError("--set '" + s + "': unknown section '" + section + "'; did you mean '" + closest + "'?");
+      }
+      c.set(s);
+    }
   return c;
 }
 

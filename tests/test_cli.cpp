@@ -458,6 +458,15 @@ TEST(StiffConfigs, UnknownKeysWrongTypesMissingKeys) {
   const Result u = iic_cmd("resolution --config " + scene_file(d, "scene:\n  t: [0, 0, 1]\n  wavelenght: 5e-7\n"));
   EXPECT_EQ(u.code, 2);
   EXPECT_NE(u.out.find("did you mean 'wavelength'"), std::string::npos) << u.out;
+  // A typo in a section's name, in a file or in --set: an error naming it, never ignored.
+  const Result sec = iic_cmd("resolution --config " + scene_file(d, "scnee:\n  t: [0, 0, 1]\n"));
+  EXPECT_EQ(sec.code, 2) << sec.out;
+  EXPECT_NE(sec.out.find("did you mean 'scene'"), std::string::npos) << sec.out;
+  for (const std::string& set : {std::string("scnee.t.x=-0.5"), std::string("hoi.iterations=10"), std::string("dipp.lr=1")}) {
+    const Result st = iic_cmd("resolution --config " + scene_file(d, "scene:\n  t: [0, 0, 1]\n") + " --set " + set);
+    EXPECT_EQ(st.code, 2) << set << ": " << st.out;
+    EXPECT_NE(st.out.find("--set '" + set + "': unknown section"), std::string::npos) << st.out;
+  }
   const Result t = iic_cmd("resolution --config " + scene_file(d, "scene:\n  t: fast\n"));
   EXPECT_EQ(t.code, 2);
   EXPECT_NE(t.out.find("expected a list of 3 numbers"), std::string::npos) << t.out;
