@@ -14,5 +14,7 @@ add_executable(iic
 target_include_directories(iic PRIVATE ${PROJECT_SOURCE_DIR})
 # Vector options (--set, --frames, ...) are repeated flags: commas inside a
 # value (--set scene.t=[-0.78,0,0.86]) must not split it.
-target_compile_definitions(iic PRIVATE "CXXOPTS_VECTOR_DELIMITER='|'")
+target_compile_definitions(iic PRIVATE "CXXOPTS_VECTOR_DELIMITER='|'"
+  # `iic run` without --config runs the bundled default scene from anywhere.
+  IIC_DEFAULT_CONFIG="${PROJECT_SOURCE_DIR}/configs/default.yaml")
 target_link_libraries(iic PRIVATE iic_batch iic_recon iic_physics iic_losses iic_net iic_io cxxopts::cxxopts PkgConfig::FFTW iic_options)

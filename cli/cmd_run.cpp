@@ -228,7 +228,8 @@ int cmd_run(int argc, char** argv) {
   const auto r = parse(o, argc, argv);
   if (r.count("help")) return std::cout << o.help(), 0;
   apply_runtime_options(r);
-  Config cfg = load_config(r, "configs/default.yaml");
+  // The bundled default scene: the checkout's own, from any folder.
+  Config cfg = load_config(r, IIC_DEFAULT_CONFIG);
   check_run_file(cfg);
   threads_to_config(r, cfg);
   const ConfigSection in = cfg.section("input");

@@ -498,6 +498,16 @@ TEST(Run, DefaultConfigProducesItsReport) {
             j["reconstruction"]["methods"]["dip"]["polish"]["tolerance"].get<double>());
 }
 
+TEST(Run, WithoutAConfigItRunsTheBundledDefaultSceneFromAnyFolder) {
+  TempDir d;
+  const iic::test::CommandResult r = iic::test::run_iic_command("cd " + d.str() + " && " + std::string(IIC_BINARY) +
+                                                                " run --set 'reconstruct.methods=[hio]' --quiet --out run");
+  ASSERT_EQ(r.code, 0) << r.out;
+  const auto j = read_json(d / "run/summary.json");
+  EXPECT_EQ(j["config_file"].get<std::string>(), std::string(IIC_SOURCE_DIR) + "/configs/default.yaml");
+  EXPECT_TRUE(j["reconstruction"]["methods"]["hio"].contains("registered_error"));
+}
+
 TEST(Run, AutocorrelationInputSkipsTheFrontEndAndGlintSceneIsReadOut) {
   TempDir d;
   const cv::Mat obj = render_glyph("N-glint", 32);
