@@ -84,6 +84,7 @@ int cmd_batch(int argc, char** argv) {
       "dry-run", "list this shard's items and their status; run nothing");
   add_common_options(o, false);
   o.parse_positional({"inputs"});  // --inputs data/*.png, expanded by the shell, gives many
+  o.show_positional_help();        // and --help lists it
   const auto r = parse(o, argc, argv);
   if (r.count("help")) return std::cout << o.help(), 0;
   if (!r.count("out")) throw InputError("--out DIR is required");

@@ -74,6 +74,7 @@ int cmd_autocorr(int argc, char** argv) {
       "fft-plan", "patient (measured once per machine, cached) or estimate",
       cxxopts::value<std::string>()->default_value("patient"))("out", "output folder", cxxopts::value<std::string>());
   o.parse_positional({"frames"});
+  o.show_positional_help();  // --help lists --frames too
   const auto r = parse(o, argc, argv);
   if (r.count("help")) return std::cout << o.help(), 0;
   apply_runtime_options(r);

@@ -71,6 +71,9 @@ TEST(Cli, VersionAndHelp) {
   EXPECT_NE(v.out.find("threads"), std::string::npos);
   EXPECT_EQ(iic_raw("--help").code, 0);
   EXPECT_EQ(iic_cmd("reconstruct --help").code, 0);
+  // Options given by position are listed too.
+  EXPECT_NE(iic_raw("autocorr --help").out.find("--frames"), std::string::npos);
+  EXPECT_NE(iic_raw("batch --help").out.find("--inputs"), std::string::npos);
 }
 
 // More threads than cores are capped at the cores (with a note): a pool of
