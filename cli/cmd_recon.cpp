@@ -263,12 +263,13 @@ int cmd_ssim(int argc, char** argv) {
 int cmd_net(int argc, char** argv) {
   cxxopts::Options o("iic net", "The U-Net's layer table and parameter count.");
   add_common_options(o, false);
+  const DipOptions dip;  // the network the reconstruction runs: its input channels and output
   o.add_options()("size", "input size N", cxxopts::value<int>()->default_value("64"))(
-      "output", "output non-linearity", cxxopts::value<std::string>()->default_value("sigmoid"));
+      "output", "output non-linearity (dip.output)", cxxopts::value<std::string>()->default_value(dip.output));
   const auto r = parse(o, argc, argv);
   if (r.count("help")) return std::cout << o.help(), 0;
   apply_runtime_options(r);
-  std::cout << describe_unet(r["size"].as<int>(), 32, r["output"].as<std::string>());
+  std::cout << describe_unet(r["size"].as<int>(), dip.input_channels, r["output"].as<std::string>());
   return 0;
 }
 

@@ -19,6 +19,7 @@
 #include "io/image_io.h"
 #include "physics/autocorr.h"
 #include "physics/glyphs.h"
+#include "recon/dip.h"
 #include "test_util.h"
 
 using namespace iic;
@@ -71,6 +72,10 @@ TEST(Cli, VersionAndHelp) {
   EXPECT_NE(v.out.find("threads"), std::string::npos);
   EXPECT_EQ(iic_raw("--help").code, 0);
   EXPECT_EQ(iic_cmd("reconstruct --help").code, 0);
+  // iic net describes the network the reconstruction runs (its output, 1,945,281 parameters at 64).
+  const Result net = iic_raw("net --size 64");
+  EXPECT_NE(net.out.find("(" + iic::DipOptions{}.output + ")"), std::string::npos) << net.out;
+  EXPECT_NE(net.out.find("1945281"), std::string::npos) << net.out;
   // Options given by position are listed too.
   EXPECT_NE(iic_raw("autocorr --help").out.find("--frames"), std::string::npos);
   EXPECT_NE(iic_raw("batch --help").out.find("--inputs"), std::string::npos);
