@@ -264,7 +264,13 @@ int cmd_run(int argc, char** argv) {
   rec.finish(cfg);
   for (const auto& s : st.stages) std::cout << (s.ran ? "[ran]  " : "[skip] ") << s.name << ": " << s.why << "\n";
   for (const auto& m : out.methods) std::cout << m.report << "\n";
-  std::cout << "report: " << rec.path("report.md") << "\n";
+  // The results in one line each: what a user looks for first (docs/reconstruction.md says what the errors are).
+  for (const auto& m : out.methods) {
+    std::cout << m.method << ": ";
+    if (m.has_truth) std::cout << "registered error " << m.registration.error << " against the truth, ";
+    std::cout << "data error " << m.data_error << ", " << m.seconds << " s -> " << rec.path("recon_" + m.method + ".tiff") << "\n";
+  }
+  std::cout << "report: " << rec.path("report.md") << " (errors: docs/reconstruction.md)\n";
   return out.interrupted ? 130 : 0;
 }
 

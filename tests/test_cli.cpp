@@ -514,6 +514,8 @@ TEST(Run, WithoutAConfigItRunsTheBundledDefaultSceneFromAnyFolder) {
   const auto j = read_json(d / "run/summary.json");
   EXPECT_EQ(j["config_file"].get<std::string>(), std::string(IIC_SOURCE_DIR) + "/configs/default.yaml");
   EXPECT_TRUE(j["reconstruction"]["methods"]["hio"].contains("registered_error"));
+  // The terminal says the result, not only where the report is.
+  EXPECT_NE(r.out.find("hio: registered error "), std::string::npos) << r.out;
 }
 
 TEST(Run, AutocorrelationInputSkipsTheFrontEndAndGlintSceneIsReadOut) {
