@@ -48,6 +48,11 @@ def _metrics(pair):
 _cache = {}
 
 
+def ms_text(ms):
+    """1500.02 -> 1500, 62.523 -> 62.5, 7.831 -> 7.8: as people say the exposures."""
+    return f"{ms:.0f}" if ms >= 100 else f"{ms:.1f}"
+
+
 def registered_error(rec, ref):
     if (rec, ref) not in _cache:
         _cache[(rec, ref)] = _metrics((rec, ref))
@@ -94,13 +99,13 @@ for label, runs in series.items():
     long_runs = [d for ms, d in runs if ms >= 62.5]
     pairs = {m: statistics.median(registered_error(os.path.join(x, f"recon_{m}.tiff"), os.path.join(y, f"recon_{m}.tiff"))
                                   for x, y in itertools.combinations(long_runs, 2)) for m in METHODS}
-    lines.append(f"\n**{label}** (consistency against the same method's {runs[0][0]:g} ms reconstruction"
+    lines.append(f"\n**{label}** (consistency against the same method's {ms_text(runs[0][0])} ms reconstruction"
                  + ("; in brackets the registered error against the truth" if truth else "") + ")\n")
     lines.append("| exposure (ms) | " + " | ".join(m.upper() for m in METHODS) + " |")
     lines.append("|---|" + "---|" * len(METHODS))
     for k, (ms, _) in enumerate(runs):
         cells = [f"{cons[m][k]:.2f}" + (f" [{truth[m][k]:.2f}]" if truth else "") for m in METHODS]
-        lines.append(f"| {ms:g} | " + " | ".join(cells) + " |")
+        lines.append(f"| {ms_text(ms)} | " + " | ".join(cells) + " |")
     med = {m: statistics.median(cons[m][1:]) for m in METHODS}
     lines.append("| median (all but the reference) | " + " | ".join(f"{med[m]:.3f}" for m in METHODS) + " |")
     lines.append("| median over pairs >= 62.5 ms | " + " | ".join(f"{pairs[m]:.3f}" for m in METHODS) + " |")
@@ -114,7 +119,7 @@ print("\nChecks (DIP against HIO):\n")
 print("| series | worst DIP - HIO at >= 62.5 ms (aim <= 0.02) | series median DIP / HIO (aim <= 0.8) | pairs median DIP / HIO (aim <= 0.8) |")
 print("|---|---|---|---|")
 for label, worst, r1, r2 in checks:
-    print(f"| {label} | {worst[0]:+.2f} (at {worst[1]:g} ms) | {r1:.2f} | {r2:.2f} |")
+    print(f"| {label} | {worst[0]:+.2f} (at {ms_text(worst[1])} ms) | {r1:.2f} | {r2:.2f} |")
 
 # The montage: one block per series, a row per method, a column per exposure, every one labelled.
 tile, pad, head, side = 96, 4, 28, 70
@@ -126,7 +131,7 @@ for label, runs in series.items():
     d = ImageDraw.Draw(img)
     d.text((4, 2), label, fill=0)
     for c, (ms, _) in enumerate(runs):
-        d.text((side + c * (tile + pad) + 2, 14), f"{ms:g} ms", fill=0)
+        d.text((side + c * (tile + pad) + 2, 14), f"{ms_text(ms)} ms", fill=0)
     for r, m in enumerate(METHODS):
         y = head + r * (tile + pad)
         d.text((4, y + tile // 2 - 5), m.upper(), fill=0)
