@@ -29,11 +29,34 @@ void add_common_options(cxxopts::Options& o, bool with_config) {
       "quiet", "no progress line")("h,help", "show this help");
 }
 
+namespace {
+
+// cxxopts names the value it could not parse, not the option: find the
+// option it was given to ("--iters abc" or "--iters=abc").
+std::string option_of_bad_value(const std::string& what, int argc, char** argv) {
+  const std::string open = "\xe2\x80\x98", close = "\xe2\x80\x99";  // cxxopts quotes it in ‘ ’
+  const size_t a = what.find(open), b = what.find(close);
+  if (a == std::string::npos || b == std::string::npos || b < a) return "";
+  const std::string value = what.substr(a + open.size(), b - a - open.size());
+  for (int k = 1; k < argc; ++k) {
+    const std::string arg = argv[k];
+    if (arg == value && k > 1 && argv[k - 1][0] == '-') return argv[k - 1];
+    const size_t eq = arg.find('=');
+    if (arg.rfind("--", 0) == 0 && eq != std::string::npos && arg.substr(eq + 1) == value) return arg.substr(0, eq);
+  }
+  return "";
+}
+
+}  // namespace
+
 cxxopts::ParseResult parse(cxxopts::Options& o, int argc, char** argv) {
   try {
     return o.parse(argc, argv);
   } catch (const cxxopts::exceptions::exception& e) {
-    throw InputError(std::string(e.what()) + " (see 'iic " + o.program().substr(4) + " --help')");
+    const std::string option = option_of_bad_value(e.what(), argc, argv);
+    throw InputError((option.empty() ? std::string() : option + ": ") + e.what() +
+                     (option.empty() ? "" : " (not a value of the option's type)") + " (see 'iic " +
+                     o.program().substr(4) + " --help')");
   }
 }
 

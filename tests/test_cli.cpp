@@ -61,7 +61,12 @@ TEST(Cli, UsageErrorsExitTwoWithOneClearLine) {
   EXPECT_EQ(m.code, 2);
   EXPECT_NE(m.out.find("--autocorr is required"), std::string::npos) << m.out;
   EXPECT_EQ(iic_cmd("resolution --no-such-flag").code, 2);
-  EXPECT_EQ(iic_cmd("reconstruct --iters abc").code, 2);
+  // A value of the wrong type names its option, as "--iters abc" and "--iters=abc".
+  for (const char* bad : {"reconstruct --iters abc", "reconstruct --iters=abc"}) {
+    const Result t = iic_cmd(bad);
+    EXPECT_EQ(t.code, 2) << bad;
+    EXPECT_NE(t.out.find("--iters: "), std::string::npos) << bad << ": " << t.out;
+  }
 }
 
 TEST(Cli, VersionAndHelp) {
