@@ -52,8 +52,7 @@ void flags_to_config(const cxxopts::ParseResult& r, Config& c) {
     c.set("hio.seed=" + std::to_string(r["seed"].as<long>()));
   }
   if (r.count("no-condition")) c.set("reconstruct.condition=false");
-  if (r.count("condition"))
-    for (const auto& kv : r["condition"].as<std::vector<std::string>>()) c.set("condition." + kv);
+  condition_options_to_config(r, c);
   threads_to_config(r, c);
 }
 

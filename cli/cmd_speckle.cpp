@@ -140,8 +140,7 @@ int cmd_condition(int argc, char** argv) {
   apply_runtime_options(r);
   if (!r.count("autocorr") || !r.count("out")) throw InputError("--autocorr and --out are required");
   Config cfg = load_config(r);
-  if (r.count("condition"))
-    for (const auto& kv : r["condition"].as<std::vector<std::string>>()) cfg.set("condition." + kv);
+  condition_options_to_config(r, cfg);
   const ConditionOptions co = condition_options_from_config(cfg.section("condition"));
   const std::string path = r["autocorr"].as<std::string>();
   const cv::Mat a = read_image(path, roi_option(r));

@@ -114,6 +114,15 @@ Config load_config(const cxxopts::ParseResult& r, const std::string& fallback) {
   return c;
 }
 
+void condition_options_to_config(const cxxopts::ParseResult& r, Config& c) {
+  if (!r.count("condition")) return;
+  for (const auto& kv : r["condition"].as<std::vector<std::string>>()) {
+    if (kv.find('=') == std::string::npos)
+      throw InputError("--condition '" + kv + "': expected KEY=VALUE, e.g. --condition lines=false");
+    c.set("condition." + kv);
+  }
+}
+
 void threads_to_config(const cxxopts::ParseResult& r, Config& c) {
   if (!r.count("threads")) return;
   const std::string t = std::to_string(threads_option(r));

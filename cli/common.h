@@ -31,6 +31,9 @@ void set_command_uses_torch(bool uses);
 void apply_runtime_options(const cxxopts::ParseResult& r);
 // --config FILE (or `fallback_config` if given and no --config) plus every --set.
 Config load_config(const cxxopts::ParseResult& r, const std::string& fallback_config = "");
+// --condition KEY=VALUE... into the config's condition: section (an error
+// naming --condition for a value without '=').
+void condition_options_to_config(const cxxopts::ParseResult& r, Config& c);
 // --threads, if given, for both solvers: dip.threads and hio.threads.
 void threads_to_config(const cxxopts::ParseResult& r, Config& c);
 std::optional<cv::Rect> roi_option(const cxxopts::ParseResult& r);

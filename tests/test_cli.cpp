@@ -61,6 +61,9 @@ TEST(Cli, UsageErrorsExitTwoWithOneClearLine) {
   EXPECT_EQ(m.code, 2);
   EXPECT_NE(m.out.find("--autocorr is required"), std::string::npos) << m.out;
   EXPECT_EQ(iic_cmd("resolution --no-such-flag").code, 2);
+  const Result cond = iic_cmd("reconstruct --autocorr x.tiff --condition lines --out /tmp/iic-never-written");
+  EXPECT_EQ(cond.code, 2);
+  EXPECT_NE(cond.out.find("--condition 'lines': expected KEY=VALUE"), std::string::npos) << cond.out;
   // A value of the wrong type names its option, as "--iters abc" and "--iters=abc".
   for (const char* bad : {"reconstruct --iters abc", "reconstruct --iters=abc"}) {
     const Result t = iic_cmd(bad);
