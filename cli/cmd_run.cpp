@@ -169,7 +169,10 @@ ReconstructOutcome reconstruct_stage(ReconstructSetup& setup, RunState& st) {
     out = run_reconstruction(setup, st.rec.dir());
     std::string m;
     for (const auto& s : setup.methods) m += (m.empty() ? "" : " and ") + s;
-    st.stages.push_back({"condition", out.conditioned, out.conditioned ? "on by default for measured data" : "reconstruct.condition: false"});
+    const std::string why = !out.conditioned            ? "reconstruct.condition: false"
+                            : out.condition_report.exact ? "an exact autocorrelation: checked, kept as it is"
+                                                         : "reconstruct.condition: true; each step only where the data show its defect";
+    st.stages.push_back({"condition", out.conditioned, why});
     st.stages.push_back({"reconstruct", true, m + (setup.methods.size() > 1 ? ", side by side on the same input" : "")});
     st.summary()["reconstruction"] = outcome_json(out);
   }
