@@ -9,7 +9,7 @@ namespace iic {
 
 struct IterationRecord {
   long iter = 0;
-  int start = 0;          // HIO: which random start (not written to the CSV: iter / iterations per start)
+  int start = 0;          // HIO: which random start; DIP: which ensemble member (the CSV's run column)
   double seconds = 0;     // wall time since the solver started
   double loss = 0;        // the solver's objective (DIP: the loss; HIO: Fourier error)
   double data_error = 0;  // autocorrelation distance of the current estimate

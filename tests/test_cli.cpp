@@ -189,7 +189,9 @@ TEST(Cli, ReconstructBothWritesEveryFile) {
                         "conditioned.tiff", "mask.tiff"})
     EXPECT_TRUE(fs::exists(d / ("out/" + std::string(f)))) << f;
   const std::string trace = iic::test::read_file(d / "out/trace_dip.csv");
-  EXPECT_EQ(trace.substr(0, trace.find('\n')), "iter,seconds,loss,data_error,image_error,holdout_error");
+  EXPECT_EQ(trace.substr(0, trace.find('\n')), "run,iter,seconds,loss,data_error,image_error,holdout_error");
+  // No "nan" cell: a value not computed at an iteration is left empty.
+  EXPECT_EQ(iic::test::read_file(d / "out/trace_hio.csv").find("nan"), std::string::npos);
   const auto j = read_json(d / "out/summary.json");
   EXPECT_TRUE(j["methods"]["hio"].contains("registered_error"));
   EXPECT_TRUE(j["methods"]["dip"].contains("wall_seconds"));
