@@ -126,16 +126,16 @@ std::string ClaimHolder::text() const {
 }
 
 ClaimHolder this_process_holder() {
-  static const ClaimHolder me = [] {
-    ClaimHolder h;
+  // Computed once per process (a forked child is a process of its own).
+  static thread_local ClaimHolder me;
+  if (me.pid != ::getpid()) {
     char name[256] = {};
     ::gethostname(name, sizeof name - 1);
-    h.host = name;
-    h.boot_id = first_line_of("/proc/sys/kernel/random/boot_id");
-    h.pid = ::getpid();
-    h.start_ticks = start_ticks_of(h.pid);
-    return h;
-  }();
+    me.host = name;
+    me.boot_id = first_line_of("/proc/sys/kernel/random/boot_id");
+    me.pid = ::getpid();
+    me.start_ticks = start_ticks_of(me.pid);
+  }
   ClaimHolder h = me;
   h.started = utc_now();
   return h;
