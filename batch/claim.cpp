@@ -171,8 +171,7 @@ ItemClaim::Attempt ItemClaim::try_take(const std::string& batch_dir, const std::
   Attempt a;
   for (int round = 0; round < 3; ++round) {
     if (link_new(path, mine)) {
-      claim.release();
-      claim.path_ = path, claim.content_ = mine;
+      claim.adopt(path, mine);
       a.taken = true;
       return a;
     }
@@ -197,8 +196,7 @@ ItemClaim::Attempt ItemClaim::try_take(const std::string& batch_dir, const std::
     const bool taken = link_new(path, mine);
     ::unlink(lock.c_str());
     if (taken) {
-      claim.release();
-      claim.path_ = path, claim.content_ = mine;
+      claim.adopt(path, mine);
       a.taken = true;
       a.took_over = h.text() + ": " + why;
       return a;
@@ -208,6 +206,11 @@ ItemClaim::Attempt ItemClaim::try_take(const std::string& batch_dir, const std::
   std::string content;
   a.held_by = read_holder(path, h, content) ? h.text() : "another process";
   return a;
+}
+
+void ItemClaim::adopt(const std::string& path, const std::string& content) {
+  release();
+  path_ = path, content_ = content;
 }
 
 void ItemClaim::heartbeat() const {

@@ -54,6 +54,7 @@ class ItemClaim {
   static constexpr double kHeartbeatSeconds = 30;
 
  private:
+  void adopt(const std::string& path, const std::string& content);  // the claim just made is this one's
   std::string path_, content_;
 };
 

@@ -212,10 +212,10 @@ struct ItemOutcome {
 };
 
 std::string last_line_of(const std::string& text) {
-  size_t end = text.find_last_not_of("\n ");
+  const size_t end = text.find_last_not_of("\n ");
   if (end == std::string::npos) return "";
-  const size_t start = text.rfind('\n', end);
-  return text.substr(start == std::string::npos ? 0 : start + 1, end - (start == std::string::npos ? 0 : start + 1) + 1);
+  const size_t start = text.find_last_of('\n', end) + 1;  // npos + 1 = 0: the first line
+  return text.substr(start, end + 1 - start);
 }
 
 void record_failure(const fs::path& dir, int status, const std::string& error) {

@@ -137,7 +137,7 @@ FlooredSpectrum floor_power_spectrum(const cv::Mat& a, double k) {
   return out;
 }
 
-bool is_exact_autocorrelation(const cv::Mat& a, double tolerance) {
+bool is_exact_autocorrelation(const cv::Mat& a, double tolerance, double* pedestal) {
   const int M = a.rows, c = M / 2;
   const double peak = std::abs(a.at<double>(c, c));
   if (!(peak > 0)) return false;
@@ -147,14 +147,9 @@ bool is_exact_autocorrelation(const cv::Mat& a, double tolerance) {
                          std::abs(a.at<double>(k, 0)), std::abs(a.at<double>(k, M - 1))});
   if (ring_min > tolerance * peak) return false;
   const MeasuredSpectrum m(a);
-  double smax = 0, smin = 0;
-  for (double v : m.S) smax = std::max(smax, v), smin = std::min(smin, v);
-  return smax > 0 && smin >= -tolerance * smax;
-}
-
-double spectrum_pedestal(const cv::Mat& a) {
-  const MeasuredSpectrum m(a);
-  return std::max(0.0, *std::min_element(m.S.begin(), m.S.end()));
+  const auto [lo, hi] = std::minmax_element(m.S.begin(), m.S.end());
+  if (pedestal) *pedestal = std::max(0.0, *lo);
+  return *hi > 0 && std::min(0.0, *lo) >= -tolerance * *hi;
 }
 
 double noise_fourier_error(const cv::Mat& a) {

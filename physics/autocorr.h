@@ -44,14 +44,13 @@ void autocorr_power_spectrum(const cv::Mat& ac, const FftPlan2D& fwd, RealBuffer
 // bins orders of magnitude larger), and some lag of its outer ring is 0 to
 // within `tolerance` of the peak (an offset lifts them all; the spectrum
 // cannot show it, as an offset only adds to its zero frequency).
-bool is_exact_autocorrelation(const cv::Mat& autocorr, double tolerance = 1e-6);
-
-// The largest constant the power spectrum of a centred, odd-sized
-// autocorrelation holds at every frequency (its minimum, >= 0): what a
-// spike on the zero lag adds. An object's own zero lag carries none (its
-// spectrum |L(k)|^2 comes close to 0 somewhere); a few points of unequal
-// brightness carry one inherently.
-double spectrum_pedestal(const cv::Mat& autocorr);
+// `pedestal` (optional, from the same spectrum): the largest constant the
+// power spectrum holds at every frequency (its minimum, >= 0), what a spike
+// on the zero lag adds. An object's own zero lag carries none (its spectrum
+// |L(k)|^2 comes close to 0 somewhere); a few points of unequal brightness
+// carry one inherently. Left as is when the outer ring already rules
+// exactness out.
+bool is_exact_autocorrelation(const cv::Mat& autocorr, double tolerance = 1e-6, double* pedestal = nullptr);
 
 // A centred, odd-sized autocorrelation with its power spectrum floored:
 // F^-1 max(0, F A - k sigma) on a zero-padded grid (>= 2M, so no wrap),

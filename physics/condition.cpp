@@ -316,9 +316,10 @@ void support_step(Conditioned& out, const ConditionOptions& opt) {
 void exactness_step(Conditioned& out, const ConditionOptions& opt) {
   const cv::Mat& a = out.autocorr;
   ConditionReport& rep = out.report;
-  if (!is_exact_autocorrelation(a, kExactTolerance)) return;
+  double pedestal = 0;
+  if (!is_exact_autocorrelation(a, kExactTolerance, &pedestal)) return;
   const int c = a.rows / 2;
-  const double pedestal = spectrum_pedestal(a), zero_lag = a.at<double>(c, c);
+  const double zero_lag = a.at<double>(c, c);
   const bool sparse = off_centre_peak_sharpness(a, 0) > opt.spike_factor;
   if (pedestal > 0.01 * zero_lag && !sparse) {
     rep.steps.push_back("noise-free, but its spectrum stands on a pedestal of " + fmt(pedestal) + " (" +
