@@ -56,11 +56,14 @@ void flags_to_config(const cxxopts::ParseResult& r, Config& c) {
   threads_to_config(r, c);
 }
 
-cv::Mat read_autocorr(const cxxopts::ParseResult& r) {
+// Conditioned runs refuse what cannot be an autocorrelation; --no-condition
+// takes the input as given.
+cv::Mat read_autocorr(const cxxopts::ParseResult& r, const ReconstructSetup& setup) {
   if (!r.count("autocorr")) throw InputError("--autocorr is required");
   const std::string path = r["autocorr"].as<std::string>();
   cv::Mat a = read_image(path, roi_option(r));
   require_finite(a, path);
+  if (setup.condition) check_autocorrelation_input(a, path, setup.condition_options);
   return a;
 }
 
@@ -103,7 +106,7 @@ int cmd_reconstruct(int argc, char** argv) {
   cfg.set("reconstruct.methods=" + std::string(method == "both" ? "[hio, dip]" : "[" + method + "]"));
   if (r.count("loss")) cfg.set("dip.loss=" + r["loss"].as<std::string>());
   ReconstructSetup setup = reconstruct_setup_from_config(cfg);
-  setup.autocorr = read_autocorr(r);
+  setup.autocorr = read_autocorr(r, setup);
   setup.truth = read_truth(r);
   RunRecord rec("reconstruct", argc, argv);
   rec.open(r["out"].as<std::string>());
@@ -146,7 +149,7 @@ int cmd_compare_losses(int argc, char** argv) {
     base.dip.loss = n;
     base.dip.validate(1 << 20);
   }
-  base.autocorr = read_autocorr(r);
+  base.autocorr = read_autocorr(r, base);
   base.truth = read_truth(r);
   RunRecord rec("compare-losses", argc, argv);
   rec.open(r["out"].as<std::string>());

@@ -121,12 +121,15 @@ void frames_stages(const Config& cfg, RunState& st) {
 }
 
 // An autocorrelation given as input: no simulation, no front end.
-void given_autocorrelation(const ConfigSection& in, RunState& st) {
+void given_autocorrelation(const ConfigSection& in, const ReconstructSetup& setup, RunState& st) {
   st.stages.push_back({"simulate", false, "the scene gives an autocorrelation"});
   st.stages.push_back({"front end", false, "the input is already an autocorrelation"});
   std::optional<cv::Rect> roi;
   if (in.has("roi")) roi = parse_roi(in.get_string("roi", ""));
-  st.autocorr = read_image(in.get_string("autocorr", ""), roi);
+  const std::string path = in.get_string("autocorr", "");
+  st.autocorr = read_image(path, roi);
+  require_finite(st.autocorr, path);
+  if (setup.condition) check_autocorrelation_input(st.autocorr, path, setup.condition_options);
 }
 
 // Glint readout: no phase retrieval needed when the object carries a point reflector.
@@ -247,7 +250,7 @@ int cmd_run(int argc, char** argv) {
   resolution_stage(cfg, st);
   if (in.has("truth")) st.truth = read_image(in.get_string("truth", ""));
   if (sim || frames) frames_stages(cfg, st);
-  else given_autocorrelation(in, st);
+  else given_autocorrelation(in, setup, st);
   require_finite(st.autocorr, "autocorrelation");
   if (!st.truth.empty()) require_finite(st.truth, "truth");
   ReconstructOutcome out;

@@ -145,6 +145,7 @@ int cmd_condition(int argc, char** argv) {
   const std::string path = r["autocorr"].as<std::string>();
   const cv::Mat a = read_image(path, roi_option(r));
   require_finite(a, path);
+  check_autocorrelation_input(a, path, co);
   const Conditioned c = condition_autocorr(a, co);
   RunRecord rec("condition", argc, argv);
   rec.open(r["out"].as<std::string>());

@@ -16,6 +16,7 @@
 #include "io/progress.h"
 #include "io/roi.h"
 #include "net/unet_summary.h"
+#include "physics/condition.h"
 #include "recon/dip.h"
 
 namespace iic::cli {
@@ -121,6 +122,15 @@ void condition_options_to_config(const cxxopts::ParseResult& r, Config& c) {
       throw InputError("--condition '" + kv + "': expected KEY=VALUE, e.g. --condition lines=false");
     c.set("condition." + kv);
   }
+}
+
+void check_autocorrelation_input(const cv::Mat& a, const std::string& path, const ConditionOptions& opt) {
+  if (!opt.check_input) return;
+  const std::string why = not_an_autocorrelation(a, opt);
+  if (why.empty()) return;
+  std::string hint = "; an autocorrelation is centrosymmetric with its maximum at the zero lag";
+  if (a.cols == 2 * a.rows || a.rows == 2 * a.cols) hint += " (two panels side by side: the Metzler PNGs need --roi 0,0,127,127)";
+  throw InputError(path + ": not an autocorrelation: " + why + hint + "; --condition check_input=false uses it anyway");
 }
 
 void threads_to_config(const cxxopts::ParseResult& r, Config& c) {

@@ -11,6 +11,7 @@
 #include <opencv2/core.hpp>
 
 #include "io/config.h"
+#include "physics/condition.h"
 
 namespace iic::cli {
 
@@ -34,6 +35,9 @@ Config load_config(const cxxopts::ParseResult& r, const std::string& fallback_co
 // --condition KEY=VALUE... into the config's condition: section (an error
 // naming --condition for a value without '=').
 void condition_options_to_config(const cxxopts::ParseResult& r, Config& c);
+// An error naming `path` when `a` is not shaped like an autocorrelation
+// (not_an_autocorrelation) and opt.check_input is on.
+void check_autocorrelation_input(const cv::Mat& a, const std::string& path, const ConditionOptions& opt);
 // --threads, if given, for both solvers: dip.threads and hio.threads.
 void threads_to_config(const cxxopts::ParseResult& r, Config& c);
 std::optional<cv::Rect> roi_option(const cxxopts::ParseResult& r);

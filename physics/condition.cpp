@@ -271,6 +271,33 @@ std::pair<int, int> support_half_extent(const cv::Mat& smooth, double thr, doubl
   return {hr, hc};
 }
 
+// The lags above a threshold end short of the true support, the more so
+// the lower the SNR. A stroke of length L in an object whose zero lag is A0
+// gives an autocorrelation ridge along it that falls linearly, w (L - lag),
+// with w L <= A0; where it crosses the threshold r A0, at lag t, w (L - t) =
+// r A0 >= r w L, so L >= t / (1 - r) (equal for a lone stroke). At high SNR
+// (r small) this changes little; uncorrected, the short exposures of the
+// real series gave half the long exposures' extent at SNR 8 and a few
+// pixels at SNR 2: a latent too small for the object. At r >= 1 the
+// threshold hides the object altogether: the whole input is kept. Widened
+// per axis, capped at the input's half-size.
+void widen_for_threshold(int& hr, int& hc, double r, int cap, ConditionReport& rep) {
+  rep.support_threshold_ratio = r;
+  if (!(r < 1)) {
+    hr = hc = cap;
+    rep.steps.push_back("support: the threshold is at or above the peak (" + fmt(r) +
+                        " x the peak): the object's extent cannot be seen; the whole input kept");
+    return;
+  }
+  auto widen = [&](int h) { return std::min(cap, int(std::lround(h / (1 - r)))); };  // lags are whole
+  const int wr = widen(hr), wc = widen(hc);
+  if (wr != hr || wc != hc)
+    rep.steps.push_back("support: half-extent " + std::to_string(hc) + " x " + std::to_string(hr) +
+                        " lags above the threshold, widened by 1 / (1 - " + fmt(r) + ") for the tail below it to " +
+                        std::to_string(wc) + " x " + std::to_string(wr));
+  hr = wr, hc = wc;
+}
+
 void support_step(Conditioned& out, const ConditionOptions& opt) {
   cv::Mat& a = out.autocorr;
   ConditionReport& rep = out.report;
@@ -285,6 +312,7 @@ void support_step(Conditioned& out, const ConditionOptions& opt) {
   // too), and the unsmoothed lags say where.
   if (rep.exact) thr = peak_thr = kExactTolerance * std::abs(a.at<double>(c, c));
   auto [hr, hc] = support_half_extent(rep.exact ? cv::Mat(cv::abs(a)) : smooth, thr, peak_thr);
+  if (!rep.exact) widen_for_threshold(hr, hc, peak > 0 ? thr / peak : HUGE_VAL, c, rep);
   hr += opt.support_margin, hc += opt.support_margin;
   rep.support_half_rows = std::min(hr, c);
   rep.support_half_cols = std::min(hc, c);
@@ -349,6 +377,7 @@ void spectrum_floor_step(Conditioned& out, const ConditionOptions& opt) {
 
 std::vector<KeyDoc> ConditionOptions::describe(const ConditionOptions& d) {
   return {
+      {"check_input", "bool", default_text(d.check_input), "refuse an input not shaped like an autocorrelation (asymmetric beyond its noise, or its maximum far from the zero lag)"},
       {"symmetrize", "bool", default_text(d.symmetrize), "average A(x) and A(-x) when the input is measurably asymmetric"},
       {"background", "bool", default_text(d.background), "subtract the corners' median offset when it is significant"},
       {"background_radius", "number", default_text(d.background_radius), "lags beyond this fraction of the half-size are background"},
@@ -380,6 +409,7 @@ const std::vector<std::string>& ConditionOptions::keys() {
 ConditionOptions condition_options_from_config(const ConfigSection& s) {
   s.check_keys(ConditionOptions::keys());
   ConditionOptions o;
+  o.check_input = s.get_bool("check_input", o.check_input);
   o.symmetrize = s.get_bool("symmetrize", o.symmetrize);
   o.background = s.get_bool("background", o.background);
   o.background_radius = s.get_double("background_radius", o.background_radius);
@@ -404,6 +434,44 @@ ConditionOptions condition_options_from_config(const ConfigSection& s) {
   if (o.line_halfwidth < 0 || o.line_halfwidth > 16) s.fail("line_halfwidth", "an integer in [0, 16]");
   if (o.min_latent < 2) s.fail("min_latent", "an integer >= 2");
   return o;
+}
+
+std::string not_an_autocorrelation(const cv::Mat& input, const ConditionOptions& opt) {
+  check_condition_input(input);
+  // An estimate holds as many lags each way (up to a crop); a centred
+  // square that drops a third of the input is of something else.
+  if (std::max(input.rows, input.cols) >= 1.5 * std::min(input.rows, input.cols))
+    return std::to_string(input.cols) + " x " + std::to_string(input.rows) +
+           " px is far from square (the centred square would drop a third of it)";
+  const cv::Mat a = centered_odd_square(input);
+  const cv::Mat b = a - background_stats(a, opt.background_radius).median;
+  // A: the antisymmetric part of an estimate is its noise's (none at all
+  // for one computed from a power spectrum), the symmetric part twice the
+  // autocorrelation plus as much noise: it is the larger unless the noise's
+  // energy exceeds the autocorrelation's.
+  const cv::Mat flipped = rotate180(b);
+  const double sym = cv::norm(b + flipped), anti = cv::norm(b - flipped);
+  if (anti > 0.5 * sym)
+    return "not centrosymmetric: its antisymmetric part is " + fmt(sym > 0 ? anti / sym : HUGE_VAL) +
+           " x its symmetric part (an estimate's is its noise's)";
+  // B: an autocorrelation's peaks come in pairs, at lags x and -x; the
+  // brightest lag (smoothed) must have its twin, to within the noise.
+  cv::Mat smooth;
+  cv::GaussianBlur(b, smooth, cv::Size(5, 5), 1.0, 1.0, cv::BORDER_REFLECT);
+  const double sig_s = background_stats(smooth, opt.background_radius).sigma;
+  cv::Point at;
+  double top;
+  cv::minMaxLoc(smooth, nullptr, &top, nullptr, &at);
+  const int c = a.rows / 2;
+  const double twin = smooth.at<double>(2 * c - at.y, 2 * c - at.x);
+  const double gap = top - twin;
+  if (gap > 5 * std::sqrt(2.0) * sig_s && gap > 0.1 * std::abs(top)) {
+    std::ostringstream why;
+    why << "its brightest lag, (" << at.x - c << ", " << at.y - c << "), has no twin at (" << c - at.x << ", "
+        << c - at.y << ") (" << fmt(twin) << " against " << fmt(top) << ")";
+    return why.str();
+  }
+  return "";
 }
 
 Conditioned condition_autocorr(const cv::Mat& input, const ConditionOptions& opt) {

@@ -18,6 +18,10 @@ class ConfigSection;
 struct ConditionOptions {
   // Each step below runs only where the data show its defect, and the
   // report says what it found either way.
+  // Refuse (the CLI: an error naming the file) an input that cannot be an
+  // autocorrelation: a speckle frame, an object image, a Metzler PNG read
+  // without its ROI (not_an_autocorrelation).
+  bool check_input = true;
   bool symmetrize = true;        // A(x) = A(-x) for a real object: average the two halves (when they differ)
   bool background = true;        // subtract the offset estimated outside the support (when significant)
   double background_radius = 0.92;  // pixels beyond this fraction of the half-size (corners) are background
@@ -74,6 +78,9 @@ struct ConditionReport {
   int support_half_rows = 0, support_half_cols = 0;  // autocorrelation support half-extent (lags)
   int object_extent_rows = 0, object_extent_cols = 0; // = half-extent + 1
   int latent_size = 0;             // N: the output is (2N-1) x (2N-1)
+  // The support threshold over the (smoothed) peak; the extent above it was
+  // widened by 1 / (1 - ratio) (condition.cpp, widen_for_threshold).
+  double support_threshold_ratio = 0;
   double spectrum_sigma = 0;       // the power spectrum's noise level (before the floor)
   double spectrum_floor = 0;       // subtracted from it (spectrum_floor x sigma)
   double spectrum_zeroed = 0;      // fraction of its bins clipped to 0
@@ -85,6 +92,17 @@ struct Conditioned {
   cv::Mat mask;      // CV_64FC1, 1 = use, 0 = masked out
   ConditionReport report;
 };
+
+// Why `a` cannot be an autocorrelation, or "" when it can: it is far from
+// square (one side 1.5x the other: two panels side by side), or, after the
+// corners' median is removed, its antisymmetric part is more than half its
+// symmetric part (an estimate's antisymmetric part is noise), or its
+// smoothed brightest lag x lacks the twin at -x that every autocorrelation
+// peak has (by more than 5 noise sigmas and a tenth of the peak). Every
+// estimate in ../shared/data/metzler passes; frames, off-centre objects and
+// those PNGs read without their ROI do not (tests/test_condition.cpp). A
+// centred, nearly centrosymmetric object image can pass.
+std::string not_an_autocorrelation(const cv::Mat& a, const ConditionOptions& opt = {});
 
 // `a`: a centred autocorrelation (zero lag at (rows/2, cols/2)), any size >= 3.
 Conditioned condition_autocorr(const cv::Mat& a, const ConditionOptions& opt = {});

@@ -36,6 +36,7 @@ nlohmann::json condition_report_json(const ConditionReport& r) {
           {"support_half_extent_lags", {r.support_half_cols, r.support_half_rows}},
           {"object_extent_px", {r.object_extent_cols, r.object_extent_rows}},
           {"latent_size", r.latent_size},
+          {"support_threshold_ratio", r.support_threshold_ratio},
           {"spectrum_sigma", r.spectrum_sigma},
           {"spectrum_floor", r.spectrum_floor},
           {"spectrum_zeroed_fraction", r.spectrum_zeroed},

@@ -11,6 +11,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <iostream>
 #include <thread>
 
 #include <nlohmann/json.hpp>
@@ -551,6 +552,32 @@ TEST(RealData, MetzlerPngReadsThroughRoi) {
   const auto j = read_json(d / "summary.json");
   EXPECT_EQ(j["conditioning"]["zero_lag"].get<std::string>(), "zeroed");
   EXPECT_GT(j["conditioning"]["snr"].get<double>(), 5.0);
+}
+
+// A two-panel Metzler PNG without its ROI, or a speckle frame, is not an
+// autocorrelation: exit 2 naming the file and what to do, nothing written;
+// the check can be turned off.
+TEST(StiffInputs, AnImageThatIsNotAnAutocorrelationIsRefused) {
+  TempDir d;
+  const std::string f = std::string(IIC_SHARED_DIR) + "/data/metzler/SubsampledData/F_n50_corr_x100_nzero1.png";
+  if (fs::exists(f)) {
+    const Result r = iic_cmd("reconstruct --autocorr " + f + " --out " + (d / "o"));
+    EXPECT_EQ(r.code, 2) << r.out;
+    EXPECT_NE(r.out.find(f + ": not an autocorrelation"), std::string::npos) << r.out;
+    EXPECT_NE(r.out.find("--roi 0,0,127,127"), std::string::npos) << r.out;
+    EXPECT_FALSE(fs::exists(d / "o"));
+  } else {
+    std::cout << "shared data not found at " << f << ": the two-panel case skipped\n";
+  }
+  cv::Mat frame(64, 64, CV_64F);
+  cv::randu(frame, 0.0, 1.0);
+  write_tiff_f32(d / "frame.tiff", frame);
+  const Result r = iic_cmd("condition --autocorr " + (d / "frame.tiff") + " --out " + (d / "c"));
+  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_NE(r.out.find("not centrosymmetric"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("check_input=false"), std::string::npos) << r.out;
+  const Result forced = iic_cmd("condition --autocorr " + (d / "frame.tiff") + " --condition check_input=false --out " + (d / "c"));
+  EXPECT_EQ(forced.code, 0) << forced.out;
 }
 
 // The self-supervised reconstruction's reason to exist: on noisy speckle

@@ -200,6 +200,38 @@ TEST(Condition, SupportBracketsTheTrueExtent) {
   }
 }
 
+// As the SNR falls the lags above the threshold end further short of a
+// stroke's true extent (its ridge falls linearly to the threshold); the
+// support is widened by 1 / (1 - threshold / peak) and so keeps the stroke's
+// length at every SNR, where the unwidened extent shrinks with it.
+TEST(Condition, SupportKeepsAStrokesLengthAsTheSnrFalls) {
+  const int length = 40;
+  cv::Mat obj = cv::Mat::zeros(64, 64, CV_64F);
+  obj(cv::Rect(0, 10, length, 3)).setTo(1.0);
+  cv::Mat a = autocorrelation(obj);
+  double mx;
+  cv::minMaxLoc(a, nullptr, &mx);
+  a /= mx;
+  int seed = 1;
+  for (double sigma : {0.003, 0.02, 0.05, 0.1}) {
+    const Conditioned out = condition_autocorr(a + test::gaussian_noise(a.rows, sigma, ++seed));
+    const ConditionReport& r = out.report;
+    const double ratio = r.support_threshold_ratio;
+    EXPECT_GT(ratio, 0) << sigma;
+    EXPECT_LT(ratio, 0.8) << sigma;
+    // Half-extent above the threshold alone: about (length - 1)(1 - ratio).
+    const int unwidened = int(std::lround((length - 1) * (1 - ratio)));
+    EXPECT_GE(r.object_extent_cols, length - 2) << sigma << " ratio " << ratio;
+    EXPECT_LE(r.object_extent_cols, length + 4) << sigma << " ratio " << ratio;
+    if (ratio > 0.1) EXPECT_GT(r.object_extent_cols, unwidened + 3) << sigma;
+  }
+  // Noise alone: the threshold is above the peak; the whole input is kept.
+  const Conditioned noise = condition_autocorr(test::gaussian_noise(127, 1.0, 99));
+  EXPECT_GE(noise.report.support_threshold_ratio, 1);
+  EXPECT_EQ(noise.report.latent_size, 64);
+  EXPECT_EQ(noise.autocorr.rows, 127);
+}
+
 TEST(Condition, ElongatedSupportGivesHioAnElongatedBox) {
   // A tall object (10 wide, 30 high) in a 64 x 64 frame: the pipeline
   // passes a box of ceil(1.25 x extent) per axis to HIO, which stays in it.
@@ -319,4 +351,50 @@ TEST(Condition, ANoisyOrZeroedEstimateOfADrawnObjectIsNotExact) {
     EXPECT_FALSE(is_exact_autocorrelation(zeroed)) << family;
     EXPECT_FALSE(is_exact_autocorrelation(a + 0.01 * peak)) << family << " with an offset";
   }
+}
+
+// An autocorrelation estimate of any drawn object passes the input check:
+// exact, noisy (centrosymmetric noise, as from a power spectrum, up to 8 %
+// of the peak; noise that is not, at 1 %), or with its zero lag zeroed; a
+// speckle frame, an object placed off the centre and a two-panel image
+// beside an estimate do not.
+TEST(Condition, TheInputCheckTellsAnAutocorrelationFromAnImage) {
+  int objects = 0;
+  for (const std::string family : {"glyph", "points", "texture", "bars", "glints", "parts"})
+    for (uint64_t seed = 1; seed <= 8; ++seed) {
+      cv::Mat a = autocorrelation(draw_object(family, seed, 32));
+      double mx;
+      cv::minMaxLoc(a, nullptr, &mx);
+      a /= mx;
+      const std::string what = family + " seed " + std::to_string(seed);
+      EXPECT_EQ(not_an_autocorrelation(a), "") << what << " exact";
+      const double sigma = 0.01 * double(seed);
+      const cv::Mat noise = test::gaussian_noise(a.rows, sigma, seed);
+      EXPECT_EQ(not_an_autocorrelation(a + 0.5 * (noise + rotate180(noise))), "") << what << " noise " << sigma;
+      EXPECT_EQ(not_an_autocorrelation(a + 0.01 / sigma * noise), "") << what << " asymmetric noise 0.01";
+      cv::Mat zeroed = a.clone();
+      zeroed.at<double>(a.rows / 2, a.cols / 2) = 0;
+      EXPECT_EQ(not_an_autocorrelation(zeroed), "") << what << " zeroed";
+      ++objects;
+    }
+  EXPECT_EQ(objects, 48);
+
+  std::mt19937_64 rng(3);
+  std::exponential_distribution<double> speckle(1.0);
+  cv::Mat frame(127, 127, CV_64F);
+  for (int i = 0; i < frame.rows * frame.cols; ++i) frame.at<double>(i / 127, i % 127) = speckle(rng);
+  cv::GaussianBlur(frame, frame, cv::Size(0, 0), 1.5);  // speckle grains of a few pixels
+  EXPECT_NE(not_an_autocorrelation(frame), "");
+
+  cv::Mat off_centre = cv::Mat::zeros(64, 64, CV_64F);
+  render_glyph("latin-F", 20).copyTo(off_centre(cv::Rect(4, 6, 20, 20)));
+  EXPECT_NE(not_an_autocorrelation(off_centre + test::gaussian_noise(64, 0.01, 4)), "");
+
+  // An estimate and its reconstruction side by side, centre-cropped across
+  // both (a Metzler PNG read without its ROI).
+  const cv::Mat est = clean_autocorr("latin-F", 32);  // 63 x 63
+  cv::Mat panels = cv::Mat::zeros(63, 126, CV_64F);
+  est.copyTo(panels(cv::Rect(0, 0, 63, 63)));
+  cv::resize(render_glyph("latin-F", 32), panels(cv::Rect(63, 0, 63, 63)), cv::Size(63, 63));
+  EXPECT_NE(not_an_autocorrelation(panels), "");
 }
