@@ -3,6 +3,7 @@ add_executable(iic
   common.cpp
   cmd_geometry.cpp
   cmd_recon.cpp
+  cmd_rectify.cpp
   cmd_batch.cpp
   cmd_config.cpp
   cmd_run.cpp

@@ -5,6 +5,7 @@ namespace iic::cli {
 int cmd_resolution(int argc, char** argv);
 int cmd_map_points(int argc, char** argv);
 int cmd_predict(int argc, char** argv);
+int cmd_rectify(int argc, char** argv);
 int cmd_simulate(int argc, char** argv);
 int cmd_autocorr(int argc, char** argv);
 int cmd_condition(int argc, char** argv);

@@ -31,6 +31,7 @@ const std::vector<Subcommand>& table() {
       {"resolution", cmd_resolution, "resolution dx, dy and cutoffs of a scene (Eqs. 11-12); --sweep for a plot", false},
       {"map-points", cmd_map_points, "where object points land in the reconstruction (Eqs. 4-10)", false},
       {"predict", cmd_predict, "the predicted (foreshortened) image of an albedo and its autocorrelation", false},
+      {"rectify", cmd_rectify, "a reconstruction mapped back to the object plane, in mm", false},
       {"simulate", cmd_simulate, "speckle frames of a known object", false},
       {"autocorr", cmd_autocorr, "front end: camera frames -> autocorrelation and power spectrum", false},
       {"condition", cmd_condition, "condition a measured autocorrelation (background, zero lag, lines, support)", false},

@@ -70,4 +70,70 @@ void write_line_plot(const std::string& path, const std::vector<PlotSeries>& ser
   write_png_8u(path, img);
 }
 
+double round_tick_step(double range, int ticks) {
+  if (!(range > 0) || !std::isfinite(range)) return 1;
+  const double raw = range / std::max(1, ticks), decade = std::pow(10, std::floor(std::log10(raw)));
+  for (double m : {1.0, 2.0, 5.0})
+    if (m * decade >= raw) return m * decade;
+  return 10 * decade;
+}
+
+namespace {
+
+std::string tick_text(double v, double step) {
+  char buf[32];
+  const int decimals = std::max(0, -int(std::floor(std::log10(step) + 1e-9)));
+  std::snprintf(buf, sizeof buf, "%.*f", decimals, std::abs(v) < 0.5 * step ? 0.0 : v);
+  return buf;
+}
+
+// One panel into `canvas` at `origin`: the image scaled to fit `side`
+// pixels, a frame, ticks and their values, the axis names, a scale bar.
+void draw_axes_panel(cv::Mat& canvas, cv::Point origin, const AxesPanel& p, int side) {
+  const cv::Scalar black(0, 0, 0), white(255, 255, 255);
+  const double scale = double(side) / std::max(p.image.cols, p.image.rows);
+  const int w = std::max(1, int(std::lround(p.image.cols * scale))), h = std::max(1, int(std::lround(p.image.rows * scale)));
+  cv::Mat grey, shown;
+  cv::resize(to_preview_8u(p.image), grey, cv::Size(w, h), 0, 0, cv::INTER_NEAREST);
+  cv::cvtColor(grey, shown, cv::COLOR_GRAY2BGR);
+  const cv::Point box(origin.x + 55, origin.y + 30);  // room for the title above, the y values left
+  shown.copyTo(canvas(cv::Rect(box.x, box.y, w, h)));
+  cv::rectangle(canvas, box - cv::Point(1, 1), box + cv::Point(w, h), black, 1);
+  cv::putText(canvas, p.title, {origin.x + 55, origin.y + 18}, cv::FONT_HERSHEY_SIMPLEX, 0.5, black, 1, cv::LINE_AA);
+  // Axis values from 0 at the image's centre, in the panel's unit.
+  const double half_x = 0.5 * p.image.cols * p.unit_per_px, half_y = 0.5 * p.image.rows * p.unit_per_px;
+  const double step = round_tick_step(2 * std::min(half_x, half_y), 4);  // at least 2 ticks each side on the shorter axis
+  const double px_per_unit = scale / p.unit_per_px;
+  for (double v = -std::floor(half_x / step) * step; v <= half_x + 1e-9 * step; v += step) {
+    const int x = box.x + int(std::lround(w / 2.0 + v * px_per_unit));
+    cv::line(canvas, {x, box.y + h}, {x, box.y + h + 4}, black, 1);
+    cv::putText(canvas, tick_text(v, step), {x - 10, box.y + h + 17}, cv::FONT_HERSHEY_SIMPLEX, 0.35, black, 1, cv::LINE_AA);
+  }
+  for (double v = -std::floor(half_y / step) * step; v <= half_y + 1e-9 * step; v += step) {
+    const int y = box.y + int(std::lround(h / 2.0 - v * px_per_unit));  // +y up
+    cv::line(canvas, {box.x - 5, y}, {box.x - 1, y}, black, 1);
+    cv::putText(canvas, tick_text(v, step), {origin.x + 8, y + 4}, cv::FONT_HERSHEY_SIMPLEX, 0.35, black, 1, cv::LINE_AA);
+  }
+  cv::putText(canvas, p.x_name + " (" + p.unit + ")", {box.x + w / 2 - 20, box.y + h + 33}, cv::FONT_HERSHEY_SIMPLEX, 0.4,
+              black, 1, cv::LINE_AA);
+  cv::putText(canvas, p.y_name + " (" + p.unit + ")", {box.x + w + 6, box.y + 10}, cv::FONT_HERSHEY_SIMPLEX, 0.4, black, 1,
+              cv::LINE_AA);
+  // Scale bar: the tick step, bottom right inside the image, white on the dark background.
+  const int bar = int(std::lround(step * px_per_unit)), by = box.y + h - 8, bx1 = box.x + w - 8;
+  if (bar > 4 && bar <= w / 3) {
+    cv::rectangle(canvas, {bx1 - bar, by - 2}, {bx1, by}, white, cv::FILLED);
+    cv::putText(canvas, tick_text(step, step) + " " + p.unit, {bx1 - bar, by - 6}, cv::FONT_HERSHEY_SIMPLEX, 0.35, white, 1,
+                cv::LINE_AA);
+  }
+}
+
+}  // namespace
+
+void write_axes_montage(const std::string& path, const std::vector<AxesPanel>& panels, int panel_px) {
+  const int cell_w = panel_px + 110, cell_h = panel_px + 75;
+  cv::Mat canvas(cell_h, cell_w * int(std::max<size_t>(1, panels.size())), CV_8UC3, cv::Scalar(255, 255, 255));
+  for (size_t k = 0; k < panels.size(); ++k) draw_axes_panel(canvas, {int(k) * cell_w, 0}, panels[k], panel_px);
+  write_png_8u(path, canvas);
+}
+
 }  // namespace iic

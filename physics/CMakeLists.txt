@@ -8,6 +8,7 @@ add_library(iic_physics
   glyphs.cpp
   imaging_operator.cpp
   predict.cpp
+  rectify.cpp
   scene.cpp
   simulator.cpp
 )

@@ -163,6 +163,35 @@ TEST(Cli, PredictWritesImagesAndExtents) {
   EXPECT_GT(j["extent_px"]["v"].get<double>(), j["extent_px"]["u"].get<double>());
 }
 
+// iic predict of a tilted glyph, then iic rectify of the prediction: the
+// object plane in mm, its twin, a figure; bad pitches and edge-on poses
+// exit 2 naming what is wrong.
+TEST(Cli, RectifyMapsAPredictionBackToMillimetres) {
+  TempDir d;
+  const std::string scene = scene_file(d, kScene);
+  ASSERT_EQ(iic_cmd("predict --config " + scene + " --albedo glyph:latin-F --albedo-size 32 --pitch 200e-6 --out " + (d / "p")).code, 0);
+  const Result r = iic_cmd("rectify --config " + scene + " --recon " + (d / "p/predicted.tiff") + " --pitch 200e-6 --out " + (d / "r"));
+  ASSERT_EQ(r.code, 0) << r.out;
+  for (const char* f : {"rectified.tiff", "rectified_twin.tiff", "rectified.png", "summary.json", "config.yaml"})
+    EXPECT_TRUE(fs::exists(d / ("r/" + std::string(f)))) << f;
+  const auto j = read_json(d / "r/summary.json");
+  EXPECT_DOUBLE_EQ(j["rectified"]["pitch_m"].get<double>(), 200e-6);
+  // The glyph's box is 32 x 200 um = 6.4 mm; its strokes span less.
+  const double ex = j["rectified"]["extent_mm"]["x"].get<double>(), ey = j["rectified"]["extent_mm"]["y"].get<double>();
+  EXPECT_GT(ex, 2.0);
+  EXPECT_LT(ex, 6.4);
+  EXPECT_GT(ey, ex);  // an F is taller than wide, once the foreshortening is undone
+  EXPECT_GT(j["resolution_mm"]["dx"].get<double>(), 0.0);
+  const Result zero = iic_cmd("rectify --config " + scene + " --recon " + (d / "p/predicted.tiff") + " --pitch 0 --out " + (d / "z"));
+  EXPECT_EQ(zero.code, 2);
+  EXPECT_NE(zero.out.find("--pitch"), std::string::npos) << zero.out;
+  const std::string edge = scene_file(d, "scene:\n  wavelength: 532e-9\n  pupil_magnification: 0.11588\n"
+                                          "  sensor_extent: [8.3065e-4, 8.3065e-4]\n  t: [0, 0, 1]\n  pose_deg: [90, 0, 0]\n");
+  const Result e = iic_cmd("rectify --config " + edge + " --recon " + (d / "p/predicted.tiff") + " --out " + (d / "e"));
+  EXPECT_EQ(e.code, 2) << e.out;
+  EXPECT_NE(e.out.find("edge-on"), std::string::npos) << e.out;
+}
+
 TEST(Cli, SimulateThenAutocorr) {
   TempDir d;
   const std::string cfg = scene_file(d, "simulate:\n  object: latin-F\n  size: 16\n  subimage: 40\n  tiles: [2, 2]\n  frames: 6\n  photons: 200\n  seed: 4\n");

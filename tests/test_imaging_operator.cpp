@@ -3,11 +3,17 @@
 
 #include <cmath>
 
+#include <opencv2/imgproc.hpp>
+
 #include "io/config.h"
 #include "io/error.h"
 #include "physics/glyphs.h"
 #include "physics/imaging_operator.h"
+#include "physics/autocorr.h"
 #include "physics/predict.h"
+#include "physics/rectify.h"
+#include "recon/hio.h"
+#include "recon/metrics.h"
 
 using namespace iic;
 
@@ -210,4 +216,96 @@ TEST(PredictImage, LargeObjectWarns) {
   const Scene s = frontal(0.2);
   const Prediction p = predict_image(s, cv::Mat::ones(10, 10, CV_64F), 5e-3, PredictOptions{true, 64, 1});
   EXPECT_FALSE(p.warnings.empty());
+}
+
+namespace {
+Scene tilted() {
+  Scene s;
+  s.t = {-0.78, 0, 0.86};
+  s.R = rotation_from_pose_deg(-27.9, 0, 0);
+  return s;
+}
+
+// Extent (metres) of an albedo's pixels above half its peak.
+std::pair<double, double> albedo_extent_m(const cv::Mat& a, double pitch) {
+  cv::Mat nz;
+  double peak;
+  cv::minMaxLoc(a, nullptr, &peak);
+  cv::findNonZero(a >= 0.5 * peak, nz);
+  const cv::Rect box = cv::boundingRect(nz);
+  return {box.width * pitch, box.height * pitch};
+}
+}  // namespace
+
+// Frontal and on axis the operator only scales: rectified at the pitch of
+// one reconstruction pixel, a reconstruction comes back as itself.
+TEST(Rectify, AnOnAxisSceneGivesTheReconstructionItself) {
+  const Scene s = frontal(1.0);
+  cv::Mat recon = cv::Mat::zeros(41, 41, CV_64F);
+  render_glyph("latin-F", 21).copyTo(recon(cv::Rect(10, 10, 21, 21)));
+  const Rectified r = rectify(s, recon);
+  const Eigen::Matrix2d J = jacobian_px_per_m(s);
+  EXPECT_NEAR(r.pitch_m * J(0, 0), 1.0, 1e-9);
+  const Registration reg = register_to_truth(r.image, recon);
+  EXPECT_LT(reg.error, 0.05);
+  EXPECT_FALSE(reg.twin);
+  EXPECT_EQ(r.beyond_validity, 0);
+}
+
+// iic predict of a tilted glyph of known size, rectified at the albedo's
+// pitch, gives back the albedo (not its twin, not mirrored) and its size to
+// within one resolution cell, by the exact map and by its first order.
+TEST(Rectify, APredictedTiltedGlyphRectifiesToItsAlbedo) {
+  const Scene s = tilted();
+  const cv::Mat albedo = render_glyph("latin-F", 32);
+  const double pitch = 400e-6;  // 2-3 reconstruction pixels per albedo pixel: well sampled
+  const auto [ex, ey] = albedo_extent_m(albedo, pitch);
+  for (bool exact : {true, false}) {
+    PredictOptions po;
+    po.exact = exact;
+    po.supersample = 8;  // sub-points closer than a pixel of the prediction: no gaps in the splat
+    const Prediction p = predict_image(s, albedo, pitch, po);
+    RectifyOptions ro;
+    ro.exact = exact, ro.pitch_m = pitch;
+    const Rectified r = rectify(s, p.image, ro);
+    const Registration reg = register_to_truth(r.image, albedo);
+    EXPECT_LT(reg.error, 0.05) << (exact ? "exact" : "first order");
+    EXPECT_FALSE(reg.twin);
+    EXPECT_NEAR(r.extent_x_m, ex, r.dx_m) << exact;
+    EXPECT_NEAR(r.extent_y_m, ey, r.dy_m) << exact;
+    // The prediction is foreshortened: its u extent is not the albedo's.
+    EXPECT_LT(p.extent_u_px / p.extent_v_px, 0.8);
+  }
+}
+
+// The round trip through phase retrieval: the exact autocorrelation of a
+// tilted bar's predicted image, HIO, rectify: the bar's size in metres
+// within one resolution cell (the twin of a bar is a bar).
+TEST(Rectify, ARoundTripThroughPhaseRetrievalRecoversTheObjectsSize) {
+  const Scene s = tilted();
+  cv::Mat albedo = cv::Mat::zeros(40, 40, CV_64F);
+  albedo(cv::Rect(8, 14, 24, 12)).setTo(1.0);
+  const double pitch = 150e-6;
+  const auto [ex, ey] = albedo_extent_m(albedo, pitch);
+  const Prediction p = predict_image(s, albedo, pitch);
+  HioOptions ho;
+  ho.starts = 4, ho.threads = 1;
+  const HioSummary h = solve_hio(autocorrelation(p.image), ho);
+  RectifyOptions ro;
+  ro.exact = false;
+  const Rectified r = rectify(s, h.best, ro);
+  EXPECT_NEAR(r.extent_x_m, ex, r.dx_m);
+  EXPECT_NEAR(r.extent_y_m, ey, r.dy_m);
+}
+
+TEST(Rectify, EdgeOnPosesAndBadPitchesAreErrors) {
+  Scene edge = frontal(1.0);
+  edge.R = rotation_from_pose_deg(90, 0, 0);  // the x axis along the line of sight
+  const cv::Mat recon = cv::Mat::ones(9, 9, CV_64F);
+  EXPECT_THROW(rectify(edge, recon), InputError);
+  RectifyOptions bad;
+  bad.pitch_m = -1e-6;
+  EXPECT_THROW(rectify(frontal(1.0), recon, bad), InputError);
+  bad.pitch_m = 1e-12;  // a grid of millions of pixels a side
+  EXPECT_THROW(rectify(frontal(1.0), recon, bad), InputError);
 }

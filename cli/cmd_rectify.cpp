@@ -1,0 +1,85 @@
+// iic rectify: a reconstruction mapped back through the imaging operator to
+// the object plane, in millimetres.
+#include <iostream>
+
+#include "cli/commands.h"
+#include "cli/common.h"
+#include "cli/geometry_json.h"
+#include "io/atomic_file.h"
+#include "io/error.h"
+#include "io/image_io.h"
+#include "io/plot.h"
+#include "physics/autocorr.h"
+#include "physics/rectify.h"
+
+namespace iic::cli {
+
+namespace {
+
+nlohmann::json rectified_json(const Rectified& r, const std::string& file) {
+  return {{"file", file},
+          {"pitch_m", r.pitch_m},
+          {"size_px", {r.image.cols, r.image.rows}},
+          {"extent_mm", {{"x", 1e3 * r.extent_x_m}, {"y", 1e3 * r.extent_y_m}}},
+          {"outside_fraction", r.outside_fraction},
+          {"beyond_validity_points", r.beyond_validity},
+          {"reference_point_px", {r.centre_px.x, r.centre_px.y}},
+          {"notes", r.notes}};
+}
+
+}  // namespace
+
+int cmd_rectify(int argc, char** argv) {
+  cxxopts::Options o("iic rectify", "A reconstruction mapped back through the imaging operator to the object plane (mm).");
+  add_common_options(o);
+  o.add_options()("recon", "reconstruction image (TIFF/PNG), e.g. recon_dip.tiff", cxxopts::value<std::string>())(
+      "pitch", "metres per object-plane pixel (default: the finest the reconstruction supports)", cxxopts::value<double>())(
+      "first-order", "the first-order map (the Jacobian, Eq. 7) instead of the exact one (Eq. 5)")(
+      "out", "output folder", cxxopts::value<std::string>());
+  const auto r = parse(o, argc, argv);
+  if (r.count("help")) return std::cout << o.help(), 0;
+  apply_runtime_options(r);
+  if (!r.count("config") || !r.count("recon") || !r.count("out"))
+    throw InputError("--config (a scene), --recon and --out are required");
+  const Config cfg = load_config(r);
+  const Scene scene = scene_from_config(cfg.section("scene"));
+  const std::string path = r["recon"].as<std::string>();
+  const cv::Mat recon = read_image(path);
+  require_finite(recon, path);
+  RectifyOptions opt;
+  opt.exact = r.count("first-order") == 0;
+  if (r.count("pitch")) {
+    opt.pitch_m = r["pitch"].as<double>();
+    if (!(opt.pitch_m > 0)) throw InputError("--pitch " + std::to_string(opt.pitch_m) + ": expected metres per pixel > 0");
+  }
+  // A reconstruction is known up to a shift and the 180-degree twin: both
+  // are rectified, about the reconstruction's centroid.
+  const Rectified as_given = rectify(scene, recon, opt);
+  const Rectified twin = rectify(scene, rotate180(recon), opt);
+  RunRecord rec("rectify", argc, argv);
+  rec.open(r["out"].as<std::string>());
+  write_tiff_f32(rec.path("rectified.tiff"), as_given.image);
+  write_tiff_f32(rec.path("rectified_twin.tiff"), twin.image);
+  const double mm = 1e3;
+  write_axes_montage(rec.path("rectified.png"),
+                     {{"reconstruction (as given)", recon, 1.0, "px", "u", "v"},
+                      {"rectified", as_given.image, mm * as_given.pitch_m, "mm"},
+                      {"rectified 180-degree twin", twin.image, mm * twin.pitch_m, "mm"}});
+  rec.summary()["input"] = path;
+  rec.summary()["map"] = opt.exact ? "exact" : "first-order";
+  rec.summary()["rectified"] = rectified_json(as_given, "rectified.tiff");
+  rec.summary()["twin"] = rectified_json(twin, "rectified_twin.tiff");
+  rec.summary()["twin_note"] = "rectified_twin.tiff is the reconstruction turned by 180 degrees, then rectified: phase "
+                               "retrieval cannot tell the object from this twin";
+  rec.summary()["resolution_mm"] = {{"dx", mm * as_given.dx_m}, {"dy", mm * as_given.dy_m}};
+  rec.summary()["resolution"] = resolution_json(scene);
+  rec.finish(cfg);
+  for (const auto& n : as_given.notes) std::cout << "note: " << n << "\n";
+  std::cout << "object extent " << mm * as_given.extent_x_m << " mm (x) x " << mm * as_given.extent_y_m
+            << " mm (y), each +- one resolution cell (dx " << mm * as_given.dx_m << " mm, dy " << mm * as_given.dy_m
+            << " mm); pitch " << mm * as_given.pitch_m << " mm; " << 100 * as_given.outside_fraction
+            << " % of the object plane outside the reconstruction; wrote " << rec.dir() << "/rectified.tiff\n";
+  return 0;
+}
+
+}  // namespace iic::cli
