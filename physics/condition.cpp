@@ -6,6 +6,7 @@
 #include <functional>
 #include <limits>
 #include <sstream>
+#include <tuple>
 
 #include <opencv2/imgproc.hpp>
 
@@ -246,11 +247,14 @@ void lines_step(Conditioned& out, const ConditionOptions& opt) {
   }
 }
 
-// Half-extent (rows, cols) of the lags above `thr` in `smooth`: the
-// connected region around the zero lag, and every other region whose peak
-// exceeds `peak_thr` (a sparse object's autocorrelation is isolated peaks,
-// each as much part of the support as the centre).
-std::pair<int, int> support_half_extent(const cv::Mat& smooth, double thr, double peak_thr) {
+// Half-extents (rows, cols) of the lags above `thr` in `smooth`: of the
+// connected region around the zero lag, and of every other region whose
+// peak exceeds `peak_thr` (a sparse object's autocorrelation is isolated
+// peaks, each as much part of the support as the centre). -1: none.
+struct SupportRegions {
+  int centre_rows = -1, centre_cols = -1, peaks_rows = -1, peaks_cols = -1;
+};
+SupportRegions support_regions(const cv::Mat& smooth, double thr, double peak_thr) {
   const int n = smooth.rows, c = n / 2;
   cv::Mat labels;
   const int count = cv::connectedComponents(smooth > thr, labels, 8, CV_32S);
@@ -261,41 +265,45 @@ std::pair<int, int> support_half_extent(const cv::Mat& smooth, double thr, doubl
       label_peak[l] = std::max(label_peak[l], smooth.at<double>(r, q));
     }
   const int centre = labels.at<int>(c, c);
-  int hr = 0, hc = 0;
+  SupportRegions s;
   for (int r = 0; r < n; ++r)
     for (int q = 0; q < n; ++q) {
       const int l = labels.at<int>(r, q);
-      if (l > 0 && (l == centre || label_peak[l] > peak_thr))
-        hr = std::max(hr, std::abs(r - c)), hc = std::max(hc, std::abs(q - c));
+      if (l == 0) continue;
+      if (l == centre) s.centre_rows = std::max(s.centre_rows, std::abs(r - c)), s.centre_cols = std::max(s.centre_cols, std::abs(q - c));
+      else if (label_peak[l] > peak_thr)
+        s.peaks_rows = std::max(s.peaks_rows, std::abs(r - c)), s.peaks_cols = std::max(s.peaks_cols, std::abs(q - c));
     }
-  return {hr, hc};
+  return s;
 }
 
 // The lags above a threshold end short of the true support, the more so
 // the lower the SNR. A stroke of length L in an object whose zero lag is A0
 // gives an autocorrelation ridge along it that falls linearly, w (L - lag),
 // with w L <= A0; where it crosses the threshold r A0, at lag t, w (L - t) =
-// r A0 >= r w L, so L >= t / (1 - r) (equal for a lone stroke). At high SNR
-// (r small) this changes little; uncorrected, the short exposures of the
-// real series gave half the long exposures' extent at SNR 8 and a few
-// pixels at SNR 2: a latent too small for the object. At r >= 1 the
-// threshold hides the object altogether: the whole input is kept. Widened
-// per axis, capped at the input's half-size.
-void widen_for_threshold(int& hr, int& hc, double r, int cap, ConditionReport& rep) {
+// r A0 >= r w L, so L >= t / (1 - r) (equal for a lone stroke). So the
+// region around the zero lag (r = threshold / its smoothed centre, < 1
+// there) is widened by 1 / (1 - r), capped at the input's half-size, when
+// it is the whole support; where isolated peaks count too, they give the
+// extent, where they are, and nothing is widened. At
+// high SNR (r small) this changes little; uncorrected, the short exposures
+// of the real series gave half the long exposures' extent at SNR 8 and a
+// few pixels at SNR 2: a latent too small for the object.
+std::pair<int, int> widened_half_extent(const SupportRegions& s, double r, int cap, ConditionReport& rep) {
+  int hr = std::max(0, s.peaks_rows), hc = std::max(0, s.peaks_cols);
+  if (s.centre_rows < 0) return {hr, hc};
+  // Isolated peaks: a sparse or fragmented object, its extent that of the
+  // outermost peaks, and the region around the zero lag no stroke's ridge
+  // (for a point cloud, the zero lag's blob alone).
+  if (s.peaks_rows >= 0) return {std::max(hr, s.centre_rows), std::max(hc, s.centre_cols)};
   rep.support_threshold_ratio = r;
-  if (!(r < 1)) {
-    hr = hc = cap;
-    rep.steps.push_back("support: the threshold is at or above the peak (" + fmt(r) +
-                        " x the peak): the object's extent cannot be seen; the whole input kept");
-    return;
-  }
   auto widen = [&](int h) { return std::min(cap, int(std::lround(h / (1 - r)))); };  // lags are whole
-  const int wr = widen(hr), wc = widen(hc);
-  if (wr != hr || wc != hc)
-    rep.steps.push_back("support: half-extent " + std::to_string(hc) + " x " + std::to_string(hr) +
-                        " lags above the threshold, widened by 1 / (1 - " + fmt(r) + ") for the tail below it to " +
-                        std::to_string(wc) + " x " + std::to_string(wr));
-  hr = wr, hc = wc;
+  const int wr = widen(s.centre_rows), wc = widen(s.centre_cols);
+  if (wr != s.centre_rows || wc != s.centre_cols)
+    rep.steps.push_back("support: the region around the zero lag spans " + std::to_string(s.centre_cols) + " x " +
+                        std::to_string(s.centre_rows) + " lags above the threshold, widened by 1 / (1 - " + fmt(r) +
+                        ") for the tail below it to " + std::to_string(wc) + " x " + std::to_string(wr));
+  return {std::max(hr, wr), std::max(hc, wc)};
 }
 
 void support_step(Conditioned& out, const ConditionOptions& opt) {
@@ -311,8 +319,18 @@ void support_step(Conditioned& out, const ConditionOptions& opt) {
   // Exact: every lag above round-off is the object's (a faint far glint
   // too), and the unsmoothed lags say where.
   if (rep.exact) thr = peak_thr = kExactTolerance * std::abs(a.at<double>(c, c));
-  auto [hr, hc] = support_half_extent(rep.exact ? cv::Mat(cv::abs(a)) : smooth, thr, peak_thr);
-  if (!rep.exact) widen_for_threshold(hr, hc, peak > 0 ? thr / peak : HUGE_VAL, c, rep);
+  const SupportRegions regions = support_regions(rep.exact ? cv::Mat(cv::abs(a)) : smooth, thr, peak_thr);
+  int hr, hc;
+  if (regions.centre_rows < 0 && regions.peaks_rows < 0) {
+    // Nothing above the threshold: the object's extent cannot be seen.
+    hr = hc = c;
+    rep.steps.push_back("support: no lag stands above the threshold (" + fmt(thr) + ", the smoothed zero lag " +
+                        fmt(peak) + "): the extent cannot be seen; the whole input kept");
+  } else if (rep.exact) {
+    hr = std::max(regions.centre_rows, regions.peaks_rows), hc = std::max(regions.centre_cols, regions.peaks_cols);
+  } else {
+    std::tie(hr, hc) = widened_half_extent(regions, thr / peak, c, rep);
+  }
   hr += opt.support_margin, hc += opt.support_margin;
   rep.support_half_rows = std::min(hr, c);
   rep.support_half_cols = std::min(hc, c);

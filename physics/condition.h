@@ -78,8 +78,10 @@ struct ConditionReport {
   int support_half_rows = 0, support_half_cols = 0;  // autocorrelation support half-extent (lags)
   int object_extent_rows = 0, object_extent_cols = 0; // = half-extent + 1
   int latent_size = 0;             // N: the output is (2N-1) x (2N-1)
-  // The support threshold over the (smoothed) peak; the extent above it was
-  // widened by 1 / (1 - ratio) (condition.cpp, widen_for_threshold).
+  // The support threshold over the smoothed zero lag; the region around the
+  // zero lag was widened by 1 / (1 - ratio) (condition.cpp,
+  // widened_half_extent). 0: no such region (nothing there above the
+  // threshold, or an exact input).
   double support_threshold_ratio = 0;
   double spectrum_sigma = 0;       // the power spectrum's noise level (before the floor)
   double spectrum_floor = 0;       // subtracted from it (spectrum_floor x sigma)

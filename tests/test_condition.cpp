@@ -225,9 +225,11 @@ TEST(Condition, SupportKeepsAStrokesLengthAsTheSnrFalls) {
     EXPECT_LE(r.object_extent_cols, length + 4) << sigma << " ratio " << ratio;
     if (ratio > 0.1) EXPECT_GT(r.object_extent_cols, unwidened + 3) << sigma;
   }
-  // Noise alone: the threshold is above the peak; the whole input is kept.
+  // Noise alone: nothing stands above the threshold; the whole input is kept.
   const Conditioned noise = condition_autocorr(test::gaussian_noise(127, 1.0, 99));
-  EXPECT_GE(noise.report.support_threshold_ratio, 1);
+  bool said = false;
+  for (const auto& step : noise.report.steps) said = said || step.find("cannot be seen") != std::string::npos;
+  EXPECT_TRUE(said) << noise.report.steps.back();
   EXPECT_EQ(noise.report.latent_size, 64);
   EXPECT_EQ(noise.autocorr.rows, 127);
 }
