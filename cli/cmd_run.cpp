@@ -14,10 +14,12 @@
 #include "io/error.h"
 #include "io/image_io.h"
 #include "io/interrupt.h"
+#include "io/plot.h"
 #include "io/roi.h"
 #include "physics/autocorr.h"
 #include "physics/frontend.h"
 #include "physics/glint.h"
+#include "physics/rectify.h"
 #include "physics/scene.h"
 
 namespace iic::cli {
@@ -183,6 +185,51 @@ ReconstructOutcome reconstruct_stage(ReconstructSetup& setup, RunState& st) {
   return out;
 }
 
+// Why the reconstructions cannot be mapped back to the object plane, or ""
+// when they can: the scene must give the geometry, and simulated data must
+// have passed through it.
+std::string rectify_skip_reason(const Config& cfg, const ReconstructOutcome& out) {
+  if (!cfg.root().has("scene")) return "no scene: section, so no geometry to map back through";
+  if (out.methods.empty()) return "no reconstruction";
+  if (has_simulation(cfg) && !(cfg.section("simulate").get_double("pitch", 0) > 0))
+    return "the simulated object did not pass through the imaging operator (simulate.pitch: 0)";
+  return "";
+}
+
+// Each reconstruction through the inverse of the imaging operator: the
+// object in mm (docs/physics.md, "Rectified object").
+void rectify_stage(const Config& cfg, const ReconstructOutcome& out, RunState& st) {
+  const std::string skip = rectify_skip_reason(cfg, out);
+  if (!skip.empty()) {
+    st.stages.push_back({"rectify", false, skip});
+    return;
+  }
+  const Scene scene = scene_from_config(cfg.section("scene"));
+  std::vector<AxesPanel> panels;
+  nlohmann::json j;
+  std::string sizes;
+  for (const auto& m : out.methods) {
+    const Rectified r = rectify(scene, m.recon);
+    write_tiff_f32(st.rec.path("rectified_" + m.method + ".tiff"), r.image);
+    panels.push_back({m.method + " reconstruction", m.recon, 1.0, "px", "u", "v"});
+    panels.push_back({m.method + " on the object plane", r.image, 1e3 * r.pitch_m, "mm"});
+    j[m.method] = {{"file", "rectified_" + m.method + ".tiff"},
+                   {"pitch_m", r.pitch_m},
+                   {"extent_mm", {{"x", 1e3 * r.extent_x_m}, {"y", 1e3 * r.extent_y_m}}},
+                   {"resolution_mm", {{"dx", 1e3 * r.dx_m}, {"dy", 1e3 * r.dy_m}}},
+                   {"outside_fraction", r.outside_fraction}};
+    sizes += (sizes.empty() ? "" : "; ") + m.method + " " + num(1e3 * r.extent_x_m) + " x " + num(1e3 * r.extent_y_m) + " mm";
+  }
+  write_axes_montage(st.rec.path("rectified.png"), panels, 200);
+  if (!st.truth.empty()) {  // the truth through the same map: the extent to expect
+    const Rectified t = rectify(scene, st.truth);
+    j["truth_extent_mm"] = {{"x", 1e3 * t.extent_x_m}, {"y", 1e3 * t.extent_y_m}};
+  }
+  st.summary()["rectified"] = j;
+  st.stages.push_back({"rectify", true, "the scene gives the geometry: each reconstruction mapped back to the object plane (" +
+                                            sizes + ", +- dx, dy)"});
+}
+
 // report.md: which stages ran and why, the resolution, the results.
 std::string report_markdown(const Config& cfg, RunState& st, const ReconstructOutcome& out) {
   std::ostringstream md;
@@ -209,6 +256,22 @@ std::string report_markdown(const Config& cfg, RunState& st, const ReconstructOu
   // The solvers' own one-line reports: iterations, best start, whether DIP's polish was kept.
   for (const auto& m : out.methods) md << "- " << m.report << "\n";
   md << "\n![montage](montage.png)\n\n![error against time](error_vs_time.png)\n";
+  if (st.summary().contains("rectified")) {
+    const auto& j = st.summary()["rectified"];
+    md << "\n## On the object plane\n\nEach reconstruction mapped back through the imaging operator (exact map; a "
+          "reconstruction is known up to a shift and the 180-degree twin: `iic rectify` writes both).\n\n"
+          "| method | extent x (mm) | extent y (mm) | resolution dx, dy (mm) |\n|---|---|---|---|\n";
+    for (const auto& m : out.methods) {
+      const auto& r = j[m.method];
+      md << "| " << m.method << " | " << num(r["extent_mm"]["x"].get<double>()) << " | "
+         << num(r["extent_mm"]["y"].get<double>()) << " | " << num(r["resolution_mm"]["dx"].get<double>()) << ", "
+         << num(r["resolution_mm"]["dy"].get<double>()) << " |\n";
+    }
+    if (j.contains("truth_extent_mm"))
+      md << "| truth | " << num(j["truth_extent_mm"]["x"].get<double>()) << " | " << num(j["truth_extent_mm"]["y"].get<double>())
+         << " | |\n";
+    md << "\n![object plane](rectified.png)\n";
+  }
   if (out.conditioned) {
     md << "\n## Conditioning\n\n";
     for (const auto& s : out.condition_report.steps) md << "- " << s << "\n";
@@ -260,6 +323,7 @@ int cmd_run(int argc, char** argv) {
   } else {
     glint_stage(cfg.section("glint"), st);
     out = reconstruct_stage(setup, st);
+    rectify_stage(cfg, out, st);
   }
 
   write_text_atomically(rec.path("report.md"), report_markdown(cfg, st, out));

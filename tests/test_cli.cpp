@@ -544,6 +544,17 @@ TEST(Run, DefaultConfigProducesItsReport) {
   EXPECT_FALSE(j["reconstruction"]["methods"]["dip"]["polish"]["ran"].get<bool>());
   EXPECT_GT(j["reconstruction"]["methods"]["dip"]["polish"]["noise_fourier_error"].get<double>(),
             j["reconstruction"]["methods"]["dip"]["polish"]["tolerance"].get<double>());
+  // The scene gives the geometry: each reconstruction on the object plane,
+  // its size near the truth's through the same map.
+  for (const char* f : {"rectified_hio.tiff", "rectified_dip.tiff", "rectified.png"})
+    EXPECT_TRUE(fs::exists(d / ("run/" + std::string(f)))) << f;
+  EXPECT_NE(report.find("| rectify | yes |"), std::string::npos) << report;
+  const auto& rect = j["rectified"];
+  for (const char* axis : {"x", "y"}) {
+    const double truth = rect["truth_extent_mm"][axis].get<double>();
+    EXPECT_GT(truth, 1.0) << axis;
+    EXPECT_NEAR(rect["dip"]["extent_mm"][axis].get<double>(), truth, 0.25 * truth) << axis;
+  }
 }
 
 TEST(Run, WithoutAConfigItRunsTheBundledDefaultSceneFromAnyFolder) {
