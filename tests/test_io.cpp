@@ -6,6 +6,7 @@
 #endif
 
 #include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <cstdlib>
 #include <filesystem>
@@ -13,6 +14,7 @@
 
 #include <opencv2/imgcodecs.hpp>
 
+#include "io/plot.h"
 #include "io/atomic_file.h"
 #include "io/config.h"
 #include "io/error.h"
@@ -316,4 +318,18 @@ TEST(Config, AKeyGivenTwiceAndAnIntOutOfRangeAreErrors) {
   } catch (const InputError& e) {
     EXPECT_NE(std::string(e.what()).find("element 3, '1e999', is not a finite number"), std::string::npos) << e.what();
   }
+}
+
+// Axis ticks are round numbers: 1, 2 or 5 x 10^k, about the asked count.
+TEST(Plot, TickStepsAreRoundNumbers) {
+  for (double range : {0.013, 0.7, 3.0, 8.2, 11.0, 64.0, 250.0, 9.9e5}) {
+    const double step = round_tick_step(range, 4);
+    const double mantissa = step / std::pow(10, std::floor(std::log10(step) + 1e-12));
+    EXPECT_TRUE(std::abs(mantissa - 1) < 1e-9 || std::abs(mantissa - 2) < 1e-9 || std::abs(mantissa - 5) < 1e-9)
+        << range << " -> " << step;
+    EXPECT_GE(range / step, 1.5) << range;
+    EXPECT_LE(range / step, 4.0 + 1e-9) << range;
+  }
+  EXPECT_DOUBLE_EQ(round_tick_step(8.0, 4), 2.0);
+  EXPECT_DOUBLE_EQ(round_tick_step(0.0, 4), 1.0);  // degenerate: no crash
 }
