@@ -75,6 +75,20 @@ cv::Mat read_truth(const cxxopts::ParseResult& r) {
   return t;
 }
 
+// A truth far larger or smaller than the reconstruction is scored all the
+// same (the registration works on the truth's grid), but the figure then
+// says little about the object: say so.
+std::string truth_size_note(const cv::Mat& truth, const ReconstructOutcome& o) {
+  if (truth.empty() || o.methods.empty()) return "";
+  const cv::Mat& rec = o.methods.front().recon;
+  const double ratio = double(std::max(truth.cols, truth.rows)) / std::max(1, std::max(rec.cols, rec.rows));
+  if (ratio <= 2 && ratio >= 0.5) return "";
+  return "the truth is " + std::to_string(truth.cols) + " x " + std::to_string(truth.rows) + " px, the reconstruction " +
+         std::to_string(rec.cols) + " x " + std::to_string(rec.rows) +
+         " px: the registered error compares them on the truth's grid, where the sizes differ by more than 2x; give "
+         "the truth at the reconstruction's scale (the object's pixels, not the albedo's)";
+}
+
 void print_outcome(const ReconstructOutcome& o) {
   if (o.conditioned)
     for (const auto& s : o.condition_report.steps) std::cout << "condition: " << s << "\n";
@@ -114,8 +128,11 @@ int cmd_reconstruct(int argc, char** argv) {
   rec.summary() = outcome_json(out);
   rec.summary()["seed"] = setup.dip.seed;
   rec.summary()["input"] = r["autocorr"].as<std::string>();
+  const std::string note = truth_size_note(setup.truth, out);
+  if (!note.empty()) rec.summary()["truth_note"] = note;
   rec.finish(cfg);
   print_outcome(out);
+  if (!note.empty()) std::cout << "note: " << note << "\n";
   return out.interrupted ? 130 : 0;
 }
 

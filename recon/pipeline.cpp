@@ -112,15 +112,27 @@ double seconds_to_within(const std::vector<IterationRecord>& records, int best_s
 }
 
 cv::Mat labelled_row(const std::vector<std::pair<std::string, cv::Mat>>& tiles, int tile) {
+  // Every title gets as many lines as the longest: the images stay in a row.
+  auto lines_of = [](const std::string& label) {
+    std::vector<std::string> lines;
+    std::stringstream ss(label);
+    for (std::string l; std::getline(ss, l, '\n');) lines.push_back(l);
+    return lines;
+  };
+  size_t rows = 1;
+  for (const auto& t : tiles) rows = std::max(rows, lines_of(t.first).size());
+  const int head = 10 + 15 * int(rows);
   std::vector<cv::Mat> cols;
   for (const auto& [label, img8] : tiles) {
     cv::Mat colour, scaled;
     if (img8.channels() == 1) cv::cvtColor(img8, colour, cv::COLOR_GRAY2BGR);
     else colour = img8;
     cv::resize(colour, scaled, cv::Size(tile, tile), 0, 0, cv::INTER_NEAREST);
-    cv::Mat cell(tile + 24, tile + 6, CV_8UC3, cv::Scalar(255, 255, 255));
-    scaled.copyTo(cell(cv::Rect(3, 24, tile, tile)));
-    cv::putText(cell, label, {4, 16}, cv::FONT_HERSHEY_SIMPLEX, 0.42, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
+    cv::Mat cell(tile + head, tile + 6, CV_8UC3, cv::Scalar(255, 255, 255));
+    scaled.copyTo(cell(cv::Rect(3, head, tile, tile)));
+    const auto lines = lines_of(label);
+    for (size_t k = 0; k < lines.size(); ++k)
+      cv::putText(cell, lines[k], {4, 16 + 15 * int(k)}, cv::FONT_HERSHEY_SIMPLEX, 0.42, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
     cols.push_back(cell);
   }
   cv::Mat row;
@@ -128,19 +140,30 @@ cv::Mat labelled_row(const std::vector<std::pair<std::string, cv::Mat>>& tiles, 
   return row;
 }
 
-void write_montage(const std::string& path, const cv::Mat& measured, const std::vector<MethodOutcome>& methods) {
+// Titled columns: the measured estimate, the truth (when given), each
+// reconstruction (registered onto the truth when given: shift and twin
+// fitted, so the columns line up) with its errors named, and each
+// reconstruction's autocorrelation. Every tile is drawn at one size; the
+// titles give the pixel sizes.
+void write_montage(const std::string& path, const cv::Mat& measured, const std::vector<MethodOutcome>& methods,
+                   const cv::Mat& truth) {
   PreviewOptions sq;
   sq.contrast = Contrast::kSqrt;
-  std::vector<std::pair<std::string, cv::Mat>> tiles = {{"measured autocorr (sqrt)", to_preview_8u(measured, sq)}};
+  auto size_of = [](const cv::Mat& m) { return std::to_string(m.cols) + " x " + std::to_string(m.rows) + " px"; };
+  std::vector<std::pair<std::string, cv::Mat>> tiles = {
+      {"measured autocorr\n(sqrt, " + size_of(measured) + ")", to_preview_8u(measured, sq)}};
+  if (!truth.empty()) tiles.push_back({"truth\n(" + size_of(truth) + ")", to_preview_8u(truth)});
   for (const auto& m : methods) {
     const cv::Mat shown = m.has_truth ? m.registration.aligned : m.recon;
     std::ostringstream lab;
     lab.precision(3);
-    lab << m.method;
-    if (m.has_truth) lab << " err " << m.registration.error;
+    lab << m.method << " (" << size_of(m.recon) << ")\n";
+    if (m.has_truth) lab << "registered error " << m.registration.error << "\n";
+    lab << "data error " << m.data_error;
     tiles.push_back({lab.str(), to_preview_8u(shown)});
   }
-  for (const auto& m : methods) tiles.push_back({m.method + " autocorr (sqrt)", to_preview_8u(autocorrelation(m.recon), sq)});
+  for (const auto& m : methods)
+    tiles.push_back({m.method + " autocorr\n(sqrt)", to_preview_8u(autocorrelation(m.recon), sq)});
   write_png_8u(path, labelled_row(tiles));
 }
 
@@ -343,7 +366,7 @@ ReconstructOutcome run_reconstruction(const ReconstructSetup& setup, const std::
     out.methods.push_back(std::move(m));
     if (out.interrupted) break;  // keep what finished; do not start another method
   }
-  write_montage(dir + "/montage.png", out.input, out.methods);
+  write_montage(dir + "/montage.png", out.input, out.methods, setup.truth);
   write_error_vs_time(dir, out.methods);
   return out;
 }

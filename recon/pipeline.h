@@ -88,9 +88,11 @@ double seconds_to_within(const std::vector<IterationRecord>& records, int best_s
 nlohmann::json outcome_json(const ReconstructOutcome& o);
 nlohmann::json condition_report_json(const ConditionReport& r);
 
-// Montage: measured autocorrelation | each reconstruction (registered to the
-// truth when given) | each reconstruction's autocorrelation, labelled.
-void write_montage(const std::string& path, const cv::Mat& measured, const std::vector<MethodOutcome>& methods);
+// Montage, a titled column each: measured autocorrelation | the truth (when
+// given) | each reconstruction (registered to the truth when given) with its
+// registered and data errors | each reconstruction's autocorrelation.
+void write_montage(const std::string& path, const cv::Mat& measured, const std::vector<MethodOutcome>& methods,
+                   const cv::Mat& truth = cv::Mat());
 
 // error_vs_time.csv (method,seconds,error) and .png (log seconds): image error
 // with a truth, data error otherwise.

@@ -16,6 +16,7 @@
 
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "io/image_io.h"
 #include "physics/autocorr.h"
@@ -218,6 +219,9 @@ TEST(Cli, ReconstructBothWritesEveryFile) {
                         "montage.png", "error_vs_time.csv", "error_vs_time.png", "summary.json", "config.yaml",
                         "conditioned.tiff", "mask.tiff"})
     EXPECT_TRUE(fs::exists(d / ("out/" + std::string(f)))) << f;
+  // The montage's columns: measured, truth, two reconstructions, their two autocorrelations.
+  const cv::Mat montage = cv::imread(d / "out/montage.png");
+  EXPECT_EQ(montage.cols, 6 * (180 + 6));
   const std::string trace = iic::test::read_file(d / "out/trace_dip.csv");
   EXPECT_EQ(trace.substr(0, trace.find('\n')), "run,iter,seconds,loss,data_error,image_error,holdout_error");
   // No "nan" cell: a value not computed at an iteration is left empty.
@@ -233,6 +237,27 @@ TEST(Cli, ReconstructBothWritesEveryFile) {
   const Result m = iic_cmd("metrics --recon " + (d / "out/recon_hio.tiff") + " --truth " + (d / "truth.tiff") + " --json");
   ASSERT_EQ(m.code, 0) << m.out;
   EXPECT_NEAR(nlohmann::json::parse(m.out)["registered_error"].get<double>(), j["methods"]["hio"]["registered_error"].get<double>(), 1e-6);
+}
+
+// A truth at another scale than the reconstruction (a 512 px albedo
+// against a 16 px latent) is scored, with a note saying why the figure
+// says little.
+TEST(Cli, ATruthFarLargerThanTheReconstructionIsNoted) {
+  TempDir d;
+  const cv::Mat t = render_glyph("latin-F", 16);
+  write_tiff_f32(d / "ac.tiff", autocorrelation(t));
+  cv::Mat big;
+  cv::resize(t, big, cv::Size(512, 512), 0, 0, cv::INTER_NEAREST);
+  write_tiff_f32(d / "big.tiff", big);
+  const Result r = iic_cmd("reconstruct --autocorr " + (d / "ac.tiff") + " --truth " + (d / "big.tiff") +
+                           " --method hio --set hio.starts=1 --out " + (d / "o"));
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("note: the truth is 512 x 512 px"), std::string::npos) << r.out;
+  EXPECT_TRUE(read_json(d / "o/summary.json").contains("truth_note"));
+  write_tiff_f32(d / "t.tiff", t);  // the same scale: no note
+  const Result same = iic_cmd("reconstruct --autocorr " + (d / "ac.tiff") + " --truth " + (d / "t.tiff") +
+                              " --method hio --set hio.starts=1 --out " + (d / "o2"));
+  EXPECT_EQ(same.out.find("note: the truth"), std::string::npos) << same.out;
 }
 
 TEST(Cli, ReconstructAutoWritesItsChoiceAndTheCriterion) {

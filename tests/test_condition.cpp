@@ -223,7 +223,9 @@ TEST(Condition, SupportKeepsAStrokesLengthAsTheSnrFalls) {
     const int unwidened = int(std::lround((length - 1) * (1 - ratio)));
     EXPECT_GE(r.object_extent_cols, length - 2) << sigma << " ratio " << ratio;
     EXPECT_LE(r.object_extent_cols, length + 4) << sigma << " ratio " << ratio;
-    if (ratio > 0.1) EXPECT_GT(r.object_extent_cols, unwidened + 3) << sigma;
+    if (ratio > 0.1) {
+      EXPECT_GT(r.object_extent_cols, unwidened + 3) << sigma;
+    }
   }
   // Noise alone: nothing stands above the threshold; the whole input is kept.
   const Conditioned noise = condition_autocorr(test::gaussian_noise(127, 1.0, 99));
