@@ -1,5 +1,6 @@
 #include "io/plot.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 
@@ -8,6 +9,61 @@
 #include "io/image_io.h"
 
 namespace iic {
+
+double round_tick_step(double range, int ticks) {
+  if (!(range > 0) || !std::isfinite(range)) return 1;
+  // The 1-2-5 step nearest (by ratio) to range / ticks: between about 2.5
+  // and 6.3 ticks for 4 asked, never a single one.
+  const double raw = range / std::max(1, ticks), decade = std::pow(10, std::floor(std::log10(raw)));
+  double best = decade;
+  for (double m : {1.0, 2.0, 5.0, 10.0})
+    if (std::abs(std::log(m * decade / raw)) < std::abs(std::log(best / raw))) best = m * decade;
+  return best;
+}
+
+namespace {
+
+std::string tick_text(double v, double step) {
+  char buf[32];
+  const int decimals = std::max(0, -int(std::floor(std::log10(step) + 1e-9)));
+  std::snprintf(buf, sizeof buf, "%.*f", decimals, std::abs(v) < 0.5 * step ? 0.0 : v);
+  return buf;
+}
+
+struct Tick {
+  double at;  // in the plotted coordinate (log10 of the value on a log axis)
+  std::string text;
+};
+
+// Round ticks over [lo, hi] (plotted coordinates): multiples of a 1-2-5
+// step, or on a log axis the decades (with 2 and 5 between them when the
+// range spans under two decades).
+std::vector<Tick> axis_ticks(double lo, double hi, bool log) {
+  std::vector<Tick> out;
+  if (!log) {
+    const double step = round_tick_step(hi - lo, 4);
+    for (double v = std::ceil(lo / step - 1e-9) * step; v <= hi + 1e-9 * step; v += step) out.push_back({v, tick_text(v, step)});
+    return out;
+  }
+  if (hi - lo < 1) {  // under a decade: round values, at their log positions
+    const double a = std::pow(10.0, lo), b = std::pow(10.0, hi), step = round_tick_step(b - a, 4);
+    for (double v = std::ceil(a / step - 1e-9) * step; v <= b * (1 + 1e-9); v += step)
+      if (v > 0) out.push_back({std::log10(v), tick_text(v, step)});
+    return out;
+  }
+  const std::vector<double> mantissas = hi - lo >= 2 ? std::vector<double>{1} : std::vector<double>{1, 2, 5};
+  char buf[32];
+  for (int k = int(std::floor(lo)); k <= int(std::ceil(hi)); ++k)
+    for (double m : mantissas) {
+      const double at = k + std::log10(m);
+      if (at < lo - 1e-9 || at > hi + 1e-9) continue;
+      std::snprintf(buf, sizeof buf, "%g", m * std::pow(10.0, k));
+      out.push_back({at, buf});
+    }
+  return out;
+}
+
+}  // namespace
 
 void write_line_plot(const std::string& path, const std::vector<PlotSeries>& series, const PlotOptions& opt) {
   // The legend sits above the plot box, one row per series, clear of the lines.
@@ -34,16 +90,16 @@ void write_line_plot(const std::string& path, const std::vector<PlotSeries>& ser
   auto py = [&](double y) { return int(H - B - (ty(y) - y0) / (y1 - y0) * (H - T - B)); };
   const cv::Scalar black(0, 0, 0), grey(200, 200, 200);
   cv::rectangle(img, {L, T}, {W - R, H - B}, black, 1);
-  char buf[64];
-  for (int k = 0; k <= 4; ++k) {
-    const double fx = x0 + (x1 - x0) * k / 4, fy = y0 + (y1 - y0) * k / 4;
-    const int gx = int(L + double(k) / 4 * (W - L - R)), gy = int(H - B - double(k) / 4 * (H - T - B));
+  // Round ticks (decades on a log axis), their grid lines and values.
+  for (const Tick& t : axis_ticks(x0, x1, opt.log_x)) {
+    const int gx = int(L + (t.at - x0) / (x1 - x0) * (W - L - R));
     cv::line(img, {gx, T}, {gx, H - B}, grey, 1);
+    cv::putText(img, t.text, {gx - 4 * int(t.text.size()), H - B + 18}, cv::FONT_HERSHEY_SIMPLEX, 0.4, black, 1, cv::LINE_AA);
+  }
+  for (const Tick& t : axis_ticks(y0, y1, opt.log_y)) {
+    const int gy = int(H - B - (t.at - y0) / (y1 - y0) * (H - T - B));
     cv::line(img, {L, gy}, {W - R, gy}, grey, 1);
-    std::snprintf(buf, sizeof buf, "%.3g", opt.log_x ? std::pow(10, fx) : fx);
-    cv::putText(img, buf, {gx - 20, H - B + 18}, cv::FONT_HERSHEY_SIMPLEX, 0.4, black, 1, cv::LINE_AA);
-    std::snprintf(buf, sizeof buf, "%.3g", opt.log_y ? std::pow(10, fy) : fy);
-    cv::putText(img, buf, {5, gy + 4}, cv::FONT_HERSHEY_SIMPLEX, 0.4, black, 1, cv::LINE_AA);
+    cv::putText(img, t.text, {5, gy + 4}, cv::FONT_HERSHEY_SIMPLEX, 0.4, black, 1, cv::LINE_AA);
   }
   cv::putText(img, opt.title, {L, 25}, cv::FONT_HERSHEY_SIMPLEX, 0.55, black, 1, cv::LINE_AA);
   cv::putText(img, opt.xlabel + (opt.log_x ? " (log)" : ""), {W / 2 - 60, H - 20}, cv::FONT_HERSHEY_SIMPLEX, 0.5, black, 1,
@@ -59,7 +115,9 @@ void write_line_plot(const std::string& path, const std::vector<PlotSeries>& ser
     for (size_t i = 0; i < s.x.size() && i < s.y.size(); ++i) {
       if (!ok(s.x[i], s.y[i])) continue;
       const cv::Point p(px(s.x[i]), py(s.y[i]));
-      if (have) cv::line(img, prev, p, c, 2, cv::LINE_AA);
+      // Each series thinner than the one before, drawn over it: one that
+      // lies on another (auto on the method it chose) leaves both visible.
+      if (have) cv::line(img, prev, p, c, std::max(1, 4 - int(k)), cv::LINE_AA);
       else if (s.x.size() == 1) cv::circle(img, p, 3, c, -1);
       prev = p, have = true;
     }
@@ -70,22 +128,7 @@ void write_line_plot(const std::string& path, const std::vector<PlotSeries>& ser
   write_png_8u(path, img);
 }
 
-double round_tick_step(double range, int ticks) {
-  if (!(range > 0) || !std::isfinite(range)) return 1;
-  const double raw = range / std::max(1, ticks), decade = std::pow(10, std::floor(std::log10(raw)));
-  for (double m : {1.0, 2.0, 5.0})
-    if (m * decade >= raw) return m * decade;
-  return 10 * decade;
-}
-
 namespace {
-
-std::string tick_text(double v, double step) {
-  char buf[32];
-  const int decimals = std::max(0, -int(std::floor(std::log10(step) + 1e-9)));
-  std::snprintf(buf, sizeof buf, "%.*f", decimals, std::abs(v) < 0.5 * step ? 0.0 : v);
-  return buf;
-}
 
 // One panel into `canvas` at `origin`: the image scaled to fit `side`
 // pixels, a frame, ticks and their values, the axis names, a scale bar.

@@ -20,7 +20,7 @@ struct PlotOptions {
 
 void write_line_plot(const std::string& path, const std::vector<PlotSeries>& series, const PlotOptions& opt);
 
-// A step of 1, 2 or 5 x 10^k giving about `ticks` ticks over `range`.
+// The step of 1, 2 or 5 x 10^k nearest to range / ticks (by ratio).
 double round_tick_step(double range, int ticks = 4);
 
 // Images side by side, each with its title above it and axes in its own

@@ -320,16 +320,17 @@ TEST(Config, AKeyGivenTwiceAndAnIntOutOfRangeAreErrors) {
   }
 }
 
-// Axis ticks are round numbers: 1, 2 or 5 x 10^k, about the asked count.
+// Axis ticks are round numbers: 1, 2 or 5 x 10^k, near the asked count.
 TEST(Plot, TickStepsAreRoundNumbers) {
   for (double range : {0.013, 0.7, 3.0, 8.2, 11.0, 64.0, 250.0, 9.9e5}) {
     const double step = round_tick_step(range, 4);
     const double mantissa = step / std::pow(10, std::floor(std::log10(step) + 1e-12));
     EXPECT_TRUE(std::abs(mantissa - 1) < 1e-9 || std::abs(mantissa - 2) < 1e-9 || std::abs(mantissa - 5) < 1e-9)
         << range << " -> " << step;
-    EXPECT_GE(range / step, 1.5) << range;
-    EXPECT_LE(range / step, 4.0 + 1e-9) << range;
+    EXPECT_GE(range / step, 2.5) << range;
+    EXPECT_LE(range / step, 6.4) << range;
   }
   EXPECT_DOUBLE_EQ(round_tick_step(8.0, 4), 2.0);
+  EXPECT_DOUBLE_EQ(round_tick_step(0.82, 4), 0.2);  // an error axis from 0.16 to 0.98: 0.2, 0.4, 0.6, 0.8
   EXPECT_DOUBLE_EQ(round_tick_step(0.0, 4), 1.0);  // degenerate: no crash
 }
