@@ -22,6 +22,16 @@ namespace {
 
 Scene scene_of(const Config& c) { return scene_from_config(c.section("scene")); }
 
+// The unit of a swept scene key, for the plot's axis (" (m)", " (deg)", or
+// nothing for a ratio).
+std::string unit_of_scene_key(const std::string& key) {
+  if (key.rfind("scene.pose_deg", 0) == 0) return " (deg)";
+  if (key.rfind("scene.subimage_px", 0) == 0) return " (px)";
+  for (const char* metres : {"scene.t", "scene.wavelength", "scene.sensor_extent", "scene.vd_extent"})
+    if (key.rfind(metres, 0) == 0) return " (m)";
+  return "";
+}
+
 }  // namespace
 
 nlohmann::json resolution_json(const Scene& s) {
@@ -124,8 +134,8 @@ int cmd_resolution(int argc, char** argv) {
     write_text_atomically(rec.path("sweep.csv"), csv.str());
     PlotOptions po;
     po.title = "cutoff frequency against " + sw.key;
-    po.xlabel = sw.key;
-    po.ylabel = "lp/mm";
+    po.xlabel = sw.key + unit_of_scene_key(sw.key);
+    po.ylabel = "cutoff (lp/mm)";
     write_line_plot(rec.path("sweep.png"), {sx, sy}, po);
     rec.summary()["sweep"] = {{"key", sw.key}, {"from", sw.from}, {"to", sw.to}, {"count", sw.count}};
     rec.finish(cfg);
