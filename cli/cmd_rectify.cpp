@@ -11,6 +11,7 @@
 #include "io/plot.h"
 #include "physics/autocorr.h"
 #include "physics/rectify.h"
+#include "recon/metrics.h"
 
 namespace iic::cli {
 
@@ -27,6 +28,47 @@ nlohmann::json rectified_json(const Rectified& r, const std::string& file) {
           {"notes", r.notes}};
 }
 
+void print_extent(const Rectified& r, const std::string& dir) {
+  const double mm = 1e3;
+  for (const auto& n : r.notes) std::cout << "note: " << n << "\n";
+  std::cout << "object extent " << mm * r.extent_x_m << " mm (x) x " << mm * r.extent_y_m
+            << " mm (y), each +- one resolution cell (dx " << mm * r.dx_m << " mm, dy " << mm * r.dy_m << " mm); pitch "
+            << mm * r.pitch_m << " mm; " << 100 * r.outside_fraction << " % of the object plane outside the reconstruction; wrote "
+            << dir << "/rectified.tiff\n";
+}
+
+// --align: registered onto a prediction (shift and twin fitted), the
+// reconstruction has the object's reference point where predict_image puts
+// it, the grid's centre, and its twin is resolved: one rectified image.
+int rectify_aligned(const cxxopts::ParseResult& r, const Config& cfg, const Scene& scene, const cv::Mat& recon,
+                    const std::string& path, RectifyOptions opt, int argc, char** argv) {
+  const std::string pred_path = r["align"].as<std::string>();
+  const cv::Mat pred = read_image(pred_path);
+  require_finite(pred, pred_path);
+  const Registration reg = register_to_truth(recon, pred);
+  opt.reference_px = {double(pred.cols / 2), double(pred.rows / 2)};
+  opt.corner_reference = r.count("odd-albedo") == 0;
+  const Rectified out = rectify(scene, reg.aligned, opt);
+  RunRecord rec("rectify", argc, argv);
+  rec.open(r["out"].as<std::string>());
+  write_tiff_f32(rec.path("rectified.tiff"), out.image);
+  write_axes_montage(rec.path("rectified.png"), {{"registered onto the prediction", reg.aligned, 1.0, "px", "u", "v"},
+                                                 {"rectified", out.image, 1e3 * out.pitch_m, "mm"}});
+  rec.summary()["input"] = path;
+  rec.summary()["aligned_to"] = pred_path;
+  rec.summary()["registration"] = {{"error", reg.error}, {"twin", reg.twin}, {"shift_rows", reg.shift_rows},
+                                   {"shift_cols", reg.shift_cols}};
+  rec.summary()["map"] = opt.exact ? "exact" : "first-order";
+  rec.summary()["rectified"] = rectified_json(out, "rectified.tiff");
+  rec.summary()["resolution_mm"] = {{"dx", 1e3 * out.dx_m}, {"dy", 1e3 * out.dy_m}};
+  rec.summary()["resolution"] = resolution_json(scene);
+  rec.finish(cfg);
+  std::cout << "registered onto " << pred_path << " (error " << reg.error << (reg.twin ? ", the 180-degree twin" : "")
+            << ")\n";
+  print_extent(out, rec.dir());
+  return 0;
+}
+
 }  // namespace
 
 int cmd_rectify(int argc, char** argv) {
@@ -35,6 +77,9 @@ int cmd_rectify(int argc, char** argv) {
   o.add_options()("recon", "reconstruction image (TIFF/PNG), e.g. recon_dip.tiff", cxxopts::value<std::string>())(
       "pitch", "metres per object-plane pixel (default: the finest the reconstruction supports)", cxxopts::value<double>())(
       "first-order", "the first-order map (the Jacobian, Eq. 7) instead of the exact one (Eq. 5)")(
+      "align", "a prediction (iic predict's predicted.tiff): the reconstruction registered onto it first (shift and "
+               "twin resolved), its reference point the prediction's", cxxopts::value<std::string>())(
+      "odd-albedo", "with --align: the albedo predicted had an odd pixel count (its centre a pixel centre, not a corner)")(
       "out", "output folder", cxxopts::value<std::string>());
   const auto r = parse(o, argc, argv);
   if (r.count("help")) return std::cout << o.help(), 0;
@@ -52,6 +97,7 @@ int cmd_rectify(int argc, char** argv) {
     opt.pitch_m = r["pitch"].as<double>();
     if (!(opt.pitch_m > 0)) throw InputError("--pitch " + std::to_string(opt.pitch_m) + ": expected metres per pixel > 0");
   }
+  if (r.count("align")) return rectify_aligned(r, cfg, scene, recon, path, opt, argc, argv);
   // A reconstruction is known up to a shift and the 180-degree twin: both
   // are rectified, about the reconstruction's centroid.
   const Rectified as_given = rectify(scene, recon, opt);
@@ -74,11 +120,7 @@ int cmd_rectify(int argc, char** argv) {
   rec.summary()["resolution_mm"] = {{"dx", mm * as_given.dx_m}, {"dy", mm * as_given.dy_m}};
   rec.summary()["resolution"] = resolution_json(scene);
   rec.finish(cfg);
-  for (const auto& n : as_given.notes) std::cout << "note: " << n << "\n";
-  std::cout << "object extent " << mm * as_given.extent_x_m << " mm (x) x " << mm * as_given.extent_y_m
-            << " mm (y), each +- one resolution cell (dx " << mm * as_given.dx_m << " mm, dy " << mm * as_given.dy_m
-            << " mm); pitch " << mm * as_given.pitch_m << " mm; " << 100 * as_given.outside_fraction
-            << " % of the object plane outside the reconstruction; wrote " << rec.dir() << "/rectified.tiff\n";
+  print_extent(as_given, rec.dir());
   return 0;
 }
 

@@ -112,13 +112,21 @@ Rectified rectify(const Scene& s, const cv::Mat& recon, const RectifyOptions& op
   // Rounded to a pixel: the shift is unknown anyway, and on a whole pixel a
   // frontal scene samples the reconstruction at its own pixels.
   const cv::Point2d c = centroid(recon);
-  out.centre_px = {std::round(c.x), std::round(c.y)};
+  out.centre_px = opt.reference_px.x >= 0 ? opt.reference_px : cv::Point2d{std::round(c.x), std::round(c.y)};
   // One reconstruction pixel spans 1 / sigma metres along J's direction of
   // largest stretch: a finer pitch adds nothing, a coarser one loses detail.
   const double sigma_max = Eigen::JacobiSVD<Eigen::Matrix2d>(J).singularValues()(0);
   out.pitch_m = opt.pitch_m > 0 ? opt.pitch_m : 1.0 / sigma_max;
   const Eigen::Vector2d h = preimage_half_extent(J, recon, out.centre_px);
-  const double cols = 2 * std::ceil(h.x() / out.pitch_m) + 1, rows = 2 * std::ceil(h.y() / out.pitch_m) + 1;
+  // Odd: the reference point at a pixel centre, so that a frontal scene
+  // samples the reconstruction at its own pixels. Even (corner_reference):
+  // on a pixel corner, where predict_image puts an even albedo's centre, so
+  // that a reconstruction registered onto such a prediction is sampled at
+  // the albedo's pixel centres (the other phase samples between them:
+  // registered error 0.34 against 0.05 on the CLI test's F).
+  const int odd = opt.corner_reference ? 0 : 1;
+  const double cols = 2 * std::ceil(h.x() / out.pitch_m + 0.5 * (1 - odd)) + odd,
+               rows = 2 * std::ceil(h.y() / out.pitch_m + 0.5 * (1 - odd)) + odd;
   if (cols > kMaxSide || rows > kMaxSide)
     throw InputError("rectify: the object plane would be " + std::to_string(long(cols)) + " x " + std::to_string(long(rows)) +
                      " px at this pitch; choose a coarser --pitch");

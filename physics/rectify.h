@@ -20,6 +20,14 @@ struct RectifyOptions {
   // the object's extent: a binary object's edge, blurred by the resampling,
   // passes half its value at the true edge.
   double extent_level = 0.5;
+  // The object's reference point in the reconstruction (column, row); unset
+  // (negative): its intensity centroid, rounded to a pixel. A reconstruction
+  // registered onto a prediction has it where predict_image puts it.
+  cv::Point2d reference_px{-1, -1};
+  // The reference point on a pixel corner of the rectified grid (an even
+  // grid) instead of a pixel centre: predict_image's convention for an
+  // albedo of even size (rectify.cpp).
+  bool corner_reference = false;
   void validate() const;  // throws InputError naming the field
 };
 

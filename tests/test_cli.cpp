@@ -183,6 +183,25 @@ TEST(Cli, RectifyMapsAPredictionBackToMillimetres) {
   EXPECT_LT(ex, 6.4);
   EXPECT_GT(ey, ex);  // an F is taller than wide, once the foreshortening is undone
   EXPECT_GT(j["resolution_mm"]["dx"].get<double>(), 0.0);
+  // The round trip: a well-sampled prediction (400 um: 2-3 of its pixels
+  // per albedo pixel), its exact autocorrelation, HIO, rectify registered
+  // onto the prediction (twin and shift resolved): the albedo itself, its
+  // size to within one resolution cell.
+  ASSERT_EQ(iic_cmd("predict --config " + scene + " --albedo glyph:latin-F --albedo-size 32 --pitch 400e-6 --out " + (d / "p4")).code, 0);
+  ASSERT_EQ(iic_cmd("reconstruct --autocorr " + (d / "p4/predicted_autocorr.tiff") + " --method hio --out " + (d / "h")).code, 0);
+  const Result a = iic_cmd("rectify --config " + scene + " --recon " + (d / "h/recon_hio.tiff") + " --align " +
+                           (d / "p4/predicted.tiff") + " --pitch 400e-6 --out " + (d / "a"));
+  ASSERT_EQ(a.code, 0) << a.out;
+  const auto ja = read_json(d / "a/summary.json");
+  cv::Mat ink;
+  cv::findNonZero(render_glyph("latin-F", 32) >= 0.5, ink);
+  const cv::Rect box = cv::boundingRect(ink);
+  EXPECT_NEAR(ja["rectified"]["extent_mm"]["x"].get<double>(), 0.4 * box.width, ja["resolution_mm"]["dx"].get<double>());
+  EXPECT_NEAR(ja["rectified"]["extent_mm"]["y"].get<double>(), 0.4 * box.height, ja["resolution_mm"]["dy"].get<double>());
+  write_tiff_f32(d / "albedo.tiff", render_glyph("latin-F", 32));
+  const Result m = iic_raw("metrics --recon " + (d / "a/rectified.tiff") + " --truth " + (d / "albedo.tiff") + " --json");
+  ASSERT_EQ(m.code, 0) << m.out;
+  EXPECT_LT(nlohmann::json::parse(m.out)["registered_error"].get<double>(), 0.05) << m.out;
   const Result zero = iic_cmd("rectify --config " + scene + " --recon " + (d / "p/predicted.tiff") + " --pitch 0 --out " + (d / "z"));
   EXPECT_EQ(zero.code, 2);
   EXPECT_NE(zero.out.find("--pitch"), std::string::npos) << zero.out;

@@ -267,7 +267,12 @@ TEST(Rectify, APredictedTiltedGlyphRectifiesToItsAlbedo) {
     const Prediction p = predict_image(s, albedo, pitch, po);
     RectifyOptions ro;
     ro.exact = exact, ro.pitch_m = pitch;
+    // The object's centre where predict_image puts it: the grid's centre
+    // pixel, the even albedo's centre on a pixel corner.
+    ro.reference_px = {double(p.image.cols / 2), double(p.image.rows / 2)};
+    ro.corner_reference = true;
     const Rectified r = rectify(s, p.image, ro);
+    EXPECT_DOUBLE_EQ(r.centre_px.x, p.image.cols / 2);
     const Registration reg = register_to_truth(r.image, albedo);
     EXPECT_LT(reg.error, 0.05) << (exact ? "exact" : "first order");
     EXPECT_FALSE(reg.twin);
