@@ -130,6 +130,7 @@ int cmd_reconstruct(int argc, char** argv) {
   rec.summary()["input"] = r["autocorr"].as<std::string>();
   const std::string note = truth_size_note(setup.truth, out);
   if (!note.empty()) rec.summary()["truth_note"] = note;
+  resolve_solver_options(cfg, setup);
   rec.finish(cfg);
   print_outcome(out);
   if (!note.empty()) std::cout << "note: " << note << "\n";

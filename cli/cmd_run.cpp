@@ -331,6 +331,7 @@ int cmd_run(int argc, char** argv) {
   summary["stages"] = nlohmann::json::array();
   for (const auto& s : st.stages) summary["stages"].push_back({{"stage", s.name}, {"ran", s.ran}, {"why", s.why}});
   summary["interrupted"] = out.interrupted;
+  resolve_solver_options(cfg, setup);
   rec.finish(cfg);
   for (const auto& s : st.stages) std::cout << (s.ran ? "[ran]  " : "[skip] ") << s.name << ": " << s.why << "\n";
   for (const auto& m : out.methods) std::cout << m.report << "\n";

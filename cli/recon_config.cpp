@@ -24,4 +24,15 @@ ReconstructSetup reconstruct_setup_from_config(const Config& c) {
   return s;
 }
 
+void resolve_solver_options(Config& c, const ReconstructSetup& s) {
+  auto put = [&](const std::string& section, const std::vector<KeyDoc>& keys) {
+    for (const auto& k : keys)
+      if (!k.default_value.empty()) c.set(section + "." + k.key + "=" + k.default_value);
+  };
+  put("dip", DipOptions::describe(s.dip));
+  put("hio", HioOptions::describe(s.hio));
+  put("condition", ConditionOptions::describe(s.condition_options));
+  c.set(std::string("reconstruct.condition=") + (s.condition ? "true" : "false"));
+}
+
 }  // namespace iic::cli

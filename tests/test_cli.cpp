@@ -252,6 +252,15 @@ TEST(Cli, ReconstructBothWritesEveryFile) {
   // The resolved config says what ran.
   const std::string cfg = iic::test::read_file(d / "out/config.yaml");
   EXPECT_NE(cfg.find("iterations: 30"), std::string::npos) << cfg;
+  // Resolved: the defaults that were not given are written too, and the
+  // file read back runs the same reconstruction.
+  EXPECT_NE(cfg.find("beta: 0.9"), std::string::npos) << cfg;
+  EXPECT_NE(cfg.find("support_slack: 1.25"), std::string::npos) << cfg;
+  const Result again = iic_cmd("reconstruct --config " + (d / "out/config.yaml") + " --autocorr " + (d / "ac.tiff") +
+                               " --truth " + (d / "truth.tiff") + " --method both --out " + (d / "again"));
+  ASSERT_EQ(again.code, 0) << again.out;
+  EXPECT_EQ(iic::test::read_file(d / "again/recon_dip.tiff"), iic::test::read_file(d / "out/recon_dip.tiff"));
+  EXPECT_EQ(iic::test::read_file(d / "again/recon_hio.tiff"), iic::test::read_file(d / "out/recon_hio.tiff"));
   // And the metrics command agrees with the summary.
   const Result m = iic_cmd("metrics --recon " + (d / "out/recon_hio.tiff") + " --truth " + (d / "truth.tiff") + " --json");
   ASSERT_EQ(m.code, 0) << m.out;
