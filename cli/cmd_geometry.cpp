@@ -34,6 +34,18 @@ std::string unit_of_scene_key(const std::string& key) {
 
 }  // namespace
 
+nlohmann::json rectified_json(const Rectified& r, const std::string& file) {
+  return {{"file", file},
+          {"pitch_m", r.pitch_m},
+          {"size_px", {r.image.cols, r.image.rows}},
+          {"extent_mm", {{"x", 1e3 * r.extent_x_m}, {"y", 1e3 * r.extent_y_m}}},
+          {"resolution_mm", {{"dx", 1e3 * r.dx_m}, {"dy", 1e3 * r.dy_m}}},
+          {"outside_fraction", r.outside_fraction},
+          {"beyond_validity_points", r.beyond_validity},
+          {"reference_point_px", {r.centre_px.x, r.centre_px.y}},
+          {"notes", r.notes}};
+}
+
 nlohmann::json resolution_json(const Scene& s) {
   const Resolution r = resolution(s);
   nlohmann::json j;

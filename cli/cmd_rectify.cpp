@@ -17,17 +17,6 @@ namespace iic::cli {
 
 namespace {
 
-nlohmann::json rectified_json(const Rectified& r, const std::string& file) {
-  return {{"file", file},
-          {"pitch_m", r.pitch_m},
-          {"size_px", {r.image.cols, r.image.rows}},
-          {"extent_mm", {{"x", 1e3 * r.extent_x_m}, {"y", 1e3 * r.extent_y_m}}},
-          {"outside_fraction", r.outside_fraction},
-          {"beyond_validity_points", r.beyond_validity},
-          {"reference_point_px", {r.centre_px.x, r.centre_px.y}},
-          {"notes", r.notes}};
-}
-
 void print_extent(const Rectified& r, const std::string& dir) {
   const double mm = 1e3;
   for (const auto& n : r.notes) std::cout << "note: " << n << "\n";

@@ -213,11 +213,7 @@ void rectify_stage(const Config& cfg, const ReconstructOutcome& out, RunState& s
     write_tiff_f32(st.rec.path("rectified_" + m.method + ".tiff"), r.image);
     panels.push_back({m.method + " reconstruction", m.recon, 1.0, "px", "u", "v"});
     panels.push_back({m.method + " on the object plane", r.image, 1e3 * r.pitch_m, "mm"});
-    j[m.method] = {{"file", "rectified_" + m.method + ".tiff"},
-                   {"pitch_m", r.pitch_m},
-                   {"extent_mm", {{"x", 1e3 * r.extent_x_m}, {"y", 1e3 * r.extent_y_m}}},
-                   {"resolution_mm", {{"dx", 1e3 * r.dx_m}, {"dy", 1e3 * r.dy_m}}},
-                   {"outside_fraction", r.outside_fraction}};
+    j[m.method] = rectified_json(r, "rectified_" + m.method + ".tiff");
     sizes += (sizes.empty() ? "" : "; ") + m.method + " " + num(1e3 * r.extent_x_m) + " x " + num(1e3 * r.extent_y_m) + " mm";
   }
   write_axes_montage(st.rec.path("rectified.png"), panels, 200);
