@@ -12,6 +12,7 @@ set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 option(IIC_BUILD_TESTS "Build the test suite" ON)
 option(IIC_BUILD_BENCH "Build the benchmarks" ON)
 option(IIC_SANITIZE "Build with ASan and UBSan" OFF)
+option(IIC_BUILD_PYTHON "Build the Python module (import iic; needs pybind11-dev, python3-dev)" ON)
 
 find_package(Torch REQUIRED)
 # oneDNN, which LibTorch itself links, called directly for the U-Net's
@@ -42,6 +43,11 @@ if(IIC_SANITIZE)
 endif()
 target_compile_definitions(iic_options INTERFACE IIC_VERSION="${PROJECT_VERSION}")
 
+if(IIC_BUILD_PYTHON)
+  # The libraries go into the Python module (a shared object) as well as the
+  # executable: position-independent code (no measurable cost on x86-64).
+  set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+endif()
 add_subdirectory(io)
 add_subdirectory(physics)
 add_subdirectory(losses)
@@ -49,6 +55,16 @@ add_subdirectory(net)
 add_subdirectory(recon)
 add_subdirectory(batch)
 add_subdirectory(cli)
+if(IIC_BUILD_PYTHON)
+  # Debian's interpreter, for which Debian's pybind11 and python3-numpy are
+  # built (a pyenv or conda python3 earlier on PATH has neither).
+  if(NOT DEFINED Python_EXECUTABLE AND EXISTS /usr/bin/python3)
+    set(Python_EXECUTABLE /usr/bin/python3)
+  endif()
+  set(PYBIND11_FINDPYTHON ON)
+  find_package(pybind11 CONFIG REQUIRED)
+  add_subdirectory(python)
+endif()
 
 if(IIC_BUILD_TESTS)
   enable_testing()

@@ -27,12 +27,16 @@ PACKAGES=(
   # Debian's LibTorch calls the system BLAS; without OpenBLAS that is the
   # slow reference one. Installing it switches libblas.so.3 over.
   libopenblas0-openmp
+  # The Python module (`import iic`, docs/python.md): pybind11 and the
+  # headers of Debian's python3; numpy for its arrays.
+  pybind11-dev python3-dev python3-numpy
 )
 # What only the test suite needs: clang's libFuzzer for the bounded fuzz
-# runs of the image reader and the config parser (tests/fuzz), and Slurm
+# runs of the image reader and the config parser (tests/fuzz), Slurm
 # with munge for the end-to-end test of `iic batch` on a job array
 # (tests/slurm: a private single-node cluster in a temporary folder).
-TEST_PACKAGES=(clang libclang-rt-14-dev slurmctld slurmd slurm-client munge)
+# pytest for the Python module's suite (tests/python).
+TEST_PACKAGES=(clang libclang-rt-14-dev slurmctld slurmd slurm-client munge python3-pytest)
 
 mode=${1:-}
 wanted=("${PACKAGES[@]}")

@@ -1,10 +1,12 @@
 // iic rectify: a reconstruction mapped back through the imaging operator to
 // the object plane, in millimetres.
+#include <cmath>
 #include <iostream>
+#include <sstream>
 
 #include "cli/commands.h"
 #include "cli/common.h"
-#include "cli/geometry_json.h"
+#include "physics/geometry_json.h"
 #include "io/atomic_file.h"
 #include "io/error.h"
 #include "io/image_io.h"
@@ -58,6 +60,16 @@ int rectify_aligned(const cxxopts::ParseResult& r, const Config& cfg, const Scen
   return 0;
 }
 
+// --glint X,Y: the glint's object-plane position in metres.
+cv::Point2d glint_option(const std::string& text) {
+  std::istringstream in(text);
+  double x = 0, y = 0;
+  char comma = 0;
+  if (!(in >> x >> comma >> y) || comma != ',' || !(in >> std::ws).eof() || !std::isfinite(x) || !std::isfinite(y))
+    throw InputError("--glint '" + text + "': expected X,Y in metres on the object plane (from its reference point)");
+  return {x, y};
+}
+
 }  // namespace
 
 int cmd_rectify(int argc, char** argv) {
@@ -68,6 +80,8 @@ int cmd_rectify(int argc, char** argv) {
       "first-order", "the first-order map (the Jacobian, Eq. 7) instead of the exact one (Eq. 5)")(
       "align", "a prediction (iic predict's predicted.tiff): the reconstruction registered onto it first (shift and "
                "twin resolved), its reference point the prediction's", cxxopts::value<std::string>())(
+      "glint", "X,Y: a glint (point reflector) at this object-plane position (metres from the reference point); "
+               "the reconstruction's brightest pixel is its image, which fixes the shift", cxxopts::value<std::string>())(
       "odd-albedo", "with --align: the albedo predicted had an odd pixel count (its centre a pixel centre, not a corner)")(
       "out", "output folder", cxxopts::value<std::string>());
   const auto r = parse(o, argc, argv);
@@ -86,9 +100,11 @@ int cmd_rectify(int argc, char** argv) {
     opt.pitch_m = r["pitch"].as<double>();
     if (!(opt.pitch_m > 0)) throw InputError("--pitch " + std::to_string(opt.pitch_m) + ": expected metres per pixel > 0");
   }
+  if (r.count("align") && r.count("glint")) throw InputError("--align and --glint: give one (each fixes the shift)");
   if (r.count("align")) return rectify_aligned(r, cfg, scene, recon, path, opt, argc, argv);
+  if (r.count("glint")) opt.glint_m = glint_option(r["glint"].as<std::string>());
   // A reconstruction is known up to a shift and the 180-degree twin: both
-  // are rectified, about the reconstruction's centroid.
+  // are rectified, about the reconstruction's centroid (or its glint).
   const Rectified as_given = rectify(scene, recon, opt);
   const Rectified twin = rectify(scene, rotate180(recon), opt);
   RunRecord rec("rectify", argc, argv);
@@ -102,6 +118,7 @@ int cmd_rectify(int argc, char** argv) {
                       {"rectified 180-degree twin", twin.image, mm * twin.pitch_m, "mm"}});
   rec.summary()["input"] = path;
   rec.summary()["map"] = opt.exact ? "exact" : "first-order";
+  rec.summary()["reference"] = opt.glint_m ? "glint" : "centroid";
   rec.summary()["rectified"] = rectified_json(as_given, "rectified.tiff");
   rec.summary()["twin"] = rectified_json(twin, "rectified_twin.tiff");
   rec.summary()["twin_note"] = "rectified_twin.tiff is the reconstruction turned by 180 degrees, then rectified: phase "

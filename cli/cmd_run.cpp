@@ -6,7 +6,7 @@
 
 #include "cli/commands.h"
 #include "cli/common.h"
-#include "cli/geometry_json.h"
+#include "physics/geometry_json.h"
 #include "cli/recon_config.h"
 #include "cli/run_keys.h"
 #include "cli/simulation.h"

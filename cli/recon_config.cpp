@@ -7,7 +7,7 @@
 namespace iic::cli {
 
 ReconstructSetup reconstruct_setup_from_config(const Config& c) {
-  ReconstructSetup s;
+  ReconstructSetup s = solver_setup_from_config(c);
   const ConfigSection rs = c.section("reconstruct");
   rs.check_keys(key_names(reconstruct_section().keys));
   s.methods.clear();
@@ -17,10 +17,6 @@ ReconstructSetup reconstruct_setup_from_config(const Config& c) {
     else rs.fail("methods", "a list of hio, dip, auto (or both)");
   }
   s.condition = rs.get_bool("condition", true);
-  s.condition_options = condition_options_from_config(c.section("condition"));
-  s.dip = dip_options_from_config(c.section("dip"));
-  s.hio = hio_options_from_config(c.section("hio"));
-  s.dip.hio = s.hio;
   return s;
 }
 

@@ -79,6 +79,14 @@ Config Config::load(const std::string& path) {
   return from_string(ss.str(), path);
 }
 
+Config Config::from_node(YAML::Node root, const std::string& name) {
+  if (!root.IsMap()) throw InputError(name + ": expected a mapping of sections at the top level");
+  Config c;
+  c.name_ = name;
+  c.root_ = root;
+  return c;
+}
+
 Config Config::from_string(const std::string& yaml, const std::string& name) {
   Config c;
   c.name_ = name;

@@ -18,6 +18,8 @@ class Config {
   // Throws InputError for a missing file or a YAML syntax error (with line).
   static Config load(const std::string& path);
   static Config from_string(const std::string& yaml, const std::string& name = "<string>");
+  // A mapping of sections built in code (the Python module's keyword dicts).
+  static Config from_node(YAML::Node root, const std::string& name);
   Config();
 
   // "a.b.c=VALUE": VALUE is parsed as YAML ("[-0.78,0,0.86]", "1e-3", "ssim").

@@ -19,7 +19,18 @@ extern "C" void on_sigterm(int) {
   g_terminated = 1;
   g_interrupted = 1;
 }
+extern "C" void on_sigint_hosted(int) { g_interrupted = 1; }
 }  // namespace
+
+ScopedInterruptHandler::ScopedInterruptHandler() {
+  clear_interrupt();
+  struct sigaction ours {};
+  ours.sa_handler = on_sigint_hosted;
+  sigemptyset(&ours.sa_mask);
+  sigaction(SIGINT, &ours, &previous_);
+}
+
+ScopedInterruptHandler::~ScopedInterruptHandler() { sigaction(SIGINT, &previous_, nullptr); }
 
 void install_interrupt_handler() { std::signal(SIGINT, on_sigint); }
 void install_termination_handler() { std::signal(SIGTERM, on_sigterm); }

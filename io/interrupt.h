@@ -2,6 +2,7 @@
 // Ctrl-C handling for long runs: the first SIGINT sets a flag that solvers
 // poll between iterations, so they stop cleanly and write their best result;
 // a second SIGINT terminates at once.
+#include <signal.h>
 
 namespace iic {
 
@@ -14,5 +15,20 @@ bool terminated();  // the stop came from SIGTERM
 bool interrupted();
 void clear_interrupt();   // for tests
 void request_interrupt(); // for tests and callers that want a clean stop
+
+// For a host with its own SIGINT handling (the Python module, a notebook's
+// kernel): while it lives, a SIGINT sets the flag above (every SIGINT: a
+// second one does not end the host's process) and the flag starts clear;
+// the host's handler is put back when it goes.
+class ScopedInterruptHandler {
+ public:
+  ScopedInterruptHandler();
+  ~ScopedInterruptHandler();
+  ScopedInterruptHandler(const ScopedInterruptHandler&) = delete;
+  ScopedInterruptHandler& operator=(const ScopedInterruptHandler&) = delete;
+
+ private:
+  struct sigaction previous_;  // the host's, exactly as it was (flags included)
+};
 
 }  // namespace iic

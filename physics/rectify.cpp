@@ -96,6 +96,57 @@ void RectifyOptions::validate() const {
   if (!(extent_level > 0 && extent_level < 1)) throw InputError("rectify extent_level: expected a fraction in (0, 1)");
 }
 
+namespace {
+
+// A point's image (a glint's): the centroid of the pixels above half the
+// peak connected to the brightest one, each weighted by its excess over
+// that half. A point is spread over a few pixels by the map and the
+// resampling, and the brightest of them alone is off by up to a pixel;
+// the half-maximum cut leaves out the dimmer object around it.
+cv::Point2d brightest_point(const cv::Mat& a) {
+  cv::Point peak;
+  double top = 0;
+  cv::minMaxLoc(a, nullptr, &top, nullptr, &peak);
+  const double half = 0.5 * top;
+  cv::Mat seen = cv::Mat::zeros(a.size(), CV_8U);
+  std::vector<cv::Point> todo{peak};
+  seen.at<uchar>(peak) = 1;
+  double sum = 0, sc = 0, sr = 0;
+  while (!todo.empty()) {
+    const cv::Point p = todo.back();
+    todo.pop_back();
+    const double w = a.at<double>(p) - half;
+    sum += w, sc += w * p.x, sr += w * p.y;
+    for (const cv::Point d : {cv::Point(1, 0), cv::Point(-1, 0), cv::Point(0, 1), cv::Point(0, -1)}) {
+      const cv::Point q = p + d;
+      if (q.x < 0 || q.y < 0 || q.x >= a.cols || q.y >= a.rows || seen.at<uchar>(q) || !(a.at<double>(q) > half)) continue;
+      seen.at<uchar>(q) = 1;
+      todo.push_back(q);
+    }
+  }
+  return sum > 0 ? cv::Point2d(sc / sum, sr / sum) : cv::Point2d(peak);
+}
+
+// The object's reference point in the reconstruction (column, row): as
+// given; else from the glint (its image is the brightest point, and the
+// reference point lies the glint's image offset away: col = peak - u,
+// row = peak + v, rows growing downwards); else the intensity centroid,
+// rounded to a pixel (the shift is unknown anyway, and on a whole pixel a
+// frontal scene samples the reconstruction at its own pixels).
+cv::Point2d reference_point(const Scene& s, const cv::Mat& recon, const RectifyOptions& opt) {
+  if (opt.reference_px.x >= 0) return opt.reference_px;
+  if (opt.glint_m) {
+    const cv::Point2d peak = brightest_point(recon);
+    const Eigen::Vector2d uv = opt.exact ? map_point_exact(s, opt.glint_m->x, opt.glint_m->y)
+                                         : map_point_first_order(s, opt.glint_m->x, opt.glint_m->y);
+    return {peak.x - uv.x(), peak.y + uv.y()};
+  }
+  const cv::Point2d c = centroid(recon);
+  return {std::round(c.x), std::round(c.y)};
+}
+
+}  // namespace
+
 Rectified rectify(const Scene& s, const cv::Mat& recon, const RectifyOptions& opt) {
   s.validate();
   opt.validate();
@@ -109,10 +160,10 @@ Rectified rectify(const Scene& s, const cv::Mat& recon, const RectifyOptions& op
   if (!(std::abs(J.determinant()) > 0)) throw InputError("scene: the imaging operator is singular for this pose");
   Rectified out;
   out.dx_m = res.x.d_m, out.dy_m = res.y.d_m;
-  // Rounded to a pixel: the shift is unknown anyway, and on a whole pixel a
-  // frontal scene samples the reconstruction at its own pixels.
-  const cv::Point2d c = centroid(recon);
-  out.centre_px = opt.reference_px.x >= 0 ? opt.reference_px : cv::Point2d{std::round(c.x), std::round(c.y)};
+  out.centre_px = reference_point(s, recon, opt);
+  if (opt.glint_m && opt.reference_px.x < 0)
+    out.notes.push_back("reference point from the glint at (" + std::to_string(1e3 * opt.glint_m->x) + ", " +
+                        std::to_string(1e3 * opt.glint_m->y) + ") mm, taken as the brightest point");
   // One reconstruction pixel spans 1 / sigma metres along J's direction of
   // largest stretch: a finer pitch adds nothing, a coarser one loses detail.
   const double sigma_max = Eigen::JacobiSVD<Eigen::Matrix2d>(J).singularValues()(0);

@@ -4,6 +4,7 @@
 // 4-10, or its first order, Eq. 7) and the reconstruction is sampled where
 // it lands. Pulling through the forward map is the inverse map, without
 // inverting Eq. 5: the rectified object in metres, undistorted.
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -24,6 +25,12 @@ struct RectifyOptions {
   // (negative): its intensity centroid, rounded to a pixel. A reconstruction
   // registered onto a prediction has it where predict_image puts it.
   cv::Point2d reference_px{-1, -1};
+  // Where given (and reference_px is not): a glint, a point reflector, at
+  // this object-plane position (x, y in metres from the reference point).
+  // The reconstruction's brightest pixel is taken as its image, and the
+  // reference point is put where the glint's position maps back from it:
+  // the shift ambiguity fixed by the object itself, not by the centroid.
+  std::optional<cv::Point2d> glint_m;
   // The reference point on a pixel corner of the rectified grid (an even
   // grid) instead of a pixel centre: predict_image's convention for an
   // albedo of even size (rectify.cpp).

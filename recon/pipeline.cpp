@@ -315,7 +315,7 @@ MethodOutcome run_dip_method(const ReconstructOutcome& out, const DipOptions& di
   MethodOutcome m;
   m.method = "dip";
   DipOptions d = dip;
-  if (d.checkpoint_every > 0 && !d.checkpoint)
+  if (d.checkpoint_every > 0 && !d.checkpoint && !dir.empty())
     d.checkpoint = [&](const cv::Mat& best, long) { write_tiff_f32(dir + "/recon_dip.tiff", best); };
   const DipSummary s = solve_dip(out.input, d, out.mask, truth);
   m.recon = s.best, m.records = s.records, m.seconds = s.seconds, m.interrupted = s.interrupted;
@@ -343,6 +343,15 @@ MethodOutcome run_dip_method(const ReconstructOutcome& out, const DipOptions& di
 
 }  // namespace
 
+ReconstructSetup solver_setup_from_config(const Config& c) {
+  ReconstructSetup s;
+  s.condition_options = condition_options_from_config(c.section("condition"));
+  s.dip = dip_options_from_config(c.section("dip"));
+  s.hio = hio_options_from_config(c.section("hio"));
+  s.dip.hio = s.hio;  // the DIP's HIO start and polish run with the hio section's options
+  return s;
+}
+
 ReconstructOutcome run_reconstruction(const ReconstructSetup& setup, const std::string& dir) {
   const std::vector<std::string> methods = methods_to_run(setup.methods);
   if (!setup.truth.empty()) require_finite(setup.truth, "truth");
@@ -352,22 +361,25 @@ ReconstructOutcome run_reconstruction(const ReconstructSetup& setup, const std::
   const DipOptions& dip = setup.dip;
   if (std::find(methods.begin(), methods.end(), "hio") != methods.end()) hio_box_from_support(setup, M, hio, out);
   validate_methods(methods, M, hio, dip);
-  if (out.conditioned) write_conditioning(dir, setup.autocorr, out);
+  const bool write = !dir.empty();
+  if (out.conditioned && write) write_conditioning(dir, setup.autocorr, out);
   for (const auto& name : methods) {
     if (name == "auto") {
       out.methods.push_back(choose_method(out.input, out.mask, out.methods, hio, dip));
-      write_method(dir, out.methods.back());
+      if (write) write_method(dir, out.methods.back());
       continue;
     }
     MethodOutcome m = name == "hio" ? run_hio_method(out, hio, setup.truth) : run_dip_method(out, dip, setup.truth, dir);
     score(m, out.input, out.mask, setup.truth);
-    write_method(dir, m);
+    if (write) write_method(dir, m);
     out.interrupted = out.interrupted || m.interrupted;
     out.methods.push_back(std::move(m));
     if (out.interrupted) break;  // keep what finished; do not start another method
   }
-  write_montage(dir + "/montage.png", out.input, out.methods, setup.truth);
-  write_error_vs_time(dir, out.methods);
+  if (write) {
+    write_montage(dir + "/montage.png", out.input, out.methods, setup.truth);
+    write_error_vs_time(dir, out.methods);
+  }
   return out;
 }
 

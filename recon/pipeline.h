@@ -8,6 +8,7 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 
+#include "io/config.h"
 #include "physics/condition.h"
 #include "recon/dip.h"
 #include "recon/hio.h"
@@ -56,10 +57,16 @@ struct ReconstructOutcome {
 // made odd and square and centred as given.
 ReconstructOutcome prepare_input(const ReconstructSetup& setup);
 
+// The condition, dip and hio sections of `c` mapped onto a setup (methods,
+// input and truth are the caller's): one reading of the keys for the CLI's
+// config files and the Python module's keyword options.
+ReconstructSetup solver_setup_from_config(const Config& c);
+
 // Runs setup.methods on the prepared input and writes, into `out_dir`:
 // [conditioned.tiff, mask.tiff, condition_preview.png,] recon_M.tiff,
 // recon_M.png, trace_M.csv for each method M, montage.png,
-// error_vs_time.csv and error_vs_time.png. Returns what it did.
+// error_vs_time.csv and error_vs_time.png. Returns what it did. An empty
+// `out_dir` writes nothing (the Python module: the same results in memory).
 ReconstructOutcome run_reconstruction(const ReconstructSetup& setup, const std::string& out_dir);
 
 // The methods run for `asked`: "auto" adds whichever of hio and dip is

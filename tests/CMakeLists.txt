@@ -47,6 +47,17 @@ if(NOT IIC_SANITIZE)
                        ENVIRONMENT "${IIC_TEST_ENVIRONMENT}")
 endif()
 
+# The Python module's suite (tests/python, Debian's python3-pytest): against
+# the CLI's files bit for bit, errors, Ctrl-C. Skipped (exit 77) where pytest
+# is not installed.
+if(TARGET iic_python)
+  add_test(NAME python_module
+           COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/python/run_pytest.sh ${Python_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/python)
+  set_tests_properties(python_module PROPERTIES TIMEOUT 600 LABELS "slow" SKIP_RETURN_CODE 77
+                       ENVIRONMENT "${IIC_TEST_ENVIRONMENT};PYTHONPATH=$<TARGET_FILE_DIR:iic_python>;IIC_EXE=$<TARGET_FILE:iic>")
+  add_dependencies(iic_python iic)
+endif()
+
 # Bounded fuzz runs of the image reader and the config parser (libFuzzer,
 # from Debian's clang, which `./setup.sh test` installs). Always registered:
 # where clang cannot build a libFuzzer target, run_fuzz.sh says so and the

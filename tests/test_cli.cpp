@@ -202,6 +202,17 @@ TEST(Cli, RectifyMapsAPredictionBackToMillimetres) {
   const Result m = iic_raw("metrics --recon " + (d / "a/rectified.tiff") + " --truth " + (d / "albedo.tiff") + " --json");
   ASSERT_EQ(m.code, 0) << m.out;
   EXPECT_LT(nlohmann::json::parse(m.out)["registered_error"].get<double>(), 0.05) << m.out;
+  // --glint: the reference point from a glint's known position (the
+  // summary says so; Rectify.AGlintFixesTheReferencePoint checks where it
+  // lands); a bad --glint is an error naming it.
+  const Result g = iic_cmd("rectify --config " + scene + " --recon " + (d / "p/predicted.tiff") +
+                           " --glint -0.001,0.002 --out " + (d / "g"));
+  ASSERT_EQ(g.code, 0) << g.out;
+  EXPECT_EQ(read_json(d / "g/summary.json")["reference"], "glint");
+  const Result bad_glint = iic_cmd("rectify --config " + scene + " --recon " + (d / "p/predicted.tiff") +
+                                   " --glint 1mm --out " + (d / "bg"));
+  EXPECT_EQ(bad_glint.code, 2);
+  EXPECT_NE(bad_glint.out.find("--glint"), std::string::npos) << bad_glint.out;
   const Result zero = iic_cmd("rectify --config " + scene + " --recon " + (d / "p/predicted.tiff") + " --pitch 0 --out " + (d / "z"));
   EXPECT_EQ(zero.code, 2);
   EXPECT_NE(zero.out.find("--pitch"), std::string::npos) << zero.out;

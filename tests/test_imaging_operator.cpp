@@ -283,6 +283,43 @@ TEST(Rectify, APredictedTiltedGlyphRectifiesToItsAlbedo) {
   }
 }
 
+// A glint fixes the shift a reconstruction is known up to: the predicted
+// image of a glyph with a bright point, moved anywhere on a larger grid (as
+// phase retrieval may return it), has its reference point found from the
+// glint's known object-plane position to within the pixel the brightest
+// pixel is rounded to, and rectifies to the albedo there, unshifted.
+TEST(Rectify, AGlintFixesTheReferencePoint) {
+  const Scene s = tilted();
+  const double pitch = 400e-6;
+  cv::Mat albedo = render_glyph("latin-F", 32);
+  const cv::Point glint_px(28, 4);  // near a corner: far from the centroid
+  albedo.at<double>(glint_px) = 4.0;
+  // The albedo's centre is the corner between pixels 15 and 16 (even size).
+  const cv::Point2d glint_m((glint_px.x + 0.5 - 16) * pitch, (16 - glint_px.y - 0.5) * pitch);
+  PredictOptions po;
+  po.supersample = 8;
+  po.exact = true;  // the map rectify inverts
+  const Prediction p = predict_image(s, albedo, pitch, po);
+  const cv::Point2d true_centre(p.image.cols / 2, p.image.rows / 2);
+  for (const cv::Point moved : {cv::Point(7, 3), cv::Point(0, 11), cv::Point(13, 13)}) {
+    cv::Mat recon = cv::Mat::zeros(p.image.rows + 14, p.image.cols + 14, CV_64F);
+    p.image.copyTo(recon(cv::Rect(moved, p.image.size())));
+    RectifyOptions ro;
+    ro.pitch_m = pitch, ro.corner_reference = true, ro.glint_m = glint_m;
+    const Rectified r = rectify(s, recon, ro);
+    EXPECT_NEAR(r.centre_px.x, true_centre.x + moved.x, 0.75) << moved;
+    EXPECT_NEAR(r.centre_px.y, true_centre.y + moved.y, 0.75) << moved;
+    // Sampled about that point, the rectified image is the albedo where it
+    // belongs: the glint at its own pixel of the object-plane grid.
+    cv::Point peak;
+    cv::minMaxLoc(r.image, nullptr, nullptr, nullptr, &peak);
+    const cv::Point2d peak_m((peak.x + 0.5 - r.image.cols / 2.0) * pitch, (r.image.rows / 2.0 - peak.y - 0.5) * pitch);
+    EXPECT_NEAR(peak_m.x, glint_m.x, 1.01 * pitch) << moved;
+    EXPECT_NEAR(peak_m.y, glint_m.y, 1.01 * pitch) << moved;
+    EXPECT_LT(register_to_truth(r.image, albedo).error, 0.1) << moved;
+  }
+}
+
 // The round trip through phase retrieval: the exact autocorrelation of a
 // tilted bar's predicted image, HIO, rectify: the bar's size in metres
 // within one resolution cell (the twin of a bar is a bar).

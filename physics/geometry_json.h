@@ -1,4 +1,6 @@
 #pragma once
+// The imaging operator's figures as JSON: what `iic resolution --json`
+// prints and summary.json and the Python module hold.
 #include <nlohmann/json.hpp>
 
 #include <string>
@@ -6,7 +8,7 @@
 #include "physics/rectify.h"
 #include "physics/scene.h"
 
-namespace iic::cli {
+namespace iic {
 
 // dx_m, dy_m, cutoff_*_lp_per_mm (null when unresolvable, with a note),
 // jacobian_px_per_m, brace terms: what `iic resolution --json` prints.
@@ -17,4 +19,4 @@ nlohmann::json resolution_json(const Scene& s);
 // fell outside, the reference point, the notes.
 nlohmann::json rectified_json(const Rectified& r, const std::string& file);
 
-}  // namespace iic::cli
+}  // namespace iic
