@@ -16,6 +16,9 @@ cd "$(dirname "$0")/.."
 OUT=${1:?usage: bench/exposure_series.sh OUT_DIR [--set KEY=VALUE]...}
 shift
 IIC=${IIC:-build/bin/iic}
+# FFTW estimate plans: the simulated series the same bit for bit on every
+# machine (measured plans differ from machine to machine, and so would HIO).
+export IIC_FFTW_PLANNER=estimate
 mkdir -p "$OUT"
 manifest=$OUT/manifest.yaml
 here=$(pwd)

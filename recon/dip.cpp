@@ -2,7 +2,6 @@
 
 #include <ATen/Parallel.h>
 
-#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <exception>
@@ -713,35 +712,6 @@ cv::Mat registered_mean(const std::vector<cv::Mat>& members, const cv::Mat& refe
   return sum / double(members.size());
 }
 
-// The members that agree: the medoid (the member with the lowest summed
-// registered error against the others) and its nearest others, floor(n / 2)
-// + 1 members in all, medoid first. Members that land in different local
-// minima (a letter and a closed box) average into neither; a majority
-// average keeps the solution most of them found. Two members: both.
-std::vector<cv::Mat> majority(const std::vector<cv::Mat>& members) {
-  const size_t n = members.size();
-  if (n < 3) return members;
-  std::vector<std::vector<double>> d(n, std::vector<double>(n, 0.0));
-  for (size_t i = 0; i < n; ++i)
-    for (size_t j = 0; j < n; ++j)
-      if (i != j) d[i][j] = register_to_truth(members[j], members[i]).error;
-  size_t medoid = 0;
-  double best = 1e300;
-  for (size_t i = 0; i < n; ++i) {
-    double total = 0;
-    for (size_t j = 0; j < n; ++j) total += d[i][j] + d[j][i];
-    if (total < best) best = total, medoid = i;
-  }
-  std::vector<size_t> order(n);
-  for (size_t i = 0; i < n; ++i) order[i] = i;
-  std::sort(order.begin(), order.end(), [&](size_t a, size_t b) {
-    return d[medoid][a] + d[a][medoid] < d[medoid][b] + d[b][medoid];
-  });  // the medoid itself first (distance 0)
-  std::vector<cv::Mat> out;
-  for (size_t k = 0; k < n / 2 + 1; ++k) out.push_back(members[order[k]]);
-  return out;
-}
-
 // How many ensemble members run side by side: one per thread, at most all
 // of them. A member's steps are small (64 x 64) and parallelise poorly, so
 // two one-thread members side by side take about the wall time of one
@@ -821,11 +791,10 @@ DipSummary solve_ensemble(const DipProblem& p, const DipOptions& opt, const cv::
   }
   if (side > 1) at::set_num_threads(threads);  // the members set it for their own threads
   if (members.size() > 1) {
-    const std::vector<cv::Mat> agreeing = majority(members);
     // Twice: onto the first member, then onto that average, so no member's
     // own position and twin decide.
-    cv::Mat mean = registered_mean(agreeing, agreeing.front());
-    mean = registered_mean(agreeing, mean);
+    cv::Mat mean = registered_mean(members, members.front());
+    mean = registered_mean(members, mean);
     std::vector<double> spread;
     for (const auto& m : members) spread.push_back(register_to_truth(m, mean).error);
     std::nth_element(spread.begin(), spread.begin() + spread.size() / 2, spread.end());
