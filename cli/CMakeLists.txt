@@ -18,4 +18,4 @@ target_include_directories(iic PRIVATE ${PROJECT_SOURCE_DIR})
 target_compile_definitions(iic PRIVATE "CXXOPTS_VECTOR_DELIMITER='|'"
   # `iic run` without --config runs the bundled default scene from anywhere.
   IIC_DEFAULT_CONFIG="${PROJECT_SOURCE_DIR}/configs/default.yaml")
-target_link_libraries(iic PRIVATE iic_batch iic_recon iic_physics iic_losses iic_net iic_io cxxopts::cxxopts PkgConfig::FFTW iic_options)
+target_link_libraries(iic PRIVATE iic_batch iic_recon iic_physics iic_losses iic_net iic_io cxxopts::cxxopts PkgConfig::FFTW opencv_imgproc iic_options)

@@ -4,6 +4,8 @@
 #include <iostream>
 #include <sstream>
 
+#include <opencv2/imgproc.hpp>
+
 #include "cli/commands.h"
 #include "cli/common.h"
 #include "physics/geometry_json.h"
@@ -134,6 +136,46 @@ void given_autocorrelation(const ConfigSection& in, const ReconstructSetup& setu
   if (setup.condition) check_autocorrelation_input(st.autocorr, path, setup.condition_options);
 }
 
+// The readout holds the copy of the object the glint makes, not the glint
+// itself nor what lies within half a grid of it (the lags it zeroes), so it
+// is scored against the truth without that window (the object without its
+// glint). The copy is clean only where the object's own autocorrelation
+// does not reach: an object (the truth less the glint's pixel) wider than
+// that window along an axis overlaps it (holography's separation
+// condition), and the readout is said not to be the object.
+void score_glint_readout(const GlintReadout& g, const cv::Mat& truth, int N, nlohmann::json& gj, std::string& why) {
+  if (truth.rows != N || truth.cols != N) {
+    const Registration reg = register_to_truth(g.image, truth);
+    gj["registered_error"] = reg.error;
+    gj["scored_against"] = "the truth as given (its grid is not the readout's " + std::to_string(N) + " x " +
+                           std::to_string(N) + ", so the glint's window cannot be taken out)";
+    why += ", registered error " + num(reg.error) + " against the whole truth";
+    return;
+  }
+  const int r0 = std::max(1, N / 2);
+  cv::Mat rest = truth.clone();
+  rest.at<double>(g.glint) = 0.0;
+  cv::Mat ink;
+  cv::findNonZero(rest > 0, ink);
+  const cv::Rect extent = ink.empty() ? cv::Rect() : cv::boundingRect(ink);
+  if (extent.width >= r0 || extent.height >= r0) {
+    gj["note"] = "the glint is too close to the object for a readout: the object (" + std::to_string(extent.width) +
+                 " x " + std::to_string(extent.height) + " px) is wider than half the grid (" + std::to_string(r0) +
+                 " px), so its own autocorrelation overlaps the copy; holography needs the glint at least 1.5 "
+                 "object widths away";
+    why += "; the glint is too close to the object for a readout (summary.json)";
+  }
+  cv::Mat object = truth.clone();
+  for (int y = 0; y < N; ++y)
+    for (int x = 0; x < N; ++x)
+      if (std::abs(y - g.glint.y) < r0 && std::abs(x - g.glint.x) < r0) object.at<double>(y, x) = 0.0;
+  if (!(cv::sum(object)[0] > 0)) return;  // nothing of the object outside the window: nothing to score
+  const Registration reg = register_to_truth(g.image, object);
+  gj["registered_error"] = reg.error;
+  gj["scored_against"] = "the truth without the glint's window (the lags the readout zeroes)";
+  why += ", registered error " + num(reg.error) + " against the object without its glint";
+}
+
 // Glint readout: no phase retrieval needed when the object carries a point reflector.
 void glint_stage(const ConfigSection& gl, RunState& st) {
   const std::string readout = gl.get_string("readout", "auto");
@@ -155,11 +197,7 @@ void glint_stage(const ConfigSection& gl, RunState& st) {
   nlohmann::json gj = {{"glint", {g.glint.x, g.glint.y}}, {"detected", g.detected}};
   std::string why = g.detected ? "glint found from the autocorrelation at (" : "glint position given at (";
   why += std::to_string(g.glint.x) + ", " + std::to_string(g.glint.y) + ")";
-  if (!st.truth.empty()) {
-    const Registration reg = register_to_truth(g.image, st.truth);
-    gj["registered_error"] = reg.error;
-    why += ", registered error " + num(reg.error);
-  }
+  if (!st.truth.empty()) score_glint_readout(g, st.truth, (ac.rows + 1) / 2, gj, why);
   st.summary()["glint_readout"] = gj;
   st.stages.push_back({"glint readout", true, why});
 }

@@ -647,6 +647,38 @@ TEST(Run, AutocorrelationInputSkipsTheFrontEndAndGlintSceneIsReadOut) {
   EXPECT_TRUE(fs::exists(d / "o/glint_readout.tiff"));
 }
 
+// A holographic scene: a 13 px letter and a glint of half its albedo 45 px
+// away on a 64 px grid. The exact autocorrelation's readout is the letter,
+// scored against the letter without its glint (0.0045 measured outside the
+// tool), not against the truth with it (which the glint dominates). The
+// bundled N-glint (glints within one object width) is said to be too close.
+TEST(Run, AGlintReadoutIsScoredAgainstTheObjectWithoutItsGlint) {
+  TempDir d;
+  cv::Mat obj = cv::Mat::zeros(64, 64, CV_64F);
+  render_glyph("latin-F", 13).copyTo(obj(cv::Rect(48, 48, 13, 13)));
+  obj.at<double>(3, 3) = 0.5 * cv::sum(render_glyph("latin-F", 13))[0] / cv::countNonZero(render_glyph("latin-F", 13) > 0);
+  write_tiff_f32(d / "ac.tiff", autocorrelation(obj));
+  write_tiff_f32(d / "truth.tiff", obj);
+  const std::string cfg = scene_file(d, "input:\n  autocorr: " + (d / "ac.tiff") + "\n  truth: " + (d / "truth.tiff") +
+                                            "\nglint:\n  position: [3, 3]\nreconstruct:\n  methods: []\n");
+  const Result r = iic_cmd("run --config " + cfg + " --out " + (d / "o"));
+  ASSERT_EQ(r.code, 0) << r.out;
+  const auto g = read_json(d / "o/summary.json")["glint_readout"];
+  EXPECT_LT(g["registered_error"].get<double>(), 0.01) << g.dump();
+  EXPECT_NE(g["scored_against"].get<std::string>().find("without the glint"), std::string::npos);
+  EXPECT_FALSE(g.contains("note")) << g.dump();
+  // N-glint: its glints lie within one object width of the letter.
+  const cv::Mat n = render_glyph("N-glint", 32);
+  write_tiff_f32(d / "acn.tiff", autocorrelation(n));
+  write_tiff_f32(d / "truthn.tiff", n);
+  const std::string cfgn = scene_file(d, "input:\n  autocorr: " + (d / "acn.tiff") + "\n  truth: " + (d / "truthn.tiff") +
+                                             "\nglint:\n  position: [1, 1]\nreconstruct:\n  methods: []\n");
+  ASSERT_EQ(iic_cmd("run --config " + cfgn + " --out " + (d / "n")).code, 0);
+  const auto gn = read_json(d / "n/summary.json")["glint_readout"];
+  ASSERT_TRUE(gn.contains("note")) << gn.dump();
+  EXPECT_NE(gn["note"].get<std::string>().find("too close"), std::string::npos) << gn.dump();
+}
+
 TEST(RealData, MetzlerPngReadsThroughRoi) {
   const std::string f = std::string(IIC_SHARED_DIR) + "/data/metzler/SubsampledData/F_n50_corr_x100_nzero1.png";
   if (!fs::exists(f)) GTEST_SKIP() << "shared data not found at " << f;
