@@ -63,6 +63,19 @@ int cmd_simulate(int argc, char** argv) {
   return stopped ? 130 : 0;
 }
 
+// What `iic autocorr` ran with, as a run file's input: and frontend:
+// sections (config.yaml: `iic run --config` on it runs the same front end).
+Config frontend_config(const cxxopts::ParseResult& r, const FrontEndOptions& fo, int crop) {
+  YAML::Node root(YAML::NodeType::Map);
+  root["input"]["frames"] = r["frames"].as<std::vector<std::string>>();
+  if (r.count("roi")) root["input"]["roi"] = r["roi"].as<std::string>();
+  if (r.count("dark")) root["input"]["dark"] = r["dark"].as<std::string>();
+  root["frontend"]["subimage"] = fo.subimage;
+  root["frontend"]["crop"] = crop;
+  root["frontend"]["fft_plan"] = fo.fft_plan;
+  return Config::from_node(root, "iic autocorr");
+}
+
 int cmd_autocorr(int argc, char** argv) {
   cxxopts::Options o("iic autocorr", "Front end: frames -> sub-images -> autocorrelation and power-spectrum estimates.");
   add_common_options(o, false);
@@ -121,7 +134,7 @@ int cmd_autocorr(int argc, char** argv) {
   rec.summary()["frames_per_second"] = frames_seconds > 0 ? double(res.frames) / frames_seconds : 0.0;
   const bool stopped = res.frames < long(src.size());  // Ctrl-C: the estimates are from the frames before it
   rec.summary()["interrupted"] = stopped;
-  rec.finish(Config());
+  rec.finish(frontend_config(r, fo, crop));
   if (stopped) std::cout << "front end: interrupted after " << res.frames << " of " << src.size() << " frames\n";
   std::cout << "front end: " << res.frames << " frames, " << res.subimages << " sub-images of " << fo.subimage << " px -> "
             << rec.path("autocorr.tiff") << "\n";

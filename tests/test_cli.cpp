@@ -235,6 +235,13 @@ TEST(Cli, SimulateThenAutocorr) {
   EXPECT_EQ(j["subimages"].get<int>(), 24);
   EXPECT_EQ(read_image(d / "fe/autocorr.tiff").rows, 31);
   EXPECT_TRUE(all_finite_tiff(d / "fe/power_spectrum.tiff"));
+  // config.yaml is what it ran with, as a run file: `iic run` on it runs the
+  // same front end, to the same estimate bit for bit.
+  const Result again = iic_cmd("run --config " + (d / "fe/config.yaml") + " --set 'reconstruct.methods=[]' --out " + (d / "run"));
+  ASSERT_EQ(again.code, 0) << again.out;
+  const cv::Mat a = read_image(d / "fe/autocorr.tiff"), b = read_image(d / "run/autocorr.tiff");
+  ASSERT_EQ(a.size(), b.size());
+  EXPECT_EQ(cv::norm(a, b, cv::NORM_INF), 0.0);
 }
 
 TEST(Cli, ReconstructBothWritesEveryFile) {
