@@ -173,9 +173,15 @@ int cmd_compare_losses(int argc, char** argv) {
   rec.open(r["out"].as<std::string>());
   std::ostringstream csv, md;
   csv.precision(6);
-  md.precision(4);
-  csv << "loss,final_loss,data_error,registered_error,registered_ssim,wall_seconds,best_iteration\n";
-  md << "| loss | data error | registered error | registered SSIM | wall (s) | iterations to best |\n|---|---|---|---|---|---|\n";
+  csv << "loss,kept_loss,kept_iteration,data_error,registered_error,registered_ssim,wall_seconds\n";
+  md << "| loss | kept loss | kept at iteration | data error | registered error | registered SSIM | wall (s) |\n"
+        "|---|---|---|---|---|---|---|\n";
+  auto fixed = [](double v, int digits) {
+    std::ostringstream o;
+    o << std::fixed << std::setprecision(digits) << v;
+    return o.str();
+  };
+  auto f3 = [&](double v) { return fixed(v, 3); };
   std::vector<std::pair<std::string, cv::Mat>> tiles;
   nlohmann::json per;
   bool interrupted = false;
@@ -186,15 +192,16 @@ int cmd_compare_losses(int argc, char** argv) {
     ensure_directory(sub);
     const ReconstructOutcome out = run_reconstruction(s, sub);
     const MethodOutcome& m = out.methods.at(0);
-    long best_it = 0;
-    double best = 1e300;
-    for (const auto& rr : m.records)
-      if (rr.loss < best) best = rr.loss, best_it = rr.iter;
-    const double final_loss = m.records.empty() ? 0.0 : m.records.back().loss;
-    csv << n << "," << final_loss << "," << m.data_error << "," << (m.has_truth ? std::to_string(m.registration.error) : "")
-        << "," << (m.has_truth ? std::to_string(m.registered_ssim) : "") << "," << m.seconds << "," << best_it << "\n";
-    md << "| " << n << " | " << m.data_error << " | " << (m.has_truth ? std::to_string(m.registration.error) : "-") << " | "
-       << (m.has_truth ? std::to_string(m.registered_ssim) : "-") << " | " << m.seconds << " | " << best_it << " |\n";
+    // The iterate the DIP kept (its first member's, with an ensemble), as
+    // the console's report says it, not the lowest loss over all records.
+    const long kept_it = m.details["kept_iterate"]["iteration"].get<long>();
+    const double kept_loss = m.details["kept_iterate"]["loss"].get<double>();
+    csv << n << "," << kept_loss << "," << kept_it << "," << m.data_error << ","
+        << (m.has_truth ? std::to_string(m.registration.error) : "") << ","
+        << (m.has_truth ? std::to_string(m.registered_ssim) : "") << "," << m.seconds << "\n";
+    md << "| " << n << " | " << f3(kept_loss) << " | " << kept_it << " | " << f3(m.data_error) << " | "
+       << (m.has_truth ? f3(m.registration.error) : "-") << " | " << (m.has_truth ? f3(m.registered_ssim) : "-") << " | "
+       << fixed(m.seconds, 1) << " |\n";
     std::ostringstream lab;
     lab.precision(3);
     lab << n;

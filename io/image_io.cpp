@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <iostream>
 #include <mutex>
 #include <set>
 
@@ -20,6 +21,18 @@ namespace fs = std::filesystem;
 
 namespace {
 
+// A colour file becomes grey silently nowhere: one note per file (not per
+// page of a stack) on stderr, saying how.
+void note_colour_once(const std::string& what, int channels) {
+  static std::mutex m;
+  static std::set<std::string> noted;
+  const std::string file = what.substr(0, what.rfind('['));
+  std::lock_guard<std::mutex> lock(m);
+  if (!noted.insert(file).second) return;
+  std::cerr << "note: " << file << ": " << channels << " channels (colour) read as grey, the luminance 0.299 R + 0.587 G + "
+            << "0.114 B" << (channels == 4 ? " (alpha dropped)" : "") << "\n";
+}
+
 // One channel in the file's own depth (a colour image converted to grey).
 cv::Mat to_grey(const cv::Mat& raw, const std::string& what) {
   const int depth = raw.depth();
@@ -27,6 +40,7 @@ cv::Mat to_grey(const cv::Mat& raw, const std::string& what) {
     throw InputError(what + ": unsupported pixel type (expected 8-bit or 16-bit integer, or 32/64-bit float; got OpenCV depth " +
                      std::to_string(depth) + ")");
   cv::Mat grey = raw;
+  if (raw.channels() == 3 || raw.channels() == 4) note_colour_once(what, raw.channels());
   if (raw.channels() == 3) cv::cvtColor(raw, grey, cv::COLOR_BGR2GRAY);
   else if (raw.channels() == 4) cv::cvtColor(raw, grey, cv::COLOR_BGRA2GRAY);
   else if (raw.channels() != 1)

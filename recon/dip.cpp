@@ -226,8 +226,10 @@ void DipOptions::validate(int M) const {
 
 std::string DipSummary::brief_report() const {
   std::ostringstream s;
-  s << "DIP: " << records.size() << " iterations, best loss " << best_loss << " at iteration " << best_iter << ", "
-    << seconds << " s";
+  s << "DIP: " << records.size() << " iterations";
+  if (ensemble_members > 1) s << " (all " << ensemble_members << " members)";
+  s << ", kept iterate" << (ensemble_members > 1 ? " of member 1" : "") << ": loss " << best_loss << " at its iteration "
+    << best_iter << ", " << seconds << " s";
   if (holdout_lags > 0) s << " (chosen by " << holdout_lags << " held-out lags: error " << best_holdout_error << ")";
   if (warm_seconds > 0) s << " (" << warm_seconds << " s warm start)";
   if (ensemble_members > 1)

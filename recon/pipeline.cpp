@@ -323,6 +323,9 @@ MethodOutcome run_dip_method(const ReconstructOutcome& out, const DipOptions& di
   if (s.holdout_lags > 0)
     m.details["holdout"] = {{"lags", s.holdout_lags}, {"best_error", s.best_holdout_error}, {"best_iteration", s.best_iter}};
   m.details["termination"] = s.termination;
+  // The iterate kept (of the first member, with an ensemble): what the
+  // brief report and iic compare-losses quote.
+  m.details["kept_iterate"] = {{"member", 1}, {"iteration", s.best_iter}, {"loss", s.best_loss}};
   if (d.ensemble > 1)
     m.details["ensemble"] = {{"members", s.ensemble_members}, {"seeds", {d.seed, d.seed + uint64_t(d.ensemble) - 1}},
                              {"spread", s.ensemble_spread}, {"side_by_side", s.ensemble_side_by_side}};

@@ -338,6 +338,18 @@ TEST(Cli, SsimCommand) {
   EXPECT_EQ(iic_cmd("ssim " + (d / "a.tiff")).code, 2);
 }
 
+// A colour image is read as grey, and the terminal says so (once per file).
+TEST(Cli, AColourInputIsNotedAsReadInGrey) {
+  TempDir d;
+  cv::Mat ac = autocorrelation(render_glyph("latin-F", 16)), ac8, rgb;
+  ac.convertTo(ac8, CV_8U, 255.0 / cv::norm(ac, cv::NORM_INF));
+  cv::cvtColor(ac8, rgb, cv::COLOR_GRAY2BGR);
+  cv::imwrite(d / "rgb.png", rgb);
+  const Result r = iic_cmd("condition --autocorr " + (d / "rgb.png") + " --out " + (d / "o"));
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("3 channels (colour) read as grey"), std::string::npos) << r.out;
+}
+
 TEST(Cli, CompareLossesWritesTable) {
   TempDir d;
   const cv::Mat t = render_glyph("latin-F", 12);
@@ -346,6 +358,13 @@ TEST(Cli, CompareLossesWritesTable) {
   ASSERT_EQ(r.code, 0) << r.out;
   EXPECT_TRUE(fs::exists(d / "o/losses.csv"));
   EXPECT_TRUE(fs::exists(d / "o/losses.md"));
+  // The table quotes the iterate the DIP kept, as the console's report does.
+  const auto j = read_json(d / "o/summary.json");
+  const long kept = j["losses"]["ssim"]["kept_iterate"]["iteration"].get<long>();
+  EXPECT_NE(r.out.find("at its iteration " + std::to_string(kept)), std::string::npos) << r.out;
+  const std::string csv = iic::test::read_file(d / "o/losses.csv");
+  EXPECT_NE(csv.find("loss,kept_loss,kept_iteration,"), std::string::npos) << csv;
+  EXPECT_NE(csv.find("," + std::to_string(kept) + ","), std::string::npos) << csv;
   EXPECT_TRUE(fs::exists(d / "o/montage.png"));
   EXPECT_EQ(iic_cmd("compare-losses --autocorr " + (d / "ac.tiff") + " --losses ssim,bogus --out " + (d / "o2")).code, 2);
 }
