@@ -146,21 +146,42 @@ std::string table_md(const nlohmann::json& rows, const std::vector<std::string>&
   return s.str();
 }
 
-// One labelled row per done item: its reconstructions side by side.
+// `name` in lines of at most `width` characters (a long item name whole,
+// not cut at the tile's edge).
+std::string wrapped(const std::string& name, size_t width) {
+  std::string out;
+  for (size_t i = 0; i < name.size(); i += width) out += (i ? "\n" : "") + name.substr(i, width);
+  return out;
+}
+
+// A tile's title: the method, and its error (registered against the truth
+// where one was given, else the data error), as batch.md has them.
+std::string method_title(const nlohmann::json& row, const std::string& method) {
+  std::string title = method;
+  const std::string reg = method_value(row, method + ".registered_error");
+  const std::string data = method_value(row, method + ".data_error");
+  if (!reg.empty()) title += "\nregistered error " + reg;
+  else if (!data.empty()) title += "\ndata error " + data;
+  return title;
+}
+
+// One row per done item: its name (whole, wrapped) in the first column,
+// then its reconstructions, each titled with its method and error.
 void write_batch_montage(const std::string& path, const std::string& batch_dir, const Manifest& m,
                          const nlohmann::json& table) {
+  constexpr int kTile = 128;
   std::vector<cv::Mat> rows;
   for (size_t k = 0; k < m.items.size(); ++k) {
     const BatchItem& it = m.items[k];
     if (table[k]["status"] != status_name(ItemStatus::kDone)) continue;
-    std::vector<std::pair<std::string, cv::Mat>> tiles;
+    std::vector<std::pair<std::string, cv::Mat>> tiles{{"item\n" + wrapped(it.name, 16), cv::Mat(8, 8, CV_8U, cv::Scalar(255))}};
     for (const char* meth : kMethods) {
       const fs::path png = fs::path(item_dir(batch_dir, it)) / (std::string("recon_") + meth + ".png");
       if (!fs::exists(png)) continue;
       cv::Mat img = cv::imread(png.string(), cv::IMREAD_GRAYSCALE);
-      if (!img.empty()) tiles.emplace_back(it.name + " " + meth, img);
+      if (!img.empty()) tiles.emplace_back(method_title(table[k], meth), img);
     }
-    if (!tiles.empty()) rows.push_back(labelled_row(tiles, 128));
+    if (tiles.size() > 1) rows.push_back(labelled_row(tiles, kTile));
   }
   if (rows.empty()) return;
   int width = 0;

@@ -2,6 +2,7 @@
 // recorded among good items, resume after SIGKILL, collect on partial and
 // complete sets.
 #include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
 
 #include <signal.h>
 #include <sys/wait.h>
@@ -156,6 +157,11 @@ TEST(Batch, AFailingItemIsRecordedAndTheOthersRunThenCollect) {
   EXPECT_EQ(table["rows"][1]["status"], "failed");
   EXPECT_TRUE(table["rows"][0]["methods"]["hio"]["data_error"].is_number());
   EXPECT_TRUE(fs::exists(out + "/batch.csv") && fs::exists(out + "/batch.md") && fs::exists(out + "/montage.png"));
+  // The montage: a row per done item, its name's column and one per method
+  // (128 px tiles, 6 px of margin each), titles above.
+  const cv::Mat montage = cv::imread(out + "/montage.png");
+  EXPECT_EQ(montage.cols, 2 * (128 + 6));
+  EXPECT_GT(montage.rows, 2 * (128 + 25));
   // A rerun leaves the done items alone and tries the failed one again.
   const auto before = fs::last_write_time(out + "/items/latin-F/summary.json");
   EXPECT_EQ(run_iic("batch --manifest " + manifest + " --out " + out + " --threads 1 --quiet", &log), 1) << log;
