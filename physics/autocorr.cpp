@@ -206,9 +206,14 @@ cv::Mat rotate180(const cv::Mat& a) {
 }
 
 cv::Mat centered_odd_square(const cv::Mat& a) {
-  // Pixels on both sides of the centre: (n-1)/2 for odd and even n alike.
-  const int half = std::min((a.rows - 1) / 2, (a.cols - 1) / 2);
-  return a(cv::Rect(a.cols / 2 - half, a.rows / 2 - half, 2 * half + 1, 2 * half + 1)).clone();
+  // Lags on both sides of the centre: (n-1)/2 for odd and even n alike,
+  // along the longer axis; the shorter one is padded with zeros.
+  const int half = std::max((a.rows - 1) / 2, (a.cols - 1) / 2), side = 2 * half + 1;
+  const cv::Rect window(a.cols / 2 - half, a.rows / 2 - half, side, side);
+  const cv::Rect inside = window & cv::Rect(0, 0, a.cols, a.rows);
+  cv::Mat out = cv::Mat::zeros(side, side, a.type());
+  a(inside).copyTo(out(cv::Rect(inside.x - window.x, inside.y - window.y, inside.width, inside.height)));
+  return out;
 }
 
 cv::Mat crop_center(const cv::Mat& a, int size_rows, int size_cols) {

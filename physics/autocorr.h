@@ -93,8 +93,12 @@ double noise_fourier_error(const cv::Mat& autocorr);
 
 cv::Mat rotate180(const cv::Mat& a);
 
-// The largest odd, square, centred crop around (rows/2, cols/2): what an
-// autocorrelation of any size is reduced to before use.
+// Odd, square and centred on (rows/2, cols/2), every lag of the longer
+// axis kept (an even axis drops its first row or column, which has no
+// twin) and the shorter axis padded with zeros: what an autocorrelation of
+// any size becomes before use. The exact autocorrelation of an elongated
+// object (iic simulate's autocorr_true.tiff) is as long as the object along
+// each axis and zero beyond: padding keeps it exact, a crop would cut it.
 cv::Mat centered_odd_square(const cv::Mat& a);
 
 // Central crop of `size` x `size` around the centre pixel (rows/2, cols/2).

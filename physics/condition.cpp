@@ -456,19 +456,24 @@ ConditionOptions condition_options_from_config(const ConfigSection& s) {
 
 std::string not_an_autocorrelation(const cv::Mat& input, const ConditionOptions& opt) {
   check_condition_input(input);
-  // An estimate holds as many lags each way (up to a crop); a centred
-  // square that drops a third of the input is of something else.
-  if (std::max(input.rows, input.cols) >= 1.5 * std::min(input.rows, input.cols))
-    return std::to_string(input.cols) + " x " + std::to_string(input.rows) +
-           " px is far from square (the centred square would drop a third of it)";
   const cv::Mat a = centered_odd_square(input);
   const cv::Mat b = a - background_stats(a, opt.background_radius).median;
+  const cv::Mat flipped = rotate180(b);
+  const double sym = cv::norm(b + flipped), anti = cv::norm(b - flipped);
+  // An estimate holds as many lags each way (the front end's are square); a
+  // far from square input is two panels side by side, unless it is an
+  // elongated object's computed autocorrelation (iic simulate's
+  // autocorr_true.tiff: as long as the object each way, and centrosymmetric
+  // to float32 round-off), which padding to a square keeps exact.
+  const bool far_from_square = std::max(input.rows, input.cols) >= 1.5 * std::min(input.rows, input.cols);
+  if (far_from_square && !(anti <= 1e-5 * sym))
+    return std::to_string(input.cols) + " x " + std::to_string(input.rows) +
+           " px is far from square and not an elongated object's computed autocorrelation (not centrosymmetric to "
+           "round-off)";
   // A: the antisymmetric part of an estimate is its noise's (none at all
   // for one computed from a power spectrum), the symmetric part twice the
   // autocorrelation plus as much noise: it is the larger unless the noise's
   // energy exceeds the autocorrelation's.
-  const cv::Mat flipped = rotate180(b);
-  const double sym = cv::norm(b + flipped), anti = cv::norm(b - flipped);
   if (anti > 0.5 * sym)
     return "not centrosymmetric: its antisymmetric part is " + fmt(sym > 0 ? anti / sym : HUGE_VAL) +
            " x its symmetric part (an estimate's is its noise's)";

@@ -96,7 +96,9 @@ struct Conditioned {
 };
 
 // Why `a` cannot be an autocorrelation, or "" when it can: it is far from
-// square (one side 1.5x the other: two panels side by side), or, after the
+// square (one side 1.5x the other: two panels side by side) and not
+// centrosymmetric to round-off (an elongated object's computed
+// autocorrelation is, and is padded to a square), or, after the
 // corners' median is removed, its antisymmetric part is more than half its
 // symmetric part (an estimate's antisymmetric part is noise), or its
 // smoothed brightest lag x lacks the twin at -x that every autocorrelation

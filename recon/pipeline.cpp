@@ -192,6 +192,12 @@ void write_error_vs_time(const std::string& dir, const std::vector<MethodOutcome
                                      : m.method;
       series.push_back(std::move(s));
     }
+    // The result itself, a dot at the method's end: the kept iterate (or a
+    // DIP ensemble's average, which lies on neither member's curve, or the
+    // polished image), as summary.json scores it.
+    const double result = m.has_truth ? m.registration.error : m.data_error;
+    if (!m.records.empty() && std::isfinite(result))
+      series.push_back({m.method + " result", {std::max(m.seconds, 1e-4)}, {result}});
     truth = truth || m.has_truth;
   }
   write_text_atomically(dir + "/error_vs_time.csv", csv.str());

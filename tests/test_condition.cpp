@@ -402,3 +402,25 @@ TEST(Condition, TheInputCheckTellsAnAutocorrelationFromAnImage) {
   cv::resize(render_glyph("latin-F", 32), panels(cv::Rect(63, 0, 63, 63)), cv::Size(63, 63));
   EXPECT_NE(not_an_autocorrelation(panels), "");
 }
+
+// An elongated object's exact autocorrelation (as iic simulate writes it
+// for a foreshortened object) is as elongated: accepted, and padded to a
+// square with every lag kept, not cropped to its shorter side.
+TEST(Condition, AnElongatedObjectsExactAutocorrelationIsKeptWhole) {
+  cv::Mat obj = cv::Mat::zeros(12, 30, CV_64F);
+  cv::resize(render_glyph("latin-F", 30), obj, obj.size(), 0, 0, cv::INTER_AREA);
+  cv::Mat a;
+  autocorrelation(obj).convertTo(a, CV_32F);  // float32, as the file holds it
+  a.convertTo(a, CV_64F);
+  ASSERT_EQ(a.size(), cv::Size(59, 23));
+  EXPECT_EQ(not_an_autocorrelation(a), "");
+  const cv::Mat sq = centered_odd_square(a);
+  ASSERT_EQ(sq.size(), cv::Size(59, 59));
+  EXPECT_EQ(cv::norm(sq(cv::Rect(0, 18, 59, 23)), a, cv::NORM_INF), 0.0);
+  EXPECT_EQ(cv::countNonZero(sq(cv::Rect(0, 0, 59, 18))), 0);
+  // Conditioning may crop to the support, but never inside it: every lag
+  // of the input is in its result, unchanged.
+  const Conditioned c = condition_autocorr(a);
+  EXPECT_GE(c.autocorr.cols, 2 * 21 - 1);  // the F's ink is about 21 px wide here
+  EXPECT_NEAR(cv::sum(cv::abs(c.autocorr))[0], cv::sum(cv::abs(a))[0], 1e-6 * cv::sum(cv::abs(a))[0]);
+}
