@@ -65,6 +65,15 @@ std::vector<Tick> axis_ticks(double lo, double hi, bool log) {
 
 }  // namespace
 
+namespace {
+// A series of one point (a result, not a trace): a filled dot with a
+// black rim, large enough to see over the lines, in the legend too.
+void marker(cv::Mat& img, cv::Point p, const cv::Scalar& c) {
+  cv::circle(img, p, 6, c, -1, cv::LINE_AA);
+  cv::circle(img, p, 6, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
+}
+}  // namespace
+
 void write_line_plot(const std::string& path, const std::vector<PlotSeries>& series, const PlotOptions& opt) {
   // The legend sits above the plot box, one row per series, clear of the lines.
   const int W = opt.width, H = opt.height, L = 80, R = 20, T = 40 + 18 * int(series.size()), B = 60;
@@ -84,8 +93,8 @@ void write_line_plot(const std::string& path, const std::vector<PlotSeries>& ser
   if (x0 > x1) x0 = 0, x1 = 1, y0 = 0, y1 = 1;
   if (x1 - x0 < 1e-12) x0 -= 0.5, x1 += 0.5;
   if (y1 - y0 < 1e-12) y0 -= 0.5, y1 += 0.5;
-  const double pad = 0.05 * (y1 - y0);
-  y0 -= pad, y1 += pad;
+  const double pad = 0.05 * (y1 - y0), xpad = 0.03 * (x1 - x0);  // no point on the frame
+  y0 -= pad, y1 += pad, x0 -= xpad, x1 += xpad;
   auto px = [&](double x) { return int(L + (tx(x) - x0) / (x1 - x0) * (W - L - R)); };
   auto py = [&](double y) { return int(H - B - (ty(y) - y0) / (y1 - y0) * (H - T - B)); };
   const cv::Scalar black(0, 0, 0), grey(200, 200, 200);
@@ -118,11 +127,12 @@ void write_line_plot(const std::string& path, const std::vector<PlotSeries>& ser
       // Each series thinner than the one before, drawn over it: one that
       // lies on another (auto on the method it chose) leaves both visible.
       if (have) cv::line(img, prev, p, c, std::max(1, 4 - int(k)), cv::LINE_AA);
-      else if (s.x.size() == 1) cv::circle(img, p, 3, c, -1);
+      else if (s.x.size() == 1) marker(img, p, c);
       prev = p, have = true;
     }
     const int ly = 40 + 18 * int(k) + 10;
-    cv::line(img, {W - R - 200, ly - 4}, {W - R - 180, ly - 4}, c, 2);
+    if (s.x.size() == 1) marker(img, {W - R - 190, ly - 4}, c);
+    else cv::line(img, {W - R - 200, ly - 4}, {W - R - 180, ly - 4}, c, 2);
     cv::putText(img, s.name, {W - R - 175, ly}, cv::FONT_HERSHEY_SIMPLEX, 0.45, black, 1, cv::LINE_AA);
   }
   write_png_8u(path, img);
