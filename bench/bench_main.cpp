@@ -8,7 +8,7 @@
 //     BigTIFF past 4 GB, or a folder of single-page TIFFs; bench/frontend_disk.py)
 //   iic_bench read-frames PATH   (decoding alone: every frame into a reused buffer)
 //   iic_bench hio [--size 64] [--iters 300]
-//   iic_bench dip [--size 64] [--iters 200] [--kernels both|iic|torch] [--pairs 2]
+//   iic_bench dip [--size 64] [--iters 200] [--kernels both|iic|torch] [--pairs 2] [--profile TRACE.json]
 //     (both: the two U-Net kernel sets alternately, side by side)
 //   iic_bench fma-peak   (one core's float32 peak: independent fused multiply-adds,
 //     AVX-512 where the CPU has it, else AVX2; against bench/dnnl_flops.py's rates)
@@ -33,6 +33,7 @@
 #include "physics/fftw_plan.h"
 #include "physics/frontend.h"
 #include "physics/glyphs.h"
+#include "bench/profile_scope.h"
 #include "recon/dip.h"
 #include "recon/hio.h"
 
@@ -186,7 +187,19 @@ int dip(int argc, char** argv) {
   const std::string which = arg_string(argc, argv, "--kernels", "both");
   std::vector<std::string> kernel_sets = {which};
   if (which == "both") kernel_sets = {"iic", "torch"};
+  // --profile FILE: one run of the first kernel set under LibTorch's
+  // profiler (a Chrome trace; bench/profile_report.py FILE ITERS sums it
+  // by part); its step time is the profiler's, the run without it follows.
+  const std::string profile = arg_string(argc, argv, "--profile", "");
   const cv::Mat ac = autocorrelation(render_glyph("latin-F", N));
+  if (!profile.empty()) {
+    DipOptions o;
+    o.iterations = iters, o.threads = threads, o.kernels = kernel_sets.front(), o.ensemble = 1;
+    o.polish_iterations = 0, o.patience = 0;  // the steps only
+    solve_dip(ac, o);  // warm-up: plans, allocator
+    const auto scope = bench::start_profile(profile);
+    solve_dip(ac, o);
+  }
   for (int p = 0; p < (which == "both" ? pairs : 1); ++p)
     for (const std::string& kernels : kernel_sets) {
       DipOptions o;

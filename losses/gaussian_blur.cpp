@@ -1,5 +1,6 @@
 #include "losses/gaussian_blur.h"
 
+#include <ATen/record_function.h>
 #include <ATen/Parallel.h>
 
 #include "io/error.h"
@@ -86,6 +87,7 @@ std::vector<T> taps(const std::vector<double>& g) {
 
 struct SeparableBlurFunction : public torch::autograd::Function<SeparableBlurFunction> {
   static torch::Tensor forward(AutogradContext* ctx, const torch::Tensor& x_in, const std::vector<double>& g) {
+    RECORD_FUNCTION("iic::SSIM blur forward", std::vector<c10::IValue>());
     const torch::Tensor x = x_in.contiguous();
     const int64_t k = int64_t(g.size()), H = x.size(2), W = x.size(3);
     torch::Tensor out = torch::empty({x.size(0), x.size(1), H - k + 1, W - k + 1}, x.options());
@@ -102,6 +104,7 @@ struct SeparableBlurFunction : public torch::autograd::Function<SeparableBlurFun
   }
 
   static tensor_list backward(AutogradContext* ctx, tensor_list grads) {
+    RECORD_FUNCTION("iic::SSIM blur backward", std::vector<c10::IValue>());
     const auto g = ctx->saved_data["g"].toDoubleVector();
     const int64_t H = ctx->saved_data["H"].toInt(), W = ctx->saved_data["W"].toInt(), k = int64_t(g.size());
     const torch::Tensor dout = grads[0].contiguous();

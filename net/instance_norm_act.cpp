@@ -1,5 +1,6 @@
 #include "net/instance_norm_act.h"
 
+#include <ATen/record_function.h>
 #include <ATen/Parallel.h>
 
 #include <cmath>
@@ -75,6 +76,7 @@ void backward_planes(const T* y, const T* dy, const T* invstd, T* dx, int64_t pl
 
 struct InstanceNormLeakyReluFunction : public torch::autograd::Function<InstanceNormLeakyReluFunction> {
   static torch::Tensor forward(AutogradContext* ctx, const torch::Tensor& x_in, double slope, double eps) {
+    RECORD_FUNCTION("iic::instance norm + LeakyReLU forward", std::vector<c10::IValue>());
     const torch::Tensor x = x_in.contiguous();
     const int64_t planes = x.size(0) * x.size(1), hw = x.size(2) * x.size(3);
     torch::Tensor y = torch::empty_like(x), invstd = torch::empty({planes}, x.options());
@@ -88,6 +90,7 @@ struct InstanceNormLeakyReluFunction : public torch::autograd::Function<Instance
   }
 
   static tensor_list backward(AutogradContext* ctx, tensor_list grads) {
+    RECORD_FUNCTION("iic::instance norm + LeakyReLU backward", std::vector<c10::IValue>());
     const auto saved = ctx->get_saved_variables();
     const torch::Tensor &y = saved[0], &invstd = saved[1];
     const torch::Tensor dy = grads[0].contiguous();

@@ -1,5 +1,6 @@
 #include "net/max_pool2.h"
 
+#include <ATen/record_function.h>
 #include <ATen/Parallel.h>
 
 #include <cmath>
@@ -67,6 +68,7 @@ void unpool_planes(const T* dy, const uint8_t* arg, T* dx, int64_t planes, int64
 
 struct MaxPool2Function : public torch::autograd::Function<MaxPool2Function> {
   static torch::Tensor forward(AutogradContext* ctx, const torch::Tensor& x_in) {
+    RECORD_FUNCTION("iic::max-pool forward", std::vector<c10::IValue>());
     const torch::Tensor x = x_in.contiguous();
     const int64_t B = x.size(0), C = x.size(1), H = x.size(2), W = x.size(3);
     torch::Tensor y = torch::empty({B, C, H / 2, W / 2}, x.options());
@@ -81,6 +83,7 @@ struct MaxPool2Function : public torch::autograd::Function<MaxPool2Function> {
   }
 
   static tensor_list backward(AutogradContext* ctx, tensor_list grads) {
+    RECORD_FUNCTION("iic::max-pool backward", std::vector<c10::IValue>());
     const torch::Tensor arg = ctx->get_saved_variables()[0];
     const int64_t H = ctx->saved_data["H"].toInt(), W = ctx->saved_data["W"].toInt();
     const torch::Tensor dy = grads[0].contiguous();

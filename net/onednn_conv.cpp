@@ -5,6 +5,7 @@
 #include <tuple>
 #include <unordered_map>
 
+#include <ATen/record_function.h>
 #include <oneapi/dnnl/dnnl.hpp>
 
 #include "io/error.h"
@@ -62,6 +63,8 @@ struct ConvPlan : torch::CustomClassHolder {
   Reorder data_diff_dst, data_weights, data_diff_src;  // dy -> diff_dst, w -> weights, diff_src -> dx
   Reorder wts_src, wts_diff_dst, wts_diff_weights;     // x -> src, dy -> diff_dst, diff_weights -> dw
   bool optimised = true;  // false: some pass has only oneDNN's reference kernel here
+  // Profiler names of its three passes (iic_bench dip --profile).
+  const char *fwd_name = "", *data_name = "", *weights_name = "";
 };
 
 enum class Op { conv3x3, up2x2 };
@@ -129,6 +132,10 @@ c10::intrusive_ptr<ConvPlan> plan_from(dnnl::algorithm alg, const memory::dims& 
   plan->fwd_scratch = fpd.scratchpad_desc(), plan->data_scratch = dpd.scratchpad_desc();
   plan->wts_scratch = wpd.scratchpad_desc();
   plan->out_sizes.assign(dst_d.begin(), dst_d.end());
+  const bool up = alg == dnnl::algorithm::deconvolution_direct;
+  plan->fwd_name = up ? "iic::up2x2 forward" : "iic::conv3x3 forward";
+  plan->data_name = up ? "iic::up2x2 backward data" : "iic::conv3x3 backward data";
+  plan->weights_name = up ? "iic::up2x2 backward weights" : "iic::conv3x3 backward weights";
   plan->fwd_src = Reorder(plain_src, fpd.src_desc());
   plan->fwd_weights = Reorder(user_w, fpd.weights_desc());
   plan->fwd_dst = Reorder(fpd.dst_desc(), plain_dst);
@@ -176,8 +183,10 @@ memory wrap(const memory::desc& d, const torch::Tensor& t) {
 torch::Tensor buffer_for(const memory::desc& d) { return torch::empty({int64_t(d.get_size() / sizeof(float))}); }
 
 // Runs `p` with `args` and a scratchpad of this call's own (user_scratchpad).
-void execute(const dnnl::primitive& p, const memory::desc& scratch, dnnl::stream& s,
+// `name`: what the profiler calls this primitive's run (no cost when off).
+void execute(const char* name, const dnnl::primitive& p, const memory::desc& scratch, dnnl::stream& s,
              std::unordered_map<int, memory> args) {
+  RECORD_FUNCTION(name, std::vector<c10::IValue>());
   torch::Tensor pad;
   if (scratch.get_size() > 0) {
     pad = torch::empty({int64_t((scratch.get_size() + sizeof(float) - 1) / sizeof(float))});
@@ -191,7 +200,7 @@ void execute(const dnnl::primitive& p, const memory::desc& scratch, dnnl::stream
 torch::Tensor to_layout(const Reorder& r, const torch::Tensor& plain, dnnl::stream& s) {
   if (!r.needed) return plain;
   torch::Tensor out = buffer_for(r.to);
-  execute(r.prim, r.scratch, s, {{DNNL_ARG_FROM, wrap(r.from, plain)}, {DNNL_ARG_TO, wrap(r.to, out)}});
+  execute("iic::reorder", r.prim, r.scratch, s, {{DNNL_ARG_FROM, wrap(r.from, plain)}, {DNNL_ARG_TO, wrap(r.to, out)}});
   return out;
 }
 
@@ -199,7 +208,7 @@ torch::Tensor to_layout(const Reorder& r, const torch::Tensor& plain, dnnl::stre
 torch::Tensor from_layout(const Reorder& r, const torch::Tensor& blocked, torch::IntArrayRef sizes, dnnl::stream& s) {
   if (!r.needed) return blocked.view(sizes);
   torch::Tensor out = torch::empty(sizes);
-  execute(r.prim, r.scratch, s, {{DNNL_ARG_FROM, wrap(r.from, blocked)}, {DNNL_ARG_TO, wrap(r.to, out)}});
+  execute("iic::reorder", r.prim, r.scratch, s, {{DNNL_ARG_FROM, wrap(r.from, blocked)}, {DNNL_ARG_TO, wrap(r.to, out)}});
   return out;
 }
 
@@ -219,7 +228,7 @@ struct OneDnnConvFunction : public torch::autograd::Function<OneDnnConvFunction>
     const torch::Tensor src = to_layout(plan->fwd_src, x, s);
     const torch::Tensor wts = to_layout(plan->fwd_weights, w, s);
     torch::Tensor dst = buffer_for(plan->fwd_dst.from);
-    execute(plan->fwd, plan->fwd_scratch, s, {{DNNL_ARG_SRC, wrap(plan->fwd_src.to, src)},
+    execute(plan->fwd_name, plan->fwd, plan->fwd_scratch, s, {{DNNL_ARG_SRC, wrap(plan->fwd_src.to, src)},
                                               {DNNL_ARG_WEIGHTS, wrap(plan->fwd_weights.to, wts)},
                                               {DNNL_ARG_BIAS, wrap(plan->bias, b)},
                                               {DNNL_ARG_DST, wrap(plan->fwd_dst.from, dst)}});
@@ -243,7 +252,7 @@ struct OneDnnConvFunction : public torch::autograd::Function<OneDnnConvFunction>
     if (ctx->needs_input_grad(0)) {
       const torch::Tensor data_w = in_layout(plan->data_weights, w, wts, plan->fwd_weights.to, s);
       torch::Tensor diff_src = buffer_for(plan->data_diff_src.from);
-      execute(plan->bwd_data, plan->data_scratch, s,
+      execute(plan->data_name, plan->bwd_data, plan->data_scratch, s,
               {{DNNL_ARG_DIFF_DST, wrap(plan->data_diff_dst.to, diff_dst)},
                {DNNL_ARG_WEIGHTS, wrap(plan->data_weights.to, data_w)},
                {DNNL_ARG_DIFF_SRC, wrap(plan->data_diff_src.from, diff_src)}});
@@ -253,7 +262,7 @@ struct OneDnnConvFunction : public torch::autograd::Function<OneDnnConvFunction>
       const torch::Tensor wsrc = in_layout(plan->wts_src, x, src, plan->fwd_src.to, s);
       const torch::Tensor wdd = in_layout(plan->wts_diff_dst, dy, diff_dst, plan->data_diff_dst.to, s);
       torch::Tensor diff_w = buffer_for(plan->wts_diff_weights.from), diff_b = torch::empty({int64_t(plan->bias.get_size() / sizeof(float))});
-      execute(plan->bwd_weights, plan->wts_scratch, s,
+      execute(plan->weights_name, plan->bwd_weights, plan->wts_scratch, s,
               {{DNNL_ARG_SRC, wrap(plan->wts_src.to, wsrc)},
                {DNNL_ARG_DIFF_DST, wrap(plan->wts_diff_dst.to, wdd)},
                {DNNL_ARG_DIFF_WEIGHTS, wrap(plan->wts_diff_weights.from, diff_w)},

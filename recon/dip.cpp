@@ -1,6 +1,7 @@
 #include "recon/dip.h"
 
 #include <ATen/Parallel.h>
+#include <ATen/record_function.h>
 
 #include <chrono>
 #include <cmath>
@@ -540,14 +541,31 @@ class DipRun {
     t.adam->set_lr(lr);
     t.adam->zero_grad();
     torch::Tensor zin = t.z;
-    if (opt_.input_noise > 0) zin = noisy_input(t.z, opt_.input_noise, t.seed, t.draws++);
-    const torch::Tensor l = latent(t, zin);
-    const torch::Tensor pred = predicted(l);
-    torch::Tensor loss = loss_fn_(pred, p_.target, p_.weight);
-    if (opt_.tv > 0) loss = loss + opt_.tv * relative_total_variation(l);
+    // Named scopes for the profiler (iic_bench dip --profile; no cost when off).
+    if (opt_.input_noise > 0) {
+      RECORD_FUNCTION("iic::input noise", std::vector<c10::IValue>());
+      zin = noisy_input(t.z, opt_.input_noise, t.seed, t.draws++);
+    }
+    torch::Tensor l, pred, loss;
+    {
+      RECORD_FUNCTION("iic::U-Net forward", std::vector<c10::IValue>());
+      l = latent(t, zin);
+    }
+    {
+      RECORD_FUNCTION("iic::autocorrelation forward", std::vector<c10::IValue>());
+      pred = predicted(l);
+    }
+    {
+      RECORD_FUNCTION("iic::loss forward", std::vector<c10::IValue>());
+      loss = loss_fn_(pred, p_.target, p_.weight);
+      if (opt_.tv > 0) loss = loss + opt_.tv * relative_total_variation(l);
+    }
     const double v = loss.item<double>();
     if (std::isfinite(v)) {
-      loss.backward();
+      {
+        RECORD_FUNCTION("iic::backward", std::vector<c10::IValue>());
+        loss.backward();
+      }
       t.adam->step();
     }
     if (latent_out) *latent_out = l.detach();

@@ -1,5 +1,6 @@
 #include "recon/fused_adam.h"
 
+#include <ATen/record_function.h>
 #include <cmath>
 
 #include "io/error.h"
@@ -21,6 +22,7 @@ void FusedAdam::zero_grad() {
 }
 
 void FusedAdam::step() {
+  RECORD_FUNCTION("iic::Adam step", std::vector<c10::IValue>());
   ++t_;
   const double bc1 = 1 - std::pow(beta1_, double(t_)), bc2 = 1 - std::pow(beta2_, double(t_));
   const float b1 = float(beta1_), b2 = float(beta2_), a1 = float(1 - beta1_), a2 = float(1 - beta2_);
