@@ -1,9 +1,7 @@
 #include "recon/fused_adam.h"
 
 #include <ATen/record_function.h>
-#include <algorithm>
 #include <cmath>
-#include <vector>
 
 #include "io/error.h"
 
@@ -29,41 +27,20 @@ void FusedAdam::step() {
   const double bc1 = 1 - std::pow(beta1_, double(t_)), bc2 = 1 - std::pow(beta2_, double(t_));
   const float b1 = float(beta1_), b2 = float(beta2_), a1 = float(1 - beta1_), a2 = float(1 - beta2_);
   const float inv_sqrt_bc2 = float(1 / std::sqrt(bc2)), eps = float(eps_), step_size = float(lr_ / bc1);
-  // Every parameter's elements as one index range, split once over the
-  // intra-op threads: one fork and join a step, not one per parameter
-  // tensor (about 50, most of them small: at two threads the per-tensor
-  // splits cost more than the update itself). Elementwise, so the result is
-  // the same bit for bit however it is split.
-  struct Span {
-    float *p, *m, *v;
-    const float* g;
-    int64_t begin;  // the first element's index in the joined range
-  };
-  std::vector<Span> spans;
-  std::vector<torch::Tensor> grads;  // kept alive: contiguous() may copy
-  int64_t total = 0;
   for (size_t k = 0; k < params_.size(); ++k) {
     torch::Tensor& p = params_[k];
-    if (!p.grad().defined()) continue;
-    grads.push_back(p.grad().contiguous());
-    spans.push_back({p.data_ptr<float>(), m_[k].data_ptr<float>(), v_[k].data_ptr<float>(),
-                     grads.back().data_ptr<float>(), total});
-    total += p.numel();
-  }
-  if (spans.empty()) return;
-  at::parallel_for(0, total, 32768, [&](int64_t begin, int64_t end) {
-    // The first span holding `begin`, then on through the spans it covers.
-    size_t k = size_t(std::upper_bound(spans.begin(), spans.end(), begin,
-                                       [](int64_t i, const Span& sp) { return i < sp.begin; }) -
-                      spans.begin()) - 1;
-    for (; k < spans.size() && spans[k].begin < end; ++k) {
-      const Span& sp = spans[k];
-      const int64_t stop = k + 1 < spans.size() ? spans[k + 1].begin : total;
-      const int64_t lo = std::max(begin, sp.begin) - sp.begin, hi = std::min(end, stop) - sp.begin;
-      float *pp = sp.p, *mp = sp.m, *vp = sp.v;
-      const float* gp = sp.g;
+    const torch::Tensor& grad = p.grad();
+    if (!grad.defined()) continue;
+    const torch::Tensor g = grad.contiguous();
+    float* pp = p.data_ptr<float>();
+    const float* gp = g.data_ptr<float>();
+    float* mp = m_[k].data_ptr<float>();
+    float* vp = v_[k].data_ptr<float>();
+    // Parameters of a few thousand elements run on the calling thread;
+    // the big ones are split over the intra-op threads.
+    at::parallel_for(0, p.numel(), 32768, [&](int64_t begin, int64_t end) {
 #pragma omp simd
-      for (int64_t i = lo; i < hi; ++i) {
+      for (int64_t i = begin; i < end; ++i) {
         const float gi = gp[i];
         const float m = b1 * mp[i] + a1 * gi;
         const float v = b2 * vp[i] + a2 * gi * gi;
@@ -71,8 +48,8 @@ void FusedAdam::step() {
         vp[i] = v;
         pp[i] -= step_size * m / (std::sqrt(v) * inv_sqrt_bc2 + eps);
       }
-    }
-  });
+    });
+  }
 }
 
 }  // namespace iic
