@@ -282,6 +282,12 @@ Contrast parse_contrast(const std::string& name) {
   throw InputError("contrast '" + name + "': expected linear, sqrt or log");
 }
 
+cv::Mat mask_preview_8u(const cv::Mat& mask) {
+  cv::Mat out;
+  mask.convertTo(out, CV_8U, 255.0);
+  return out;
+}
+
 cv::Mat to_preview_8u(const cv::Mat& m, const PreviewOptions& opt) {
   std::vector<double> vals;
   vals.reserve(m.total());

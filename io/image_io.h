@@ -112,6 +112,10 @@ struct PreviewOptions {
 // Maps `m` to 8 bits: v' = (clip(v, lo, hi) - lo) / (hi - lo), then
 // sqrt(v') or log(1 + 1000 v') / log(1001) for the sqrt and log mappings.
 cv::Mat to_preview_8u(const cv::Mat& m, const PreviewOptions& opt = {});
+// A mask (1 = used, 0 = masked) as 8-bit on a fixed scale: white used,
+// black masked, whatever its share of each (to_preview_8u would stretch an
+// all-used mask to black).
+cv::Mat mask_preview_8u(const cv::Mat& mask);
 void write_png_preview(const std::string& path, const cv::Mat& m, const PreviewOptions& opt = {});
 // Writes an 8-bit (grey or BGR) image as PNG, atomically.
 void write_png_8u(const std::string& path, const cv::Mat& img8);

@@ -225,6 +225,12 @@ TEST(ImageIo, PreviewMappings) {
   EXPECT_EQ(to_preview_8u(m, sq).at<uint8_t>(0, 1), 128);
   EXPECT_EQ(to_preview_8u(m, sq).at<uint8_t>(0, 2), 255);
   EXPECT_THROW(parse_contrast("gamma"), InputError);
+  // A mask on a fixed scale: all used is all white (not stretched to black).
+  EXPECT_EQ(cv::countNonZero(mask_preview_8u(cv::Mat::ones(4, 4, CV_64F)) == 255), 16);
+  cv::Mat mask = cv::Mat::ones(4, 4, CV_64F);
+  mask.at<double>(1, 2) = 0;
+  EXPECT_EQ(mask_preview_8u(mask).at<uint8_t>(1, 2), 0);
+  EXPECT_EQ(mask_preview_8u(mask).at<uint8_t>(0, 0), 255);
 }
 
 TEST(Config, ReadsTypedValuesAndOverrides) {
