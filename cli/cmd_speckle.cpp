@@ -168,7 +168,7 @@ int cmd_condition(int argc, char** argv) {
   sq.contrast = Contrast::kSqrt;
   write_png_8u(rec.path("preview.png"), labelled_row({{"as measured (sqrt)", to_preview_8u(a, sq)},
                                                       {"conditioned (sqrt)", to_preview_8u(c.autocorr, sq)},
-                                                      {"mask\n(white: used, black: masked)", mask_preview_8u(c.mask)}}));
+                                                      {"mask\n(white: used)", mask_preview_8u(c.mask)}}));
   rec.summary()["conditioning"] = condition_report_json(c.report);
   rec.summary()["input"] = path;
   rec.finish(cfg);

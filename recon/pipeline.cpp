@@ -302,7 +302,7 @@ void write_conditioning(const std::string& dir, const cv::Mat& measured, const R
   write_png_8u(dir + "/condition_preview.png",
                labelled_row({{"as measured (sqrt)", to_preview_8u(measured, sq)},
                              {"conditioned (sqrt)", to_preview_8u(out.input, sq)},
-                             {"mask\n(white: used, black: masked)", mask_preview_8u(out.mask)}}));
+                             {"mask\n(white: used)", mask_preview_8u(out.mask)}}));
 }
 
 MethodOutcome run_hio_method(const ReconstructOutcome& out, const HioOptions& hio, const cv::Mat& truth) {
