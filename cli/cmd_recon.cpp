@@ -230,7 +230,8 @@ int cmd_metrics(int argc, char** argv) {
   add_common_options(o, false);
   o.add_options()("recon", "reconstruction image", cxxopts::value<std::string>())("truth", "true image",
                                                                                   cxxopts::value<std::string>())(
-      "autocorr", "measured autocorrelation: also report the data error", cxxopts::value<std::string>())("json", "print JSON");
+      "autocorr", "measured autocorrelation: also report the data error (against it as given: reconstruct's is "
+                  "against the conditioned input, its masked lags left out, so the two differ)", cxxopts::value<std::string>())("json", "print JSON");
   const auto r = parse(o, argc, argv);
   if (r.count("help")) return std::cout << o.help(), 0;
   apply_runtime_options(r);
@@ -257,7 +258,9 @@ int cmd_ssim(int argc, char** argv) {
   add_common_options(o, false);
   o.add_options()("images", "A and B", cxxopts::value<std::vector<std::string>>())(
       "data-range", "L (default: max - min of A and B together)", cxxopts::value<double>())(
-      "roi", "x,y,w,h applied to both", cxxopts::value<std::string>())("json", "print {\"ssim\": value}");
+      "roi", "x,y,w,h applied to both", cxxopts::value<std::string>())(
+      "register", "register A onto B first (integer shift, the 180-degree twin, scale: a reconstruction is known "
+                  "only up to these; the registered SSIM of every summary.json)")("json", "print {\"ssim\": value}");
   o.parse_positional({"images"});
   o.positional_help("A.tiff B.tiff");
   const auto r = parse(o, argc, argv);
@@ -266,9 +269,11 @@ int cmd_ssim(int argc, char** argv) {
   if (!r.count("images") || r["images"].as<std::vector<std::string>>().size() != 2)
     throw InputError("expected two images: iic ssim A.tiff B.tiff");
   const auto files = r["images"].as<std::vector<std::string>>();
-  const cv::Mat a = read_image(files[0], roi_option(r)), b = read_image(files[1], roi_option(r));
+  cv::Mat a = read_image(files[0], roi_option(r));
+  const cv::Mat b = read_image(files[1], roi_option(r));
   require_finite(a, files[0]);
   require_finite(b, files[1]);
+  if (r.count("register")) a = register_to_truth(a, b).aligned;  // onto B's grid
   if (a.size() != b.size())
     throw InputError(files[0] + " (" + std::to_string(a.cols) + " x " + std::to_string(a.rows) + ") and " + files[1] + " (" +
                      std::to_string(b.cols) + " x " + std::to_string(b.rows) + ") differ in size");
@@ -282,7 +287,9 @@ int cmd_ssim(int argc, char** argv) {
     if (!(so.data_range > 0)) so.data_range = 1.0;
   }
   const double v = ssim_value(a, b, so);
-  if (r.count("json")) std::cout << nlohmann::json({{"ssim", v}, {"data_range", so.data_range}}).dump() << "\n";
+  if (r.count("json"))
+    std::cout << nlohmann::json({{"ssim", v}, {"data_range", so.data_range}, {"registered", r.count("register") > 0}}).dump()
+              << "\n";
   else std::cout << std::setprecision(10) << v << "\n";
   return 0;
 }

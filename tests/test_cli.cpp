@@ -336,6 +336,19 @@ TEST(Cli, SsimCommand) {
   ASSERT_EQ(r.code, 0) << r.out;
   EXPECT_NEAR(nlohmann::json::parse(r.out)["ssim"].get<double>(), 1.0, 1e-9);
   EXPECT_EQ(iic_cmd("ssim " + (d / "a.tiff")).code, 2);
+  // --register: a reconstruction turned by 180 degrees and moved (as phase
+  // retrieval may return it) scores low as it is and 1 registered.
+  const cv::Mat glyph = render_glyph("latin-F", 24);
+  cv::Mat moved = cv::Mat::zeros(30, 30, CV_64F);
+  cv::Mat turned;
+  cv::flip(glyph, turned, -1);
+  turned.copyTo(moved(cv::Rect(4, 2, 24, 24)));
+  write_tiff_f32(d / "glyph.tiff", glyph);
+  write_tiff_f32(d / "moved.tiff", moved);
+  const Result reg = iic_cmd("ssim " + (d / "moved.tiff") + " " + (d / "glyph.tiff") + " --register --data-range 1 --json");
+  ASSERT_EQ(reg.code, 0) << reg.out;
+  EXPECT_GT(nlohmann::json::parse(reg.out)["ssim"].get<double>(), 0.999) << reg.out;
+  EXPECT_TRUE(nlohmann::json::parse(reg.out)["registered"].get<bool>());
 }
 
 // A colour image is read as grey, and the terminal says so (once per file).
