@@ -176,13 +176,20 @@ bool ConfigSection::has(const std::string& key) const {
   return v.IsDefined() && !v.IsNull();
 }
 
+// Where a node came from: the file and its line; a node without a line in
+// a config read from a file, or in the defaults, came from --set (a config
+// built in code, the Python module's keyword options, is named alone).
+std::string ConfigSection::origin(const YAML::Node& n) const {
+  if (n.Mark().line >= 0) return file_ + ":" + std::to_string(n.Mark().line + 1);
+  if (file_ == "<defaults>") return "--set";
+  if (node_.Mark().line >= 0 || file_.find('.') != std::string::npos) return file_ + " (from --set)";
+  return file_;
+}
+
 std::string ConfigSection::where(const std::string& key) const {
   const std::string full = path_.empty() ? key : path_ + "." + key;
   const YAML::Node v = value(key);
-  std::string loc = file_;
-  if (v.IsDefined() && v.Mark().line >= 0) loc += ":" + std::to_string(v.Mark().line + 1);
-  else if (v.IsDefined()) loc += " (from --set)";
-  return loc + ": key '" + full + "'";
+  return (v.IsDefined() ? origin(v) : file_) + ": key '" + full + "'";
 }
 
 void ConfigSection::fail(const std::string& key, const std::string& expected) const {
@@ -309,9 +316,7 @@ void ConfigSection::check_keys(const std::vector<std::string>& allowed) const {
       const size_t d = edit_distance(k, a);
       if (d < best_d) best_d = d, best = a;
     }
-    std::string loc = file_;
-    if (kv.first.Mark().line >= 0) loc += ":" + std::to_string(kv.first.Mark().line + 1);
-    std::string msg = loc + ": unknown key '" + (path_.empty() ? k : path_ + "." + k) + "'";
+    std::string msg = origin(kv.first) + ": unknown key '" + (path_.empty() ? k : path_ + "." + k) + "'";
     if (!best.empty()) msg += "; did you mean '" + best + "'?";
     std::string all;
     for (const auto& a : allowed) all += (all.empty() ? "" : ", ") + a;

@@ -72,6 +72,7 @@ class ConfigSection {
 
  private:
   YAML::Node value(const std::string& key) const;
+  std::string origin(const YAML::Node& n) const;  // "file:line", "file (from --set)" or "--set"
   YAML::Node node_;
   std::string path_;
   std::string file_;

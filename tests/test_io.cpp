@@ -281,6 +281,21 @@ TEST(Config, UnknownKeySuggestsClosest) {
     EXPECT_NE(m.find("did you mean 'wavelength'"), std::string::npos) << m;
     EXPECT_NE(m.find("k.yaml:2"), std::string::npos) << m;
   }
+  // A typo given by --set is blamed on --set, not on the file (nor on the
+  // defaults when there is no file).
+  auto message = [](Config cfg) {
+    cfg.set("simulate.photon=10");
+    try {
+      cfg.section("simulate").check_keys({"photons"});
+    } catch (const InputError& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  const std::string in_file = message(Config::from_string("simulate:\n  photons: 1\n", "s.yaml"));
+  EXPECT_NE(in_file.find("s.yaml (from --set): unknown key 'simulate.photon'"), std::string::npos) << in_file;
+  const std::string no_file = message(Config());
+  EXPECT_EQ(no_file.rfind("--set: unknown key 'simulate.photon'", 0), 0u) << no_file;
 }
 
 TEST(Config, SyntaxErrorsAndBadOverrides) {
