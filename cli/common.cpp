@@ -125,12 +125,7 @@ void condition_options_to_config(const cxxopts::ParseResult& r, Config& c) {
 }
 
 void check_autocorrelation_input(const cv::Mat& a, const std::string& path, const ConditionOptions& opt) {
-  if (!opt.check_input) return;
-  const std::string why = not_an_autocorrelation(a, opt);
-  if (why.empty()) return;
-  std::string hint = "; an autocorrelation is centrosymmetric with its maximum at the zero lag";
-  if (a.cols == 2 * a.rows || a.rows == 2 * a.cols) hint += " (two panels side by side: the Metzler PNGs need --roi 0,0,127,127)";
-  throw InputError(path + ": not an autocorrelation: " + why + hint + "; --condition check_input=false uses it anyway");
+  require_autocorrelation(a, path, opt, "--condition check_input=false uses it anyway");
 }
 
 void threads_to_config(const cxxopts::ParseResult& r, Config& c) {

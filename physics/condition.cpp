@@ -497,6 +497,17 @@ std::string not_an_autocorrelation(const cv::Mat& input, const ConditionOptions&
   return "";
 }
 
+void require_autocorrelation(const cv::Mat& a, const std::string& what, const ConditionOptions& opt,
+                             const std::string& go_on) {
+  if (!opt.check_input) return;
+  const std::string why = not_an_autocorrelation(a, opt);
+  if (why.empty()) return;
+  std::string hint = "; an autocorrelation is centrosymmetric with its maximum at the zero lag";
+  if (a.cols == 2 * a.rows || a.rows == 2 * a.cols)
+    hint += " (two panels side by side: the Metzler PNGs need --roi 0,0,127,127)";
+  throw InputError(what + ": not an autocorrelation: " + why + hint + "; " + go_on);
+}
+
 Conditioned condition_autocorr(const cv::Mat& input, const ConditionOptions& opt) {
   check_condition_input(input);
   Conditioned out;

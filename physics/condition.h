@@ -108,6 +108,12 @@ struct Conditioned {
 // centred, nearly centrosymmetric object image can pass.
 std::string not_an_autocorrelation(const cv::Mat& a, const ConditionOptions& opt = {});
 
+// With opt.check_input: InputError "WHAT: not an autocorrelation: <why>"
+// (with a hint for two panels side by side, the Metzler PNGs read without
+// their ROI) and `go_on`, how the caller's user takes it anyway.
+void require_autocorrelation(const cv::Mat& a, const std::string& what, const ConditionOptions& opt,
+                             const std::string& go_on);
+
 // `a`: a centred autocorrelation (zero lag at (rows/2, cols/2)), any size >= 3.
 Conditioned condition_autocorr(const cv::Mat& a, const ConditionOptions& opt = {});
 

@@ -213,12 +213,7 @@ py::dict py_autocorrelation(const py::object& frames, int subimage, int crop, co
 // ---- conditioning and reconstruction --------------------------------------
 
 void check_input(const cv::Mat& a, const ConditionOptions& opt) {
-  if (!opt.check_input) return;
-  const std::string why = not_an_autocorrelation(a, opt);
-  if (!why.empty())
-    throw InputError("autocorr: not an autocorrelation: " + why +
-                     "; an autocorrelation is centrosymmetric with its maximum at the zero lag;"
-                     " condition={'check_input': False} uses it anyway");
+  require_autocorrelation(a, "autocorr", opt, "condition={'check_input': False} uses it anyway");
 }
 
 py::tuple py_condition(const DoubleArray& ac, const py::object& options) {
