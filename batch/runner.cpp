@@ -317,7 +317,8 @@ BatchSummary run_batch(const std::string& batch_dir, const Manifest& m, const Ba
     const ItemOutcome o = run_item(batch_dir, *todo[k], opt);
     count(sum, o);
     if (o.kind == ItemOutcome::kClaimed) claimed.push_back(todo[k]);
-    if (!opt.quiet || o.kind == ItemOutcome::kRefused || (o.kind == ItemOutcome::kFailed && o.status < 0))
+    // --quiet drops the progress, never a failure's reason.
+    if (!opt.quiet || o.kind == ItemOutcome::kRefused || o.kind == ItemOutcome::kFailed)
       report_progress(sum, *todo[k], o, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(),
                       k, todo.size());
   }

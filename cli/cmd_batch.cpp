@@ -61,6 +61,24 @@ Manifest manifest_from_options(const cxxopts::ParseResult& r) {
                               sets, base);
 }
 
+// --dry-run's check of one item: its run file as its `iic run` would read
+// it (from the same arguments), in this process; "" if it reads, else the error.
+std::string check_item(const std::string& dir, const BatchItem& item) {
+  const std::vector<std::string> a = item_arguments(dir, item, "", 0);
+  std::string file;
+  std::vector<std::string> sets;
+  for (size_t k = 0; k + 1 < a.size(); ++k) {
+    if (a[k] == "--config") file = a[++k];
+    else if (a[k] == "--set") sets.push_back(a[++k]);
+  }
+  try {
+    check_run_config(load_config(file, sets));
+  } catch (const InputError& e) {
+    return e.what();
+  }
+  return "";
+}
+
 }  // namespace
 
 int cmd_batch(int argc, char** argv) {
@@ -81,7 +99,8 @@ int cmd_batch(int argc, char** argv) {
       "out", "the batch folder", cxxopts::value<std::string>())(
       "shard", "run part I of N (0 <= I < N); default: the Slurm array task, else all", cxxopts::value<std::string>())(
       "wait", "wait for items another process is running (and run them if it stops without finishing)")(
-      "dry-run", "list this shard's items and their status; run nothing");
+      "dry-run", "list this shard's items, their status and whether their settings read (as iic run --check "
+                 "reads them); writes the plan (items.json, base.yaml), runs no item");
   add_common_options(o, false);
   o.parse_positional({"inputs"});  // --inputs data/*.png, expanded by the shell, gives many
   o.show_positional_help();        // and --help lists it
@@ -100,9 +119,16 @@ int cmd_batch(int argc, char** argv) {
   opt.quiet = r.count("quiet") > 0;
   opt.wait = r.count("wait") > 0;
   if (r.count("dry-run")) {
-    for (size_t k = 0; k < m.items.size(); ++k)
-      if (opt.shard.contains(k)) std::cout << m.items[k].name << " " << status_name(item_status(dir, m.items[k])) << "\n";
-    return 0;
+    write_batch_plan(dir, m);
+    int bad = 0;
+    for (size_t k = 0; k < m.items.size(); ++k) {
+      if (!opt.shard.contains(k)) continue;
+      const std::string error = check_item(dir, m.items[k]);
+      bad += !error.empty();
+      std::cout << m.items[k].name << " " << status_name(item_status(dir, m.items[k]))
+                << (error.empty() ? "" : ": SETTINGS DO NOT READ: " + error) << "\n";
+    }
+    return bad > 0 ? 2 : 0;
   }
   install_termination_handler();  // Slurm's SIGTERM (requeue, scancel): stop the item, release its claim
   write_batch_plan(dir, m);

@@ -1,5 +1,7 @@
 // The main job: one scene file in, every stage it needs run, a report out.
+#include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <optional>
 #include <iostream>
 #include <sstream>
@@ -322,17 +324,54 @@ void check_run_file(const Config& cfg) {
   cfg.section("glint").check_keys(key_names(glint_section().keys));
 }
 
+// The values the stages read before any data (`iic run --check`): the
+// geometry, the simulation, the front end's and the glint's settings.
+void check_stage_values(const Config& cfg, const ReconstructSetup& setup) {
+  // The solvers' options against the smallest autocorrelation every latent size given fits.
+  const int N = std::max({64, setup.dip.size, setup.hio.size, setup.dip.support_rows, setup.dip.support_cols,
+                          setup.hio.support_rows, setup.hio.support_cols});
+  setup.dip.validate(2 * N - 1);
+  setup.hio.validate(2 * N - 1);
+  if (cfg.root().has("scene")) scene_from_config(cfg.section("scene"));
+  if (has_simulation(cfg)) simulation_from_config(cfg);
+  const ConfigSection in = cfg.section("input"), fe = cfg.section("frontend"), gl = cfg.section("glint");
+  if (in.has("roi")) parse_roi(in.get_string("roi", ""));
+  for (const char* key : {"autocorr", "truth", "dark"})
+    if (in.has(key) && !std::filesystem::exists(in.get_string(key, "")))
+      throw InputError(in.where(key) + ": no such file: " + in.get_string(key, ""));
+  if (fe.get_int32("subimage", 1) < 1) fe.fail("subimage", "a positive number of pixels");
+  if (fe.get_int32("crop", 0) < 0) fe.fail("crop", "0 (none) or a size up to the sub-image size");
+  const std::string readout = gl.get_string("readout", "auto");
+  if (readout != "auto" && readout != "true" && readout != "false") gl.fail("readout", "auto, true or false");
+  gl.get_doubles("position", 2, {});
+}
+
 }  // namespace
+
+void check_run_config(const Config& cfg) {
+  check_run_file(cfg);
+  const ConfigSection in = cfg.section("input");
+  const ReconstructSetup setup = reconstruct_setup_from_config(cfg);
+  if (int(has_simulation(cfg)) + int(in.has("frames")) + int(in.has("autocorr")) != 1)
+    throw InputError(cfg.name() + ": give exactly one source: a simulate: section, input.frames, or input.autocorr");
+  check_stage_values(cfg, setup);
+}
 
 int cmd_run(int argc, char** argv) {
   cxxopts::Options o("iic run", "The main job: a scene file describes what is known; only the stages it needs run.");
   add_common_options(o);
-  o.add_options()("out", "output folder", cxxopts::value<std::string>()->default_value("runs/default"));
+  o.add_options()("out", "output folder", cxxopts::value<std::string>()->default_value("runs/default"))(
+      "check", "read the run file (every key, and every value that needs no data) and stop: nothing runs or is written");
   const auto r = parse(o, argc, argv);
   if (r.count("help")) return std::cout << o.help(), 0;
   apply_runtime_options(r);
   // The bundled default scene: the checkout's own, from any folder.
   Config cfg = load_config(r, IIC_DEFAULT_CONFIG);
+  if (r.count("check")) {
+    check_run_config(cfg);
+    std::cout << cfg.name() << ": ok\n";
+    return 0;
+  }
   check_run_file(cfg);
   threads_to_config(r, cfg);
   const ConfigSection in = cfg.section("input");
@@ -366,6 +405,7 @@ int cmd_run(int argc, char** argv) {
   for (const auto& s : st.stages) summary["stages"].push_back({{"stage", s.name}, {"ran", s.ran}, {"why", s.why}});
   summary["interrupted"] = out.interrupted;
   resolve_solver_options(cfg, setup);
+  if (sim) resolve_simulation(cfg, simulation_from_config(cfg));
   rec.finish(cfg);
   for (const auto& s : st.stages) std::cout << (s.ran ? "[ran]  " : "[skip] ") << s.name << ": " << s.why << "\n";
   for (const auto& m : out.methods) std::cout << m.report << "\n";

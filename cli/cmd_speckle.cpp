@@ -24,7 +24,7 @@ int cmd_simulate(int argc, char** argv) {
   if (r.count("help")) return std::cout << o.help(), 0;
   apply_runtime_options(r);
   if (!r.count("out")) throw InputError("--out is required");
-  const Config cfg = load_config(r);
+  Config cfg = load_config(r);
   const SimulationSetup s = simulation_from_config(cfg);
   const cv::Mat truth = simulated_truth(cfg, s);
   RunRecord rec("simulate", argc, argv);
@@ -56,6 +56,7 @@ int cmd_simulate(int argc, char** argv) {
   rec.summary()["seed"] = s.sim.seed;
   rec.summary()["truth_size"] = {truth.cols, truth.rows};
   rec.summary()["interrupted"] = stopped;
+  resolve_simulation(cfg, s);
   rec.finish(cfg);
   if (stopped) std::cout << "simulate: interrupted after " << made << " of " << s.sim.frames << " frames\n";
   std::cout << "wrote " << made << " frames (" << made * s.sim.tiles_x * s.sim.tiles_y << " speckle realizations) to "

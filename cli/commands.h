@@ -1,5 +1,9 @@
 #pragma once
 // Every subcommand: int cmd(argc, argv), argv[0] = "iic <name>".
+namespace iic {
+class Config;
+}
+
 namespace iic::cli {
 
 int cmd_resolution(int argc, char** argv);
@@ -17,5 +21,9 @@ int cmd_net(int argc, char** argv);
 int cmd_run(int argc, char** argv);
 int cmd_config(int argc, char** argv);
 int cmd_batch(int argc, char** argv);
+
+// What `iic run --check` reads (every key, every value that needs no data,
+// the input files there); throws InputError. Also `iic batch --dry-run`'s check.
+void check_run_config(const Config& cfg);
 
 }  // namespace iic::cli

@@ -92,27 +92,30 @@ void apply_runtime_options(const cxxopts::ParseResult& r) {
   if (command_threads && command_uses_torch) set_torch_threads(command_threads);
 }
 
-Config load_config(const cxxopts::ParseResult& r, const std::string& fallback) {
+Config load_config(const std::string& file, const std::vector<std::string>& sets) {
   Config c;
-  if (r.count("config")) c = Config::load(r["config"].as<std::string>());
-  else if (!fallback.empty()) c = Config::load(fallback);
+  if (!file.empty()) c = Config::load(file);
   // A section no command knows (a typo: scnee.t.x) is an error, not ignored:
   // the file's, then each --set's, named where it was given.
   std::vector<std::string> sections;
   for (const auto& sec : run_file_sections()) sections.push_back(sec.name);
   c.root().check_keys(sections);
-  if (r.count("set"))
-    for (const auto& s : r["set"].as<std::vector<std::string>>()) {
-      const std::string section = s.substr(0, s.find_first_of(".="));
-      if (std::find(sections.begin(), sections.end(), section) == sections.end()) {
-        std::string closest = sections.front();
-        for (const auto& name : sections)
-          if (edit_distance(section, name) < edit_distance(section, closest)) closest = name;
-        throw InputError("--set '" + s + "': unknown section '" + section + "'; did you mean '" + closest + "'?");
-      }
-      c.set(s);
+  for (const auto& s : sets) {
+    const std::string section = s.substr(0, s.find_first_of(".="));
+    if (std::find(sections.begin(), sections.end(), section) == sections.end()) {
+      std::string closest = sections.front();
+      for (const auto& name : sections)
+        if (edit_distance(section, name) < edit_distance(section, closest)) closest = name;
+      throw InputError("--set '" + s + "': unknown section '" + section + "'; did you mean '" + closest + "'?");
     }
+    c.set(s);
+  }
   return c;
+}
+
+Config load_config(const cxxopts::ParseResult& r, const std::string& fallback) {
+  const std::string file = r.count("config") ? r["config"].as<std::string>() : fallback;
+  return load_config(file, r.count("set") ? r["set"].as<std::vector<std::string>>() : std::vector<std::string>{});
 }
 
 void condition_options_to_config(const cxxopts::ParseResult& r, Config& c) {

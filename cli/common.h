@@ -32,6 +32,8 @@ void set_command_uses_torch(bool uses);
 void apply_runtime_options(const cxxopts::ParseResult& r);
 // --config FILE (or `fallback_config` if given and no --config) plus every --set.
 Config load_config(const cxxopts::ParseResult& r, const std::string& fallback_config = "");
+// The same from a file ("" for none) and KEY=VALUE assignments, in order.
+Config load_config(const std::string& file, const std::vector<std::string>& sets);
 // --condition KEY=VALUE... into the config's condition: section (an error
 // naming --condition for a value without '=').
 void condition_options_to_config(const cxxopts::ParseResult& r, Config& c);

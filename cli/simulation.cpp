@@ -39,9 +39,32 @@ SimulationSetup simulation_from_config(const Config& c) {
   return o;
 }
 
+void resolve_simulation(Config& c, const SimulationSetup& s) {
+  YAML::Node n = c.node()["simulate"];
+  n["object"] = s.object;
+  n["size"] = s.size;
+  n["pitch"] = s.pitch;
+  n["subimage"] = s.sim.subimage;
+  YAML::Node tiles(YAML::NodeType::Sequence);
+  tiles.push_back(s.sim.tiles_x);
+  tiles.push_back(s.sim.tiles_y);
+  tiles.SetStyle(YAML::EmitterStyle::Flow);
+  n["tiles"] = tiles;
+  n["frames"] = s.sim.frames;
+  n["photons"] = s.sim.photons;
+  n["read_noise"] = s.sim.read_noise;
+  n["bit_depth"] = s.sim.bit_depth;
+  n["seed"] = s.sim.seed;
+}
+
 cv::Mat simulated_truth(const Config& c, const SimulationSetup& s, std::optional<cv::Point>* glint) {
   const bool is_glyph = s.object.find('/') == std::string::npos && s.object.find('.') == std::string::npos;
-  cv::Mat obj = is_glyph ? render_glyph(s.object, s.size) : read_image(s.object);
+  cv::Mat obj;
+  try {
+    obj = is_glyph ? render_glyph(s.object, s.size) : read_image(s.object);
+  } catch (const InputError& e) {  // which setting named it
+    throw InputError(c.section("simulate").where("object") + ": " + e.what());
+  }
   require_finite(obj, s.object);
   if (glint && s.object == "N-glint" && s.pitch == 0) *glint = glint_position(s.size);
   if (s.pitch <= 0) return obj;

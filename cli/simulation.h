@@ -20,6 +20,9 @@ struct SimulationSetup {
 
 SimulationSetup simulation_from_config(const Config& c);
 bool has_simulation(const Config& c);
+// Every simulate: key written into `c` with the value used (defaults
+// included), so the run's config.yaml is the resolved one.
+void resolve_simulation(Config& c, const SimulationSetup& s);
 
 // The object on the reconstruction grid: the glyph/image itself, or (pitch >
 // 0) its predicted image through the scene's imaging operator, cropped to

@@ -101,6 +101,30 @@ Config Config::from_string(const std::string& yaml, const std::string& name) {
   return c;
 }
 
+namespace {
+
+// A copy of a parsed --set value built in code: the parse gave its nodes
+// line marks of their own (line 1 of the value), which messages would
+// report as a line of the config file.
+YAML::Node without_marks(const YAML::Node& n) {
+  switch (n.Type()) {
+    case YAML::NodeType::Scalar: return YAML::Node(n.Scalar());
+    case YAML::NodeType::Sequence: {
+      YAML::Node out(YAML::NodeType::Sequence);
+      for (const auto& e : n) out.push_back(without_marks(e));
+      return out;
+    }
+    case YAML::NodeType::Map: {
+      YAML::Node out(YAML::NodeType::Map);
+      for (const auto& kv : n) out[kv.first.Scalar()] = without_marks(kv.second);
+      return out;
+    }
+    default: return YAML::Node(n.Type());
+  }
+}
+
+}  // namespace
+
 void Config::set(const std::string& assignment) {
   const auto eq = assignment.find('=');
   if (eq == std::string::npos || eq == 0)
@@ -108,10 +132,12 @@ void Config::set(const std::string& assignment) {
   const std::string key = assignment.substr(0, eq);
   YAML::Node value;
   try {
-    value = YAML::Load(assignment.substr(eq + 1));
+    value = without_marks(YAML::Load(assignment.substr(eq + 1)));
   } catch (const YAML::Exception& e) {
     throw InputError("--set '" + assignment + "': value is not valid YAML: " + e.msg);
   }
+  sets_ = std::make_shared<std::vector<std::string>>(*sets_);  // not shared with a copy made before
+  sets_->push_back(assignment);
   const auto parts = split_dots(key);
   // yaml-cpp nodes are handles: walking with operator[] on copies edits root_.
   YAML::Node cur = root_;
@@ -143,19 +169,19 @@ ConfigSection Config::section(const std::string& key) const {
   YAML::Node n = root_;
   for (const auto& p : split_dots(key)) {
     path = path.empty() ? p : path + "." + p;
-    if (!n.IsMap() || !n[p]) return ConfigSection(YAML::Node(YAML::NodeType::Map), path, name_);
+    if (!n.IsMap() || !n[p]) return ConfigSection(YAML::Node(YAML::NodeType::Map), path, name_, sets_);
     YAML::Node next = n[p];
     n.reset(next);
   }
   if (!n.IsMap()) {
-    if (n.IsNull()) return ConfigSection(YAML::Node(YAML::NodeType::Map), path, name_);
+    if (n.IsNull()) return ConfigSection(YAML::Node(YAML::NodeType::Map), path, name_, sets_);
     throw InputError(name_ + ":" + std::to_string(n.Mark().line + 1) + ": key '" + path +
                      "': expected a mapping, got " + describe(n));
   }
-  return ConfigSection(n, path, name_);
+  return ConfigSection(n, path, name_, sets_);
 }
 
-ConfigSection Config::root() const { return ConfigSection(root_, "", name_); }
+ConfigSection Config::root() const { return ConfigSection(root_, "", name_, sets_); }
 
 std::string Config::dump() const {
   YAML::Emitter e;
@@ -163,8 +189,9 @@ std::string Config::dump() const {
   return std::string(e.c_str()) + "\n";
 }
 
-ConfigSection::ConfigSection(YAML::Node node, std::string path, std::string file)
-    : node_(node), path_(std::move(path)), file_(std::move(file)) {}
+ConfigSection::ConfigSection(YAML::Node node, std::string path, std::string file,
+                             std::shared_ptr<const std::vector<std::string>> sets)
+    : node_(node), path_(std::move(path)), file_(std::move(file)), sets_(std::move(sets)) {}
 
 YAML::Node ConfigSection::value(const std::string& key) const {
   if (!node_.IsMap()) return YAML::Node();
@@ -176,20 +203,41 @@ bool ConfigSection::has(const std::string& key) const {
   return v.IsDefined() && !v.IsNull();
 }
 
+namespace {
+
+// The last --set assignment that gave `full_key`: its own key, a mapping
+// above it, or (for an unknown key's parent) a key inside it.
+std::string assignment_of(const std::vector<std::string>* sets, const std::string& full_key) {
+  if (!sets) return "";
+  auto within = [](const std::string& inner, const std::string& outer) {
+    return inner == outer || (inner.size() > outer.size() && inner.compare(0, outer.size(), outer) == 0 &&
+                              inner[outer.size()] == '.');
+  };
+  for (auto it = sets->rbegin(); it != sets->rend(); ++it) {
+    const std::string key = it->substr(0, it->find('='));
+    if (within(full_key, key) || within(key, full_key)) return *it;
+  }
+  return "";
+}
+
+}  // namespace
+
 // Where a node came from: the file and its line; a node without a line in
 // a config read from a file, or in the defaults, came from --set (a config
 // built in code, the Python module's keyword options, is named alone).
-std::string ConfigSection::origin(const YAML::Node& n) const {
+std::string ConfigSection::origin(const YAML::Node& n, const std::string& full_key) const {
   if (n.Mark().line >= 0) return file_ + ":" + std::to_string(n.Mark().line + 1);
-  if (file_ == "<defaults>") return "--set";
-  if (node_.Mark().line >= 0 || file_.find('.') != std::string::npos) return file_ + " (from --set)";
+  const std::string a = assignment_of(sets_.get(), full_key);
+  const std::string set = a.empty() ? "--set" : "--set '" + a + "'";
+  if (file_ == "<defaults>") return set;
+  if (!a.empty() || node_.Mark().line >= 0 || file_.find('.') != std::string::npos) return file_ + " (from " + set + ")";
   return file_;
 }
 
 std::string ConfigSection::where(const std::string& key) const {
   const std::string full = path_.empty() ? key : path_ + "." + key;
   const YAML::Node v = value(key);
-  return (v.IsDefined() ? origin(v) : file_) + ": key '" + full + "'";
+  return (v.IsDefined() ? origin(v, full) : file_) + ": key '" + full + "'";
 }
 
 void ConfigSection::fail(const std::string& key, const std::string& expected) const {
@@ -199,9 +247,9 @@ void ConfigSection::fail(const std::string& key, const std::string& expected) co
 ConfigSection ConfigSection::child(const std::string& key) const {
   const std::string full = path_.empty() ? key : path_ + "." + key;
   YAML::Node v = value(key);
-  if (!v.IsDefined() || v.IsNull()) return ConfigSection(YAML::Node(YAML::NodeType::Map), full, file_);
+  if (!v.IsDefined() || v.IsNull()) return ConfigSection(YAML::Node(YAML::NodeType::Map), full, file_, sets_);
   if (!v.IsMap()) fail(key, "a mapping");
-  return ConfigSection(v, full, file_);
+  return ConfigSection(v, full, file_, sets_);
 }
 
 double ConfigSection::require_double(const std::string& key) const {
@@ -316,7 +364,8 @@ void ConfigSection::check_keys(const std::vector<std::string>& allowed) const {
       const size_t d = edit_distance(k, a);
       if (d < best_d) best_d = d, best = a;
     }
-    std::string msg = origin(kv.first) + ": unknown key '" + (path_.empty() ? k : path_ + "." + k) + "'";
+    const std::string full = path_.empty() ? k : path_ + "." + k;
+    std::string msg = origin(kv.first, full) + ": unknown key '" + full + "'";
     if (!best.empty()) msg += "; did you mean '" + best + "'?";
     std::string all;
     for (const auto& a : allowed) all += (all.empty() ? "" : ", ") + a;

@@ -3,6 +3,7 @@
 // structs by the libraries that own them. Every error names the file, the
 // line, the key and what was expected; unknown keys are errors that suggest
 // the closest valid key.
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -35,13 +36,17 @@ class Config {
  private:
   YAML::Node root_;
   std::string name_;
+  // The --set assignments in order, for messages that name the one a
+  // value came from.
+  std::shared_ptr<std::vector<std::string>> sets_ = std::make_shared<std::vector<std::string>>();
 };
 
 // A view of one mapping inside a Config. `path` is the dotted key prefix used
 // in messages.
 class ConfigSection {
  public:
-  ConfigSection(YAML::Node node, std::string path, std::string file);
+  ConfigSection(YAML::Node node, std::string path, std::string file,
+                std::shared_ptr<const std::vector<std::string>> sets = nullptr);
 
   bool has(const std::string& key) const;
   ConfigSection child(const std::string& key) const;
@@ -72,10 +77,13 @@ class ConfigSection {
 
  private:
   YAML::Node value(const std::string& key) const;
-  std::string origin(const YAML::Node& n) const;  // "file:line", "file (from --set)" or "--set"
+  // "file:line", or for a value given by --set "file (from --set 'KEY=VALUE')"
+  // ("--set 'KEY=VALUE'" over the defaults); `full_key` finds the assignment.
+  std::string origin(const YAML::Node& n, const std::string& full_key) const;
   YAML::Node node_;
   std::string path_;
   std::string file_;
+  std::shared_ptr<const std::vector<std::string>> sets_;
 };
 
 // Edit distance, for "did you mean" suggestions.

@@ -116,7 +116,7 @@ std::vector<KeyDoc> DipOptions::describe(const DipOptions& d) {
       {"input_noise", "number", default_text(d.input_noise), "sigma of fresh Gaussian noise added to z each iteration (0: none)"},
       {"output", "string", default_text(d.output), "output non-linearity: sigmoid, softplus, relu or square"},
       {"normalize", "string", default_text(d.normalize), "how the prediction is scaled onto the measurement: peak, peak_unmasked, sum or fit"},
-      {"restarts", "int", default_text(d.restarts), "> 1: that many short trials from different seeds; the lowest loss continues"},
+      {"restarts", "int", default_text(d.restarts), "> 1: that many short trials from different seeds; the best at the held-out lags (else the lowest loss) continues"},
       {"restart_iterations", "int", default_text(d.restart_iterations), "length of each restart trial"},
       {"ensemble", "int", default_text(d.ensemble), "> 1: that many independent runs (seeds seed, seed + 1, ...), registered and averaged; side by side, one per thread, where there are threads"},
       {"init", "string", default_text(d.init), "random, or hio: first fit the output to an HIO reconstruction"},
@@ -572,15 +572,21 @@ class DipRun {
     return std::make_pair(v, pred.detach());
   }
 
-  // Restarts: short trials from different seeds; the one with the lowest loss continues.
+  // Restarts: short trials from different seeds; the one that best
+  // predicts the held-out lags (no trial was fitted to them) continues,
+  // else the one with the lowest loss.
   void choose_trial() {
     if (opt_.restarts > 1) {
       double best = 1e300;
       for (int r = 0; r < opt_.restarts && !interrupted(); ++r) {
         auto t = std::make_unique<Trial>(make_trial(opt_, p_.N, opt_.seed + 1000003ULL * r));
-        double last = 1e300;
-        for (int k = 0; k < opt_.restart_iterations && !interrupted(); ++k) last = step(*t, opt_.lr, nullptr).first;
-        if (std::isfinite(last) && last < best) best = last, trial_ = std::move(t);
+        double score = 1e300;
+        for (int k = 0; k < opt_.restart_iterations && !interrupted(); ++k) {
+          auto [v, pred] = step(*t, opt_.lr, nullptr);
+          if (k + 1 == opt_.restart_iterations)
+            score = validating() ? relative_error(pred, p_.target64, p_.held64) : v;
+        }
+        if (std::isfinite(score) && score < best) best = score, trial_ = std::move(t);
       }
     }
     if (!trial_) trial_ = std::make_unique<Trial>(make_trial(opt_, p_.N, opt_.seed));

@@ -56,7 +56,7 @@ struct DipOptions {
   // self-consistent on the real estimates and no worse on the simulations
   // (docs/quality.md).
   std::string normalize = "fit";
-  int restarts = 1;             // > 1: that many short trials with different seeds, the best continues
+  int restarts = 1;             // > 1: that many short trials with different seeds; the best at the held-out lags continues
   // Ensemble: > 1 runs that many independent reconstructions (network and
   // input seeds seed, seed + 1, ...; the held-out lags of `seed` for all, so
   // none is trained on them), registers each to the first (shift and the

@@ -11,6 +11,7 @@
 #include <chrono>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <set>
 #include <sstream>
 #include <thread>
@@ -146,6 +147,8 @@ TEST(Batch, AFailingItemIsRecordedAndTheOthersRunThenCollect) {
   EXPECT_TRUE(fs::exists(out + "/items/latin-F/summary.json"));
   EXPECT_TRUE(fs::exists(out + "/items/cjk-wang/summary.json"));
   EXPECT_FALSE(fs::exists(out + "/items/missing/summary.json"));
+  // --quiet drops the progress, not the reason an item failed.
+  EXPECT_NE(log.find("missing FAILED (exit 2): iic run: error: "), std::string::npos) << log;
   const auto failed = read_json(out + "/items/missing/failed.json");
   EXPECT_EQ(failed["exit_status"], 2);
   EXPECT_NE(failed["error"].get<std::string>().find("missing.tiff"), std::string::npos) << failed.dump();
@@ -167,6 +170,31 @@ TEST(Batch, AFailingItemIsRecordedAndTheOthersRunThenCollect) {
   EXPECT_EQ(run_iic("batch --manifest " + manifest + " --out " + out + " --threads 1 --quiet", &log), 1) << log;
   EXPECT_EQ(fs::last_write_time(out + "/items/latin-F/summary.json"), before);
   EXPECT_NE(log.find("2 already done"), std::string::npos) << log;
+}
+
+TEST(Batch, ADryRunReadsEveryItemsSettingsAndNamesTheOneThatDoesNot) {
+  TempDir d;
+  const std::string a = autocorr_file(d, "latin-F", 16);
+  const std::string manifest = write(d, "m.yaml",
+                                     "items:\n  - autocorr: " + a + "\n    name: good\n  - autocorr: " + a +
+                                         "\n    name: typo\n    set: [dip.itrations=5]\n  - autocorr: " + a +
+                                         "\n    name: negative\n    set: [hio.beta=-1]\n  - autocorr: " + d / "gone.tiff" +
+                                         "\n    name: gone\n");
+  const std::string out = d / "batch";
+  std::string log;
+  EXPECT_EQ(run_iic("batch --manifest " + manifest + " --out " + out + " --dry-run", &log), 2) << log;
+  std::map<std::string, std::string> line;
+  std::istringstream lines(log);
+  for (std::string l; std::getline(lines, l);) line[l.substr(0, l.find(' '))] = l;
+  EXPECT_EQ(line["good"], "good pending") << log;
+  EXPECT_NE(line["typo"].find("--set 'dip.itrations=5'): unknown key 'dip.itrations'; did you mean 'iterations'?"),
+            std::string::npos) << log;
+  EXPECT_NE(line["negative"].find("hio.beta: must be in (0, 2]"), std::string::npos) << log;
+  EXPECT_NE(line["gone"].find("no such file: " + d / "gone.tiff"), std::string::npos) << log;
+  EXPECT_FALSE(fs::exists(out + "/items/good/summary.json"));  // nothing ran
+  // iic run --check alone: the bundled default scene reads.
+  EXPECT_EQ(run_iic("run --check", &log), 0) << log;
+  EXPECT_NE(log.find("default.yaml: ok"), std::string::npos) << log;
 }
 
 TEST(Batch, ResumesAfterSigkillWithNothingHalfDoneLookingDone) {

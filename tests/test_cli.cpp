@@ -228,6 +228,18 @@ TEST(Cli, SimulateThenAutocorr) {
   const std::string cfg = scene_file(d, "simulate:\n  object: latin-F\n  size: 16\n  subimage: 40\n  tiles: [2, 2]\n  frames: 6\n  photons: 200\n  seed: 4\n");
   ASSERT_EQ(iic_cmd("simulate --config " + cfg + " --out " + (d / "sim")).code, 0);
   for (const char* f : {"frames.tiff", "truth.tiff", "autocorr_true.tiff"}) EXPECT_TRUE(fs::exists(d / ("sim/" + std::string(f)))) << f;
+  // Its config.yaml is the resolved one: every simulate: key with the value
+  // used (defaults too), and it simulates the same frames again.
+  const std::string resolved = iic::test::read_file(d / "sim/config.yaml");
+  for (const char* key : {"object: latin-F", "size: 16", "pitch: 0", "tiles: [2, 2]", "frames: 6", "photons: 200",
+                          "read_noise:", "bit_depth:", "seed: 4"})
+    EXPECT_NE(resolved.find(key), std::string::npos) << key << "\n" << resolved;
+  ASSERT_EQ(iic_cmd("simulate --config " + (d / "sim/config.yaml") + " --out " + (d / "sim2")).code, 0);
+  EXPECT_EQ(iic::test::read_file(d / "sim/frames.tiff"), iic::test::read_file(d / "sim2/frames.tiff"));
+  const Result glyph = iic_cmd("simulate --config " + cfg + " --set simulate.object=latin-Q --out " + (d / "sim3"));
+  EXPECT_EQ(glyph.code, 2);
+  EXPECT_NE(glyph.out.find("(from --set 'simulate.object=latin-Q'): key 'simulate.object': unknown glyph 'latin-Q'"),
+            std::string::npos) << glyph.out;
   const Result r = iic_cmd("autocorr --frames " + (d / "sim/frames.tiff") + " --subimage 40 --crop 31 --out " + (d / "fe"));
   ASSERT_EQ(r.code, 0) << r.out;
   const auto j = read_json(d / "fe/summary.json");

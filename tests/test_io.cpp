@@ -293,9 +293,42 @@ TEST(Config, UnknownKeySuggestsClosest) {
     return std::string();
   };
   const std::string in_file = message(Config::from_string("simulate:\n  photons: 1\n", "s.yaml"));
-  EXPECT_NE(in_file.find("s.yaml (from --set): unknown key 'simulate.photon'"), std::string::npos) << in_file;
+  EXPECT_NE(in_file.find("s.yaml (from --set 'simulate.photon=10'): unknown key 'simulate.photon'"), std::string::npos)
+      << in_file;
   const std::string no_file = message(Config());
-  EXPECT_EQ(no_file.rfind("--set: unknown key 'simulate.photon'", 0), 0u) << no_file;
+  EXPECT_EQ(no_file.rfind("--set 'simulate.photon=10': unknown key 'simulate.photon'", 0), 0u) << no_file;
+}
+
+TEST(Config, ABadValueGivenBySetIsBlamedOnSet) {
+  // A --set value is parsed on its own: its line 1 is not the file's line 1.
+  Config c = Config::from_string("\n\nsimulate:\n  photons: 1\n", "s.yaml");
+  c.set("simulate.photons=abc");
+  c.set("simulate.tiles=[4, x]");
+  try {
+    c.section("simulate").get_double("photons", 0);
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_EQ(std::string(e.what()).rfind("s.yaml (from --set 'simulate.photons=abc'): key 'simulate.photons': expected a number", 0), 0u)
+        << e.what();
+  }
+  try {
+    c.section("simulate").get_doubles("tiles", 2, {});
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_EQ(std::string(e.what()).rfind("s.yaml (from --set 'simulate.tiles=[4, x]'): key 'simulate.tiles'", 0), 0u) << e.what();
+  }
+  // Values of the file keep their line.
+  const Config f = Config::from_string("\n\nsimulate:\n  photons: abc\n", "s.yaml");
+  EXPECT_THROW(
+      {
+        try {
+          f.section("simulate").get_double("photons", 0);
+        } catch (const InputError& e) {
+          EXPECT_NE(std::string(e.what()).find("s.yaml:4"), std::string::npos) << e.what();
+          throw;
+        }
+      },
+      InputError);
 }
 
 TEST(Config, SyntaxErrorsAndBadOverrides) {
