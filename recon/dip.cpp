@@ -199,7 +199,7 @@ void DipOptions::validate(int M) const {
   require_trace_fits(double(iterations) * std::max(ensemble, 1), "dip.iterations");
   if (!(lr > 0) || !std::isfinite(lr)) bad("lr", "must be > 0");
   if (lr_final < 0) bad("lr_final", "must be >= 0");
-  if (loss != "whitened") find_loss(loss);
+  find_loss(loss);
   if (input_channels < 1) bad("input_channels", "must be >= 1");
   if (!(input_scale > 0)) bad("input_scale", "must be > 0");
   if (input_noise < 0) bad("input_noise", "must be >= 0");
@@ -423,35 +423,7 @@ struct DipProblem {
   torch::Tensor weight;   // the lags the loss sees: measured less held out (undefined: all)
   torch::Tensor target64, weight64, held64;  // for the errors, in double precision
   int n_held = 0;
-  // loss "whitened" (prototype): 1 / (max(S, 0) + sigma) on the P x (P/2+1)
-  // rfft grid of the lags, S the measured power spectrum, and the norm.
-  torch::Tensor whiten;
-  double whiten_norm = 1;
 };
-
-// The lags' residual spectrum, whitened by the estimate's own noise: an
-// average of K periodograms has a standard deviation about its mean over
-// sqrt(K) at every frequency, plus the flat noise sigma where it holds
-// nothing; so each bin's residual is divided by max(S, 0) + sigma.
-torch::Tensor whitened_residual_energy(const torch::Tensor& r, const torch::Tensor& whiten) {
-  const int64_t M = r.size(-1), P = 2 * M;
-  const auto R = torch::fft::rfft2(r, std::vector<int64_t>{P, P});
-  return (torch::view_as_real(R).square().sum(-1) * whiten.square()).sum();
-}
-
-void make_whitening(DipProblem& p) {
-  const int M = p.ac_measured.rows, P = 2 * M, c = M / 2;
-  torch::Tensor a = to_tensor(p.ac_measured).to(torch::kFloat64).reshape({M, M});
-  torch::Tensor padded = torch::zeros({P, P}, torch::kFloat64);
-  padded.narrow(0, 0, M).narrow(1, 0, M).copy_(a);
-  padded = torch::roll(padded, {-c, -c}, {0, 1});  // zero lag at [0, 0]: the spectrum is real
-  const torch::Tensor S = torch::real(torch::fft::rfft2(padded)).contiguous();
-  const double sigma = power_spectrum_noise_sigma(S.data_ptr<double>(), size_t(S.numel()));
-  const double peak = S.abs().max().item<double>();
-  p.whiten = (1.0 / (S.clamp_min(0.0) + std::max(sigma, 1e-6 * peak))).to(torch::kFloat32);
-  const torch::Tensor t = p.weight.defined() ? p.target * p.weight : p.target;
-  p.whiten_norm = whitened_residual_energy(t.reshape({M, M}), p.whiten).item<double>();
-}
 
 // Normalise in double before going to float32, so any dynamic range
 // survives. The target is at unit peak (or unit sum); with "fit" the
@@ -491,7 +463,6 @@ DipProblem make_dip_problem(const cv::Mat& ac_in, const DipOptions& opt, const c
   if (p.n_held > 0) p.held64 = to_tensor(held).to(torch::kFloat64);
   p.target64 = p.target.to(torch::kFloat64);
   p.weight64 = to_tensor(measured).to(torch::kFloat64);
-  if (opt.loss == "whitened") make_whitening(p);
   return p;
 }
 
@@ -528,7 +499,7 @@ class DipRun {
  public:
   // `show_progress` false: no progress line (a member beside others).
   DipRun(const DipProblem& p, const DipOptions& opt, const cv::Mat& truth, bool show_progress = true)
-      : p_(p), opt_(opt), truth_(truth), loss_fn_(find_loss(opt.loss == "whitened" ? "ssim" : opt.loss).fn), t0_(std::chrono::steady_clock::now()),
+      : p_(p), opt_(opt), truth_(truth), loss_fn_(find_loss(opt.loss).fn), t0_(std::chrono::steady_clock::now()),
         show_progress_(show_progress) {
     sum_.termination = "completed all iterations";
     sum_.holdout_lags = p.n_held;
@@ -565,13 +536,6 @@ class DipRun {
                                    : normalize_autocorr(autocorr_torch(l), opt_.normalize, p_.weight);
   }
 
-  torch::Tensor data_term_whitened(const torch::Tensor& pred) const {
-    const int64_t M = pred.size(-1);
-    torch::Tensor r = (pred - p_.target).reshape({M, M});
-    if (p_.weight.defined()) r = r * p_.weight.reshape({M, M});
-    return whitened_residual_energy(r, p_.whiten) / p_.whiten_norm;
-  }
-
   // One Adam step at rate lr: the loss and the prediction (and the latent).
   std::pair<double, torch::Tensor> step(Trial& t, double lr, torch::Tensor* latent_out) {
     t.adam->set_lr(lr);
@@ -593,7 +557,7 @@ class DipRun {
     }
     {
       RECORD_FUNCTION("iic::loss forward", std::vector<c10::IValue>());
-      loss = opt_.loss == "whitened" ? data_term_whitened(pred) : loss_fn_(pred, p_.target, p_.weight);
+      loss = loss_fn_(pred, p_.target, p_.weight);
       if (opt_.tv > 0) loss = loss + opt_.tv * relative_total_variation(l);
     }
     const double v = loss.item<double>();
