@@ -79,21 +79,31 @@ for obj in objects:
 if a.montage:
     from PIL import Image, ImageDraw
 
-    tile, gap, head = 64, 4, 16
+    # Only the levels that ran; a column per level (its name above), a tile
+    # per truth / method (titled), a row per object (named on the left).
+    levels = [l for l in LEVELS if any(r[1] == l for r in rows)]
+    tile, gap, head, label = 64, 6, 30, 118
     cell_w = 3 * tile + gap
-    sheet = Image.new("L", (len(LEVELS) * cell_w, head + len(objects) * (tile + gap)), 128)
+    sheet = Image.new("L", (label + len(levels) * cell_w, head + len(objects) * (tile + gap)), 255)
     draw = ImageDraw.Draw(sheet)
-    draw.rectangle([0, 0, sheet.width, head - 1], fill=255)
-    for k, lev in enumerate(LEVELS):
-        draw.text((k * cell_w + 2, 2), LEVEL_NAMES[lev] + ": truth | HIO | DIP", fill=0)
+    for k, lev in enumerate(levels):
+        x0 = label + k * cell_w
+        draw.text((x0 + 2, 2), LEVEL_NAMES[lev], fill=0)
+        for j, title in enumerate(("truth", "HIO", "DIP")):
+            draw.text((x0 + j * tile + 2, 16), title, fill=0)
     for i, obj in enumerate(objects):
-        for k, lev in enumerate(LEVELS):
+        y0 = head + i * (tile + gap)
+        draw.text((2, y0 + tile // 2 - 5), obj, fill=0)
+        for k, lev in enumerate(levels):
             case = "%s.%s.s%s" % (obj, lev, a.seed)
             paths = [os.path.join(a.out, "data", case, "truth.png")] + [
                 os.path.join(a.out, "runs", case, "aligned_%s.png" % m) for m in ("hio", "dip")]
             for j, path in enumerate(paths):
+                x = label + k * cell_w + j * tile
                 if os.path.exists(path):
                     im = Image.open(path).convert("L").resize((tile, tile), Image.NEAREST)
-                    sheet.paste(im, (k * cell_w + j * tile, head + i * (tile + gap)))
+                    sheet.paste(im, (x, y0))
+                else:
+                    draw.rectangle([x, y0, x + tile - 1, y0 + tile - 1], fill=128)
     sheet.save(a.montage)
-    print("\nmontage: %s (seed %s; rows: %s)" % (a.montage, a.seed, ", ".join(objects)))
+    print("\nmontage: %s (seed %s)" % (a.montage, a.seed))

@@ -2,8 +2,8 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
-#include <optional>
 #include <iostream>
+#include <optional>
 #include <sstream>
 
 #include <opencv2/imgproc.hpp>
@@ -346,16 +346,19 @@ void check_stage_values(const Config& cfg, const ReconstructSetup& setup) {
   gl.get_doubles("position", 2, {});
 }
 
-}  // namespace
-
-void check_run_config(const Config& cfg) {
+// The run file's keys, the solvers' sections and exactly one source of data.
+ReconstructSetup checked_run_setup(const Config& cfg) {
   check_run_file(cfg);
   const ConfigSection in = cfg.section("input");
-  const ReconstructSetup setup = reconstruct_setup_from_config(cfg);
+  ReconstructSetup setup = reconstruct_setup_from_config(cfg);  // validates those sections up front
   if (int(has_simulation(cfg)) + int(in.has("frames")) + int(in.has("autocorr")) != 1)
     throw InputError(cfg.name() + ": give exactly one source: a simulate: section, input.frames, or input.autocorr");
-  check_stage_values(cfg, setup);
+  return setup;
 }
+
+}  // namespace
+
+void check_run_config(const Config& cfg) { check_stage_values(cfg, checked_run_setup(cfg)); }
 
 int cmd_run(int argc, char** argv) {
   cxxopts::Options o("iic run", "The main job: a scene file describes what is known; only the stages it needs run.");
@@ -372,13 +375,10 @@ int cmd_run(int argc, char** argv) {
     std::cout << cfg.name() << ": ok\n";
     return 0;
   }
-  check_run_file(cfg);
   threads_to_config(r, cfg);
+  ReconstructSetup setup = checked_run_setup(cfg);
   const ConfigSection in = cfg.section("input");
-  ReconstructSetup setup = reconstruct_setup_from_config(cfg);  // validates those sections up front
-  const bool sim = has_simulation(cfg), frames = in.has("frames"), given_ac = in.has("autocorr");
-  if (int(sim) + int(frames) + int(given_ac) != 1)
-    throw InputError(cfg.name() + ": give exactly one source: a simulate: section, input.frames, or input.autocorr");
+  const bool sim = has_simulation(cfg), frames = in.has("frames");
 
   RunRecord rec("run", argc, argv);
   rec.open(r["out"].as<std::string>());
