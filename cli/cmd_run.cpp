@@ -23,6 +23,7 @@
 #include "physics/autocorr.h"
 #include "physics/frontend.h"
 #include "physics/glint.h"
+#include "physics/glyphs.h"
 #include "physics/rectify.h"
 #include "physics/scene.h"
 
@@ -366,7 +367,8 @@ int cmd_run(int argc, char** argv) {
   o.add_options()("out", "output folder", cxxopts::value<std::string>()->default_value("runs/default"))(
       "check", "read the run file (every key, and every value that needs no data) and stop: nothing runs or is written");
   const auto r = parse(o, argc, argv);
-  if (r.count("help")) return std::cout << o.help(), 0;
+  if (r.count("help"))
+    return std::cout << o.help() << "\nsimulate.object: an image file or one of " << object_names_text() << "\n", 0;
   apply_runtime_options(r);
   // The bundled default scene: the checkout's own, from any folder.
   Config cfg = load_config(r, IIC_DEFAULT_CONFIG);

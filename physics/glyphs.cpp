@@ -79,6 +79,12 @@ const std::vector<std::string>& glyph_names() {
   return names;
 }
 
+std::string object_names_text() {
+  std::string all;
+  for (const auto& n : glyph_names()) all += (all.empty() ? "" : ", ") + n;
+  return all + ", or drawn-FAMILY-SEED with FAMILY one of glyph, points, texture, bars, glints, parts";
+}
+
 cv::Mat render_glyph(const std::string& name, int size, double fill) {
   if (size < 4) throw InputError("glyph size must be >= 4 pixels, got " + std::to_string(size));
   std::string family;
@@ -100,9 +106,7 @@ cv::Mat render_glyph(const std::string& name, int size, double fill) {
   if (name == "F-glints") return with_glints(render_glyph("latin-F", size, 0.6 * fill / 0.7));
   auto strokes = strokes_of(glint_scene ? "latin-N" : name);
   if (strokes.empty()) {
-    std::string all;
-    for (const auto& n : glyph_names()) all += (all.empty() ? "" : ", ") + n;
-    throw InputError("unknown glyph '" + name + "' (known: " + all + ", or drawn-FAMILY-SEED with FAMILY one of glyph, points, texture, bars, glints, parts)");
+    throw InputError("unknown glyph '" + name + "' (known: " + object_names_text() + ")");
   }
   // Draw at 8x with anti-aliasing, then area-average down: smooth strokes.
   const int up = 8, big = size * up;

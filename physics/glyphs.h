@@ -17,6 +17,8 @@ namespace iic {
 // The glyph fills about `fill` of the grid; values 0..1 (CV_64FC1).
 cv::Mat render_glyph(const std::string& name, int size, double fill = 0.7);
 const std::vector<std::string>& glyph_names();
+// Every object name render_glyph knows, as one line for help and errors.
+std::string object_names_text();
 // Where render_glyph puts the glint of "N-glint" (column x, row y).
 cv::Point glint_position(int size);
 

@@ -89,6 +89,10 @@ TEST(Cli, VersionAndHelp) {
   // Options given by position are listed too.
   EXPECT_NE(iic_raw("autocorr --help").out.find("--frames"), std::string::npos);
   EXPECT_NE(iic_raw("batch --help").out.find("--inputs"), std::string::npos);
+  // The object names configs/default.yaml and docs/config.md send a user to.
+  const std::string run_help = iic_raw("run --help").out;
+  for (const auto& name : iic::glyph_names()) EXPECT_NE(run_help.find(name), std::string::npos) << name;
+  EXPECT_NE(run_help.find("drawn-FAMILY-SEED"), std::string::npos) << run_help;
 }
 
 // More threads than cores are capped at the cores (with a note): a pool of
