@@ -1,5 +1,4 @@
 // The main job: one scene file in, every stage it needs run, a report out.
-#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <iostream>
@@ -327,12 +326,8 @@ void check_run_file(const Config& cfg) {
 
 // The values the stages read before any data (`iic run --check`): the
 // geometry, the simulation, the front end's and the glint's settings.
-void check_stage_values(const Config& cfg, const ReconstructSetup& setup) {
-  // The solvers' options against the smallest autocorrelation every latent size given fits.
-  const int N = std::max({64, setup.dip.size, setup.hio.size, setup.dip.support_rows, setup.dip.support_cols,
-                          setup.hio.support_rows, setup.hio.support_cols});
-  setup.dip.validate(2 * N - 1);
-  setup.hio.validate(2 * N - 1);
+// (The solvers' options were checked by reconstruct_setup_from_config.)
+void check_stage_values(const Config& cfg) {
   if (cfg.root().has("scene")) scene_from_config(cfg.section("scene"));
   if (has_simulation(cfg)) simulation_from_config(cfg);
   const ConfigSection in = cfg.section("input"), fe = cfg.section("frontend"), gl = cfg.section("glint");
@@ -359,7 +354,10 @@ ReconstructSetup checked_run_setup(const Config& cfg) {
 
 }  // namespace
 
-void check_run_config(const Config& cfg) { check_stage_values(cfg, checked_run_setup(cfg)); }
+void check_run_config(const Config& cfg) {
+  checked_run_setup(cfg);
+  check_stage_values(cfg);
+}
 
 int cmd_run(int argc, char** argv) {
   cxxopts::Options o("iic run", "The main job: a scene file describes what is known; only the stages it needs run.");

@@ -1,7 +1,8 @@
 #include "cli/recon_config.h"
 
-#include "cli/run_keys.h"
+#include <algorithm>
 
+#include "cli/run_keys.h"
 #include "io/error.h"
 
 namespace iic::cli {
@@ -17,6 +18,17 @@ ReconstructSetup reconstruct_setup_from_config(const Config& c) {
     else rs.fail("methods", "a list of hio, dip, auto (or both)");
   }
   s.condition = rs.get_bool("condition", true);
+  // The solvers' own checks now, before anything is written, against the
+  // smallest autocorrelation every latent size given fits (the input's
+  // size is checked when it is known); an error names where its value was given.
+  const int N = std::max({64, s.dip.size, s.hio.size, s.dip.support_rows, s.dip.support_cols, s.hio.support_rows,
+                          s.hio.support_cols});
+  try {
+    s.dip.validate(2 * N - 1);
+    s.hio.validate(2 * N - 1);
+  } catch (const InputError& e) {
+    throw InputError(c.locate(e.what()));
+  }
   return s;
 }
 

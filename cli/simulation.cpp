@@ -34,7 +34,8 @@ SimulationSetup simulation_from_config(const Config& c) {
   try {
     o.sim.validate();
   } catch (const InputError& e) {
-    throw InputError(c.name() + ": " + e.what());
+    const std::string located = c.locate(e.what());
+    throw InputError(located == e.what() ? c.name() + ": " + located : located);
   }
   return o;
 }

@@ -181,6 +181,16 @@ ConfigSection Config::section(const std::string& key) const {
   return ConfigSection(n, path, name_, sets_);
 }
 
+std::string Config::locate(const std::string& message) const {
+  const size_t colon = message.find(": ");
+  const std::string key = message.substr(0, colon);
+  const size_t dot = key.rfind('.');
+  if (colon == std::string::npos || dot == std::string::npos || key.find(' ') != std::string::npos) return message;
+  const ConfigSection sec = section(key.substr(0, dot));
+  const std::string leaf = key.substr(dot + 1);
+  return sec.has(leaf) ? sec.where(leaf) + message.substr(colon) : message;
+}
+
 ConfigSection Config::root() const { return ConfigSection(root_, "", name_, sets_); }
 
 std::string Config::dump() const {

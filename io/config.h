@@ -31,6 +31,10 @@ class Config {
   ConfigSection root() const;
   const std::string& name() const { return name_; }
   std::string dump() const;  // the resolved config as YAML
+  // A message "SECTION.KEY: what" (an options struct's validate()) with
+  // where that key's value was given in front: "file:line: key 'SECTION.KEY':
+  // what", "file (from --set 'K=V'): ..."; unchanged if the key was not given.
+  std::string locate(const std::string& message) const;
   YAML::Node node() const { return root_; }
 
  private:

@@ -227,6 +227,20 @@ TEST(Cli, RectifyMapsAPredictionBackToMillimetres) {
   EXPECT_NE(e.out.find("edge-on"), std::string::npos) << e.out;
 }
 
+TEST(Cli, AnOutOfRangeSettingNamesItsLineAndWritesNothing) {
+  TempDir d;
+  write_tiff_f32(d / "ac.tiff", autocorrelation(render_glyph("latin-F", 16)));
+  const std::string cfg = scene_file(d, "reconstruct:\n  methods: [dip]\ndip:\n  iterations: -3\n");
+  const Result r = iic_cmd("reconstruct --config " + cfg + " --autocorr " + (d / "ac.tiff") + " --out " + (d / "out"));
+  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_NE(r.out.find(cfg + ":4: key 'dip.iterations': must be >= 0"), std::string::npos) << r.out;
+  EXPECT_FALSE(fs::exists(d / "out"));
+  const Result s = iic_cmd("run --set hio.beta=3 --out " + (d / "run"));
+  EXPECT_EQ(s.code, 2) << s.out;
+  EXPECT_NE(s.out.find("(from --set 'hio.beta=3'): key 'hio.beta': must be in (0, 2]"), std::string::npos) << s.out;
+  EXPECT_FALSE(fs::exists(d / "run"));
+}
+
 TEST(Cli, SimulateThenAutocorr) {
   TempDir d;
   const std::string cfg = scene_file(d, "simulate:\n  object: latin-F\n  size: 16\n  subimage: 40\n  tiles: [2, 2]\n  frames: 6\n  photons: 200\n  seed: 4\n");

@@ -331,6 +331,17 @@ TEST(Config, ABadValueGivenBySetIsBlamedOnSet) {
       InputError);
 }
 
+TEST(Config, ARangeErrorNamesWhereItsValueWasGiven) {
+  Config c = Config::from_string("dip:\n  lr: -1\n", "r.yaml");
+  c.set("hio.beta=3");
+  EXPECT_EQ(c.locate("dip.lr: must be > 0"), "r.yaml:2: key 'dip.lr': must be > 0");
+  EXPECT_EQ(c.locate("hio.beta: must be in (0, 2]"), "r.yaml (from --set 'hio.beta=3'): key 'hio.beta': must be in (0, 2]");
+  // A key not given (a default, or a message about no key) is left as it is.
+  EXPECT_EQ(c.locate("dip.tv: must be >= 0"), "dip.tv: must be >= 0");
+  EXPECT_EQ(c.locate("dip: the autocorrelation has no positive value"), "dip: the autocorrelation has no positive value");
+  EXPECT_EQ(c.locate("no colon here"), "no colon here");
+}
+
 TEST(Config, SyntaxErrorsAndBadOverrides) {
   EXPECT_THROW(Config::from_string("a: [1, 2\n", "x.yaml"), InputError);
   EXPECT_THROW(Config::from_string("- just\n- a list\n", "x.yaml"), InputError);
