@@ -189,7 +189,7 @@ TEST(Batch, ADryRunReadsEveryItemsSettingsAndNamesTheOneThatDoesNot) {
   EXPECT_EQ(line["good"], "good pending") << log;
   EXPECT_NE(line["typo"].find("--set 'dip.itrations=5'): unknown key 'dip.itrations'; did you mean 'iterations'?"),
             std::string::npos) << log;
-  EXPECT_NE(line["negative"].find("hio.beta: must be in (0, 2]"), std::string::npos) << log;
+  EXPECT_NE(line["negative"].find("(from --set 'hio.beta=-1'): key 'hio.beta': must be in (0, 2]"), std::string::npos) << log;
   EXPECT_NE(line["gone"].find("no such file: " + d / "gone.tiff"), std::string::npos) << log;
   EXPECT_FALSE(fs::exists(out + "/items/good/summary.json"));  // nothing ran
   // iic run --check alone: the bundled default scene reads.
