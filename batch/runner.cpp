@@ -183,19 +183,26 @@ Manifest read_batch_plan(const std::string& batch_dir) {
   return m;
 }
 
+ItemSettings item_settings(const std::string& batch_dir, const BatchItem& item) {
+  ItemSettings s;
+  if (item.kind == "config") {
+    s.config = item.inputs.front();
+  } else {
+    s.config = (fs::path(batch_dir) / "base.yaml").string();
+    if (item.kind == "autocorr") s.sets.push_back("input.autocorr=" + yaml_scalar(item.inputs.front()));
+    else s.sets.push_back("input.frames=" + yaml_list(item.inputs));
+  }
+  if (!item.roi.empty()) s.sets.push_back("input.roi=" + yaml_scalar(item.roi));
+  if (!item.truth.empty()) s.sets.push_back("input.truth=" + yaml_scalar(item.truth));
+  s.sets.insert(s.sets.end(), item.sets.begin(), item.sets.end());
+  return s;
+}
+
 std::vector<std::string> item_arguments(const std::string& batch_dir, const BatchItem& item, const std::string& out,
                                         int threads) {
-  std::vector<std::string> a{"run", "--quiet", "--out", out};
-  if (item.kind == "config") {
-    a.insert(a.end(), {"--config", item.inputs.front()});
-  } else {
-    a.insert(a.end(), {"--config", (fs::path(batch_dir) / "base.yaml").string()});
-    if (item.kind == "autocorr") a.insert(a.end(), {"--set", "input.autocorr=" + yaml_scalar(item.inputs.front())});
-    else a.insert(a.end(), {"--set", "input.frames=" + yaml_list(item.inputs)});
-  }
-  if (!item.roi.empty()) a.insert(a.end(), {"--set", "input.roi=" + yaml_scalar(item.roi)});
-  if (!item.truth.empty()) a.insert(a.end(), {"--set", "input.truth=" + yaml_scalar(item.truth)});
-  for (const auto& s : item.sets) a.insert(a.end(), {"--set", s});
+  const ItemSettings s = item_settings(batch_dir, item);
+  std::vector<std::string> a{"run", "--quiet", "--out", out, "--config", s.config};
+  for (const auto& set : s.sets) a.insert(a.end(), {"--set", set});
   if (threads > 0) a.insert(a.end(), {"--threads", std::to_string(threads)});
   return a;
 }

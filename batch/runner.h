@@ -33,6 +33,14 @@ ItemStatus item_status(const std::string& batch_dir, const BatchItem& item);
 void write_batch_plan(const std::string& batch_dir, const Manifest& m);
 Manifest read_batch_plan(const std::string& batch_dir);  // throws InputError if DIR has none
 
+// What one item's `iic run` reads: its run file and the KEY=VALUE
+// assignments over it, in order (its input, roi, truth, then its sets).
+struct ItemSettings {
+  std::string config;
+  std::vector<std::string> sets;
+};
+ItemSettings item_settings(const std::string& batch_dir, const BatchItem& item);
+
 // The iic arguments (after the program) that run one item into `out`.
 std::vector<std::string> item_arguments(const std::string& batch_dir, const BatchItem& item, const std::string& out,
                                         int threads);

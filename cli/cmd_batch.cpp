@@ -62,17 +62,11 @@ Manifest manifest_from_options(const cxxopts::ParseResult& r) {
 }
 
 // --dry-run's check of one item: its run file as its `iic run` would read
-// it (from the same arguments), in this process; "" if it reads, else the error.
+// it (the same settings), in this process; "" if it reads, else the error.
 std::string check_item(const std::string& dir, const BatchItem& item) {
-  const std::vector<std::string> a = item_arguments(dir, item, "", 0);
-  std::string file;
-  std::vector<std::string> sets;
-  for (size_t k = 0; k + 1 < a.size(); ++k) {
-    if (a[k] == "--config") file = a[++k];
-    else if (a[k] == "--set") sets.push_back(a[++k]);
-  }
+  const ItemSettings s = item_settings(dir, item);
   try {
-    check_run_config(load_config(file, sets));
+    check_run_config(load_config(s.config, s.sets));
   } catch (const InputError& e) {
     return e.what();
   }

@@ -178,10 +178,16 @@ void score_glint_readout(const GlintReadout& g, const cv::Mat& truth, int N, nlo
   why += ", registered error " + num(reg.error) + " against the object without its glint";
 }
 
-// Glint readout: no phase retrieval needed when the object carries a point reflector.
-void glint_stage(const ConfigSection& gl, RunState& st) {
+// glint.readout: auto, true or false.
+std::string glint_readout_setting(const ConfigSection& gl) {
   const std::string readout = gl.get_string("readout", "auto");
   if (readout != "auto" && readout != "true" && readout != "false") gl.fail("readout", "auto, true or false");
+  return readout;
+}
+
+// Glint readout: no phase retrieval needed when the object carries a point reflector.
+void glint_stage(const ConfigSection& gl, RunState& st) {
+  const std::string readout = glint_readout_setting(gl);
   if (gl.has("position")) {
     const auto p = gl.get_doubles("position", 2, {});
     st.glint_pos = cv::Point(int(p[0]), int(p[1]));
@@ -337,8 +343,7 @@ void check_stage_values(const Config& cfg) {
       throw InputError(in.where(key) + ": no such file: " + in.get_string(key, ""));
   if (fe.get_int32("subimage", 1) < 1) fe.fail("subimage", "a positive number of pixels");
   if (fe.get_int32("crop", 0) < 0) fe.fail("crop", "0 (none) or a size up to the sub-image size");
-  const std::string readout = gl.get_string("readout", "auto");
-  if (readout != "auto" && readout != "true" && readout != "false") gl.fail("readout", "auto, true or false");
+  glint_readout_setting(gl);
   gl.get_doubles("position", 2, {});
 }
 
