@@ -133,7 +133,7 @@ std::vector<KeyDoc> DipOptions::describe(const DipOptions& d) {
       {"kernels", "string", default_text(d.kernels), "iic (oneDNN called directly) or torch (LibTorch's modules): the same network"},
       {"holdout", "number", default_text(d.holdout), "fraction of the measured lags held out of the loss to choose the result and stop (0: lowest loss)"},
       {"average", "number", default_text(d.average), "in (0, 1): the result is a moving average of the outputs with this factor (0: the output itself)"},
-      {"tv", "number", default_text(d.tv), "weight of a total-variation prior, relative to the latent's mass (0: none)"},
+      {"tv", "number", default_text(d.tv), "weight of a total-variation prior, relative to the latent's mass, at a noise Fourier error of 0.35; it scales with that error squared, so exact data get none (0: none)"},
       {"spectrum_floor", "number", default_text(d.spectrum_floor), "the target's power spectrum less this many noise sigmas, clipped at 0 (0: off)"},
       {"band_limit", "number", default_text(d.band_limit), "the result keeps the frequencies whose measured power exceeds this many noise sigmas (0: those with positive power; negative: off)"},
   };
@@ -225,6 +225,10 @@ void DipOptions::validate(int M) const {
   if (kernels != "iic" && kernels != "torch") bad("kernels", "expected iic or torch, got '" + kernels + "'");
 }
 
+double total_variation_weight(double tv, double noise_error) {
+  return tv * std::pow(noise_error / kTvReferenceNoise, 2);
+}
+
 std::string DipSummary::brief_report() const {
   std::ostringstream s;
   s << "DIP: " << records.size() << " iterations";
@@ -236,6 +240,7 @@ std::string DipSummary::brief_report() const {
   if (ensemble_members > 1)
     s << " over an ensemble of " << ensemble_members << " runs" << (ensemble_side_by_side > 1 ? " side by side" : "")
       << " (spread " << ensemble_spread << ")";
+  if (tv_weight > 0) s << "; total-variation weight " << tv_weight << " (for a noise Fourier error of " << noise_error << ")";
   if (band_limited) s << "; band limit removed " << 100 * band_removed_fraction << " % of its energy";
   if (!polish_ran && polish_noise_error > 0)
     s << "; no HIO polish (the data's noise alone gives a Fourier error of " << polish_noise_error << ")";
@@ -423,6 +428,8 @@ struct DipProblem {
   torch::Tensor weight;   // the lags the loss sees: measured less held out (undefined: all)
   torch::Tensor target64, weight64, held64;  // for the errors, in double precision
   int n_held = 0;
+  double noise_error = 0;  // noise_fourier_error of ac_measured
+  double tv = 0;           // the total-variation weight for this data
 };
 
 // Normalise in double before going to float32, so any dynamic range
@@ -442,6 +449,8 @@ DipProblem make_dip_problem(const cv::Mat& ac_in, const DipOptions& opt, const c
   DipProblem p;
   const int N = p.N = opt.size > 0 ? opt.size : (ac_in.rows + 1) / 2;
   p.ac = p.ac_measured = crop_center(ac_in, 2 * N - 1, 2 * N - 1);
+  p.noise_error = noise_fourier_error(p.ac_measured);
+  p.tv = total_variation_weight(opt.tv, p.noise_error);
   if (opt.spectrum_floor > 0) p.ac = floor_power_spectrum(p.ac, opt.spectrum_floor).autocorr;
   p.w = mask.empty() ? cv::Mat() : crop_center(mask, 2 * N - 1, 2 * N - 1);
   double acmax;
@@ -485,7 +494,7 @@ void finish_result(const DipProblem& p, const DipOptions& opt, DipSummary& sum,
     // Data whose own noise is above the tolerance cannot keep a polish
     // without fitting that noise: skipped (its seconds are saved).
     // Tolerance 0 (keep nothing) still runs it, to report its errors.
-    sum.polish_noise_error = noise_fourier_error(p.ac_measured);
+    sum.polish_noise_error = p.noise_error;
     if (opt.polish_tolerance > 0 && sum.polish_noise_error >= opt.polish_tolerance) return;
     std::vector<cv::Mat> starts = {sum.best};
     starts.insert(starts.end(), members.begin(), members.end());
@@ -503,6 +512,8 @@ class DipRun {
         show_progress_(show_progress) {
     sum_.termination = "completed all iterations";
     sum_.holdout_lags = p.n_held;
+    sum_.noise_error = p.noise_error;
+    sum_.tv_weight = p.tv;
   }
 
   // `finish`: the band limit and the polish (an ensemble finishes its average instead).
@@ -558,7 +569,7 @@ class DipRun {
     {
       RECORD_FUNCTION("iic::loss forward", std::vector<c10::IValue>());
       loss = loss_fn_(pred, p_.target, p_.weight);
-      if (opt_.tv > 0) loss = loss + opt_.tv * relative_total_variation(l);
+      if (p_.tv > 0) loss = loss + p_.tv * relative_total_variation(l);
     }
     const double v = loss.item<double>();
     if (std::isfinite(v)) {
@@ -806,6 +817,7 @@ DipSummary solve_ensemble(const DipProblem& p, const DipOptions& opt, const cv::
       if (k == 0) {  // the first member's figures stand for the loss and the held-out error
         sum.best = s.best, sum.best_iter = s.best_iter, sum.best_loss = s.best_loss;
         sum.best_holdout_error = s.best_holdout_error, sum.holdout_lags = s.holdout_lags;
+        sum.noise_error = s.noise_error, sum.tv_weight = s.tv_weight;
       }
       sum.termination = s.termination, sum.interrupted = sum.interrupted || s.interrupted;
       sum.diverged = sum.diverged || s.diverged;

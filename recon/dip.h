@@ -88,15 +88,18 @@ struct DipOptions {
   // outputs' noise-fitting wander averages out; the object does not move.
   // 0: the latest output itself.
   double average = 0;
-  // Total-variation prior: the loss gains tv * sum |grad latent| / sum
+  // Total-variation prior: the loss gains w * sum |grad latent| / sum
   // latent (anisotropic, relative to the latent's mass, so that scaling the
   // latent, which the normalised autocorrelation cannot see, does not lower
-  // it). 0: none. It suppresses the speckle the network otherwise fits into
-  // binary objects from noisy lags (DIP / HIO at 32 realizations 0.85 ->
-  // 0.75 at 0.02; 0.1 is too strong: strokes merge). 0.025 measured
-  // (docs/quality.md): the real estimates' reconstructions more
-  // self-consistent than at 0.02 and than HIO's on every object, the
-  // simulations within seed noise of 0.02 (0.03: 0.81 x HIO at 256).
+  // it). It suppresses the speckle the network otherwise fits into binary
+  // objects from noisy lags. The weight follows the data's own noise:
+  // w = tv * (e / kTvReferenceNoise)^2, e the Fourier error the noise alone
+  // gives (noise_fourier_error), as a prior's weight follows the noise
+  // variance: exact data get no prior (nothing to suppress, nothing to
+  // bias), noisier data a stronger one. tv = 0.025 was measured at the
+  // noise of 32 realizations and of the real two-frame estimates (e about
+  // 0.35; docs/quality.md); a fixed 0.025 was too strong on cleaner data
+  // (256 realizations) and too weak on noisier ones. 0: none.
   double tv = 0.025;
   // The target's noise floor: the DIP fits the measured autocorrelation with
   // its power spectrum less this many noise sigmas, clipped at 0
@@ -163,6 +166,8 @@ struct DipSummary {
   bool polish_ran = false, polished = false;
   int polish_attempts = 0;
   double polish_noise_error = 0;
+  double noise_error = 0;        // the data's own Fourier noise error (noise_fourier_error)
+  double tv_weight = 0;          // the total-variation weight used (total_variation_weight)
   std::string polish_start;
   double polish_fourier_before = 0, polish_fourier_after = 0, polish_seconds = 0;
   // The band limit: whether it changed the result, and the fraction of the
@@ -183,6 +188,13 @@ struct DipSummary {
 // `truth` (optional) adds the registered image error to every record.
 DipSummary solve_dip(const cv::Mat& autocorr, const DipOptions& opt, const cv::Mat& mask = cv::Mat(),
                      const cv::Mat& truth = cv::Mat());
+
+// The Fourier noise error at which the total-variation prior has the weight
+// DipOptions::tv: the noise of the data that weight was measured on.
+constexpr double kTvReferenceNoise = 0.35;
+// The prior's weight for data whose noise alone gives the Fourier error
+// `noise_error`: tv * (noise_error / kTvReferenceNoise)^2.
+double total_variation_weight(double tv, double noise_error);
 
 // LibTorch's intra-op thread count and version, for --version and summaries.
 void set_torch_threads(int n);

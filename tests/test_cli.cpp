@@ -677,6 +677,10 @@ TEST(Run, DefaultConfigProducesItsReport) {
   EXPECT_FALSE(j["reconstruction"]["methods"]["dip"]["polish"]["ran"].get<bool>());
   EXPECT_GT(j["reconstruction"]["methods"]["dip"]["polish"]["noise_fourier_error"].get<double>(),
             j["reconstruction"]["methods"]["dip"]["polish"]["tolerance"].get<double>());
+  // The prior's weight used, for the noise the report names.
+  const auto& tv = j["reconstruction"]["methods"]["dip"]["total_variation"];
+  EXPECT_NEAR(tv["weight"].get<double>(), 0.025 * std::pow(tv["noise_fourier_error"].get<double>() / 0.35, 2), 1e-12);
+  EXPECT_NE(report.find("total-variation weight"), std::string::npos) << report;
   // The scene gives the geometry: each reconstruction on the object plane,
   // its size near the truth's through the same map.
   for (const char* f : {"rectified_hio.tiff", "rectified_dip.tiff", "rectified.png"})

@@ -589,6 +589,7 @@ TEST(Dip, TheSpectrumFloorFitsTheFlooredMeasurement) {
   DipOptions floored;
   floored.iterations = 20, floored.threads = 1, floored.polish_iterations = 0, floored.spectrum_floor = 2;
   floored.ensemble = 1, floored.band_limit = -1;  // the band limit would see the floored input as measured
+  floored.tv = 0;  // the prior's weight follows the measured input's noise, which the floored input lacks
   DipOptions plain = floored;
   plain.spectrum_floor = 0;
   const FlooredSpectrum f = floor_power_spectrum(noisy, 2);
@@ -756,6 +757,33 @@ TEST(Dip, ZeroIterationsAndBadOptions) {
   o.size = 17;  // needs 33 x 33
   EXPECT_THROW(solve_dip(ac, o), InputError);
   EXPECT_THROW(solve_dip(cv::Mat::zeros(31, 31, CV_64F), DipOptions()), InputError);
+}
+
+TEST(Dip, TheTotalVariationWeightFollowsTheDatasNoise) {
+  // The prior's weight is tv * (e / 0.35)^2, e the Fourier error the data's
+  // noise alone gives: none on an exact autocorrelation (the run is then the
+  // run without a prior, bit for bit), more on noisier data.
+  EXPECT_DOUBLE_EQ(total_variation_weight(0.025, kTvReferenceNoise), 0.025);
+  EXPECT_DOUBLE_EQ(total_variation_weight(0.025, 2 * kTvReferenceNoise), 0.1);
+  EXPECT_EQ(total_variation_weight(0.025, 0.0), 0.0);
+  const cv::Mat exact = autocorrelation(render_glyph("latin-F", 16));
+  DipOptions o;
+  o.iterations = 15, o.threads = 1, o.polish_iterations = 0, o.ensemble = 1, o.tv = 0.025;
+  DipOptions none = o;
+  none.tv = 0;
+  const DipSummary a = solve_dip(exact, o), b = solve_dip(exact, none);
+  EXPECT_LT(a.tv_weight, 1e-12);
+  EXPECT_EQ(cv::norm(a.best - b.best, cv::NORM_INF), 0.0);
+  double previous_error = a.noise_error, previous_weight = a.tv_weight;
+  for (const double noise : {0.01, 0.05}) {
+    const cv::Mat noisy = test::with_noise_of_peak(exact, noise, 3);
+    const DipSummary s = solve_dip(noisy, o), plain = solve_dip(noisy, none);
+    EXPECT_GT(s.noise_error, previous_error) << noise;
+    EXPECT_GT(s.tv_weight, previous_weight) << noise;
+    EXPECT_DOUBLE_EQ(s.tv_weight, 0.025 * std::pow(s.noise_error / 0.35, 2)) << noise;
+    EXPECT_GT(cv::norm(s.best - plain.best, cv::NORM_INF), 0.0) << noise;  // the weight is applied
+    previous_error = s.noise_error, previous_weight = s.tv_weight;
+  }
 }
 
 TEST(Model, RelativeTotalVariationHasItsClosedFormAndIgnoresScale) {
