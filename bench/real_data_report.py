@@ -5,14 +5,13 @@ Prints the README's table (consistency / data error per file, method and
 conditioning) and how often conditioning lowered each figure, including the
 consistency with the same method's own (same conditioning) reconstruction of
 the cleanest estimate when the table has it. Bench-only:
-needs Debian's python3-numpy and python3-pil.
+needs Debian's python3-pil.
 """
 import argparse
 import csv
 import os
 import statistics
 
-import numpy as np
 from PIL import Image
 
 p = argparse.ArgumentParser()
@@ -84,27 +83,45 @@ for (m, what, group), d in sorted(better.items()):
           f"median change {-statistics.median(d):+.3f}")
 
 if a.montage:
-    # Rows: the cleanest estimate of each object and one noisier one; columns:
-    # the measured autocorrelation (sqrt), DIP conditioned, HIO conditioned,
-    # DIP raw, HIO raw.
+    from PIL import ImageDraw
+
+    # Rows: the cleanest estimate of each object and one noisier one, each
+    # named on the left; columns, titled: the measured autocorrelation
+    # (sqrt), DIP conditioned, HIO conditioned, DIP raw, HIO raw; under each
+    # reconstruction its consistency (registered error against the
+    # reference: DIP conditioned on the cleanest estimate).
     pick = ["5_n50_corr_x100_nzero1", "7_n50_corr_x100_nzero1", "F_n50_corr_x100_nzero1", "t_n50_corr_x100_nzero1",
             "t_n2_corr_x100_nzero1_npatch25", "F_n2_corr_x100_nzero1_npatch25",
             "Sim_corr_est_with_2_distinct_1_sec_images_letterL", "Sim_corr_est_with_2_distinct_1_sec_images_letterN",
             "Sim_corr_est_with_2_distinct_0.0625_sec_images_letterL",
             "Sim_corr_est_with_2_distinct_0.0625_sec_images_letterN"]
-    tile = 96
-    grid = []
-    for name in pick:
-        d_cond, d_raw = os.path.join(a.out, "cond", "items", name), os.path.join(a.out, "raw", "items", name)
-        if not os.path.isdir(d_cond):
-            continue
-        # condition_preview.png: labelled cells of (tile + 6) x (tile + 24),
-        # the image at (3, 24); the first is the measured autocorrelation.
-        prev = Image.open(os.path.join(d_cond, "condition_preview.png")).convert("L")
-        t = prev.height - 24
-        ims = [prev.crop((3, 24, 3 + t, 24 + t))]
-        for d, m in ((d_cond, "dip"), (d_cond, "hio"), (d_raw, "dip"), (d_raw, "hio")):
-            ims.append(Image.open(os.path.join(d, f"recon_{m}.png")).convert("L"))
-        grid.append(np.hstack([np.pad(np.array(im.resize((tile, tile), Image.NEAREST)), 2, constant_values=255)
-                               for im in ims]))
-    Image.fromarray(np.vstack(grid)).save(a.montage)
+    columns = [("measured", None, None), ("DIP conditioned", "dip", "cond"), ("HIO conditioned", "hio", "cond"),
+               ("DIP raw", "dip", "raw"), ("HIO raw", "hio", "raw")]
+    tile, gap, head, side, foot = 96, 6, 18, 128, 14
+    names = [n for n in pick if os.path.isdir(os.path.join(a.out, "cond", "items", n))]
+    legend = "under each reconstruction: its consistency (registered error against the reference)"
+    sheet = Image.new("L", (side + len(columns) * (tile + gap), head + len(names) * (tile + foot + gap) + foot), 255)
+    draw = ImageDraw.Draw(sheet)
+    for c, (title, _, _) in enumerate(columns):
+        draw.text((side + c * (tile + gap) + 2, 3), title, fill=0)
+    for r, name in enumerate(names):
+        y = head + r * (tile + foot + gap)
+        draw.text((2, y + tile // 2 - 5), label(name), fill=0)
+        for c, (_, m, tag) in enumerate(columns):
+            x = side + c * (tile + gap)
+            d = os.path.join(a.out, tag or "cond", "items", name)
+            if m is None:
+                # condition_preview.png: labelled cells of (tile + 6) x (tile + 24),
+                # the image at (3, 24); the first is the measured autocorrelation.
+                prev = Image.open(os.path.join(d, "condition_preview.png")).convert("L")
+                t = prev.height - 24
+                im = prev.crop((3, 24, 3 + t, 24 + t))
+            else:
+                im = Image.open(os.path.join(d, f"recon_{m}.png")).convert("L")
+                v = rows[name].get((m, tag))
+                if v is not None:
+                    text = "reference" if (m, tag) == ("dip", "cond") and name in refs else f"{v[0]:.2f}"
+                    draw.text((x + 2, y + tile + 2), text, fill=0)
+            sheet.paste(im.resize((tile, tile), Image.NEAREST), (x, y))
+    draw.text((2, sheet.height - foot + 1), legend, fill=0)
+    sheet.save(a.montage)

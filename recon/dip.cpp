@@ -3,6 +3,7 @@
 #include <ATen/Parallel.h>
 #include <ATen/record_function.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <exception>
@@ -133,7 +134,7 @@ std::vector<KeyDoc> DipOptions::describe(const DipOptions& d) {
       {"kernels", "string", default_text(d.kernels), "iic (oneDNN called directly) or torch (LibTorch's modules): the same network"},
       {"holdout", "number", default_text(d.holdout), "fraction of the measured lags held out of the loss to choose the result and stop (0: lowest loss)"},
       {"average", "number", default_text(d.average), "in (0, 1): the result is a moving average of the outputs with this factor (0: the output itself)"},
-      {"tv", "number", default_text(d.tv), "weight of a total-variation prior, relative to the latent's mass, at a noise Fourier error of 0.35; it scales with that error squared, so exact data get none (0: none)"},
+      {"tv", "number", default_text(d.tv), "weight of a total-variation prior, relative to the latent's mass, for data whose noise gives a Fourier error of 0.35 or more; below, it falls with that error squared, so exact data get none (0: none)"},
       {"spectrum_floor", "number", default_text(d.spectrum_floor), "the target's power spectrum less this many noise sigmas, clipped at 0 (0: off)"},
       {"band_limit", "number", default_text(d.band_limit), "the result keeps the frequencies whose measured power exceeds this many noise sigmas (0: those with positive power; negative: off)"},
   };
@@ -226,7 +227,7 @@ void DipOptions::validate(int M) const {
 }
 
 double total_variation_weight(double tv, double noise_error) {
-  return tv * std::pow(noise_error / kTvReferenceNoise, 2);
+  return tv * std::min(1.0, std::pow(noise_error / kTvReferenceNoise, 2));
 }
 
 std::string DipSummary::brief_report() const {

@@ -92,14 +92,15 @@ struct DipOptions {
   // latent (anisotropic, relative to the latent's mass, so that scaling the
   // latent, which the normalised autocorrelation cannot see, does not lower
   // it). It suppresses the speckle the network otherwise fits into binary
-  // objects from noisy lags. The weight follows the data's own noise:
-  // w = tv * (e / kTvReferenceNoise)^2, e the Fourier error the noise alone
-  // gives (noise_fourier_error), as a prior's weight follows the noise
-  // variance: exact data get no prior (nothing to suppress, nothing to
-  // bias), noisier data a stronger one. tv = 0.025 was measured at the
-  // noise of 32 realizations and of the real two-frame estimates (e about
-  // 0.35; docs/quality.md); a fixed 0.025 was too strong on cleaner data
-  // (256 realizations) and too weak on noisier ones. 0: none.
+  // objects from noisy lags. Its weight follows the data's own noise:
+  // w = tv * min(1, (e / kTvReferenceNoise)^2), e the Fourier error the
+  // noise alone gives (noise_fourier_error). tv = 0.025 was measured on data
+  // of e about 0.35 (32 realizations, the real two-frame estimates;
+  // docs/quality.md); on cleaner data a prior's weight falls with the noise
+  // variance (exact data: none, nothing to suppress and nothing to bias),
+  // and a fixed 0.025 measured too strong there (256 realizations). It is
+  // not raised above tv on noisier data: a stronger weight made the real
+  // exposure series less self-consistent (docs/real-data.md). 0: none.
   double tv = 0.025;
   // The target's noise floor: the DIP fits the measured autocorrelation with
   // its power spectrum less this many noise sigmas, clipped at 0
@@ -193,7 +194,7 @@ DipSummary solve_dip(const cv::Mat& autocorr, const DipOptions& opt, const cv::M
 // DipOptions::tv: the noise of the data that weight was measured on.
 constexpr double kTvReferenceNoise = 0.35;
 // The prior's weight for data whose noise alone gives the Fourier error
-// `noise_error`: tv * (noise_error / kTvReferenceNoise)^2.
+// `noise_error`: tv * min(1, (noise_error / kTvReferenceNoise)^2).
 double total_variation_weight(double tv, double noise_error);
 
 // LibTorch's intra-op thread count and version, for --version and summaries.

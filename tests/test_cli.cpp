@@ -679,7 +679,8 @@ TEST(Run, DefaultConfigProducesItsReport) {
             j["reconstruction"]["methods"]["dip"]["polish"]["tolerance"].get<double>());
   // The prior's weight used, for the noise the report names.
   const auto& tv = j["reconstruction"]["methods"]["dip"]["total_variation"];
-  EXPECT_NEAR(tv["weight"].get<double>(), 0.025 * std::pow(tv["noise_fourier_error"].get<double>() / 0.35, 2), 1e-12);
+  EXPECT_NEAR(tv["weight"].get<double>(),
+              0.025 * std::min(1.0, std::pow(tv["noise_fourier_error"].get<double>() / 0.35, 2)), 1e-12);
   EXPECT_NE(report.find("total-variation weight"), std::string::npos) << report;
   // The scene gives the geometry: each reconstruction on the object plane,
   // its size near the truth's through the same map.

@@ -760,11 +760,13 @@ TEST(Dip, ZeroIterationsAndBadOptions) {
 }
 
 TEST(Dip, TheTotalVariationWeightFollowsTheDatasNoise) {
-  // The prior's weight is tv * (e / 0.35)^2, e the Fourier error the data's
-  // noise alone gives: none on an exact autocorrelation (the run is then the
-  // run without a prior, bit for bit), more on noisier data.
+  // The prior's weight is tv * min(1, (e / 0.35)^2), e the Fourier error the
+  // data's noise alone gives: none on an exact autocorrelation (the run is
+  // then the run without a prior, bit for bit), more on noisier data, tv
+  // from e = 0.35 up.
+  EXPECT_DOUBLE_EQ(total_variation_weight(0.025, kTvReferenceNoise / 2), 0.025 / 4);
   EXPECT_DOUBLE_EQ(total_variation_weight(0.025, kTvReferenceNoise), 0.025);
-  EXPECT_DOUBLE_EQ(total_variation_weight(0.025, 2 * kTvReferenceNoise), 0.1);
+  EXPECT_DOUBLE_EQ(total_variation_weight(0.025, 2 * kTvReferenceNoise), 0.025);
   EXPECT_EQ(total_variation_weight(0.025, 0.0), 0.0);
   const cv::Mat exact = autocorrelation(render_glyph("latin-F", 16));
   DipOptions o;
@@ -775,9 +777,10 @@ TEST(Dip, TheTotalVariationWeightFollowsTheDatasNoise) {
   EXPECT_LT(a.tv_weight, 1e-12);
   EXPECT_EQ(cv::norm(a.best - b.best, cv::NORM_INF), 0.0);
   double previous_error = a.noise_error, previous_weight = a.tv_weight;
-  for (const double noise : {0.01, 0.05}) {
+  for (const double noise : {0.002, 0.01}) {
     const cv::Mat noisy = test::with_noise_of_peak(exact, noise, 3);
     const DipSummary s = solve_dip(noisy, o), plain = solve_dip(noisy, none);
+    ASSERT_LT(s.noise_error, kTvReferenceNoise) << noise;  // below the reference: the weight still rising
     EXPECT_GT(s.noise_error, previous_error) << noise;
     EXPECT_GT(s.tv_weight, previous_weight) << noise;
     EXPECT_DOUBLE_EQ(s.tv_weight, 0.025 * std::pow(s.noise_error / 0.35, 2)) << noise;
