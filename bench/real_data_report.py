@@ -111,11 +111,12 @@ if a.montage:
             x = side + c * (tile + gap)
             d = os.path.join(a.out, tag or "cond", "items", name)
             if m is None:
-                # condition_preview.png: labelled cells of (tile + 6) x (tile + 24),
-                # the image at (3, 24); the first is the measured autocorrelation.
+                # condition_preview.png: three titled cells side by side, each
+                # its image (square) at the bottom with 3 px either side; the
+                # first is the measured autocorrelation.
                 prev = Image.open(os.path.join(d, "condition_preview.png")).convert("L")
-                t = prev.height - 24
-                im = prev.crop((3, 24, 3 + t, 24 + t))
+                t = prev.width // 3 - 6
+                im = prev.crop((3, prev.height - t, 3 + t, prev.height))
             else:
                 im = Image.open(os.path.join(d, f"recon_{m}.png")).convert("L")
                 v = rows[name].get((m, tag))
