@@ -6,6 +6,7 @@
 #include <cmath>
 
 #include "io/error.h"
+#include "net/channel_lanes.h"
 #include "net/plane_grain.h"
 
 namespace iic {
@@ -15,74 +16,121 @@ namespace {
 using torch::autograd::AutogradContext;
 using torch::autograd::tensor_list;
 
-template <class T>
-void forward_planes(const T* x, T* y, T* invstd, int64_t planes, int64_t hw, T slope, double eps) {
-  at::parallel_for(0, planes, plane_grain(hw), [&](int64_t b, int64_t e) {
-    for (int64_t c = b; c < e; ++c) {
-      const T* xc = x + c * hw;
-      T* yc = y + c * hw;
+// The per-channel sums, in an order written out: for each of L channels
+// (lanes), four partial sums interleaved over the positions (position i
+// into sum i % 4, a tail of fewer than four into the first), then the four
+// added in turn. The plain kernel (L = 1, a channel's positions contiguous)
+// and the blocked one (L = the block, a position's channels contiguous) so
+// add the same numbers in the same order and agree to the bit, whatever the
+// compiler vectorises. `term(i, l, v)` writes position i's S terms of lane l.
+template <class T, int L, int S, class Term>
+void lane_sums(int64_t n, Term term, T (&out)[S][L]) {
+  T acc[S][4][L] = {};
+  T v[S];
+  int64_t i = 0;
+  for (; i + 4 <= n; i += 4)
+    for (int k = 0; k < 4; ++k)
+      for (int l = 0; l < L; ++l) {
+        term(i + k, l, v);
+        for (int q = 0; q < S; ++q) acc[q][k][l] += v[q];
+      }
+  for (; i < n; ++i)
+    for (int l = 0; l < L; ++l) {
+      term(i, l, v);
+      for (int q = 0; q < S; ++q) acc[q][0][l] += v[q];
+    }
+  for (int q = 0; q < S; ++q)
+    for (int l = 0; l < L; ++l) {
+      T r = 0;
+      for (int k = 0; k < 4; ++k) r += acc[q][k][l];
+      out[q][l] = r;
+    }
+}
+
+// Instance norm + LeakyReLU over `groups` groups of L channels, each
+// channel's hw values at x[g * hw * L + i * L + l] (L = 1: plain planes; L
+// = the block: blocked [B, C/L, H, W, L]); invstd[g * L + l].
+template <class T, int L>
+void forward_groups(const T* x, T* y, T* invstd, int64_t groups, int64_t hw, T slope, double eps) {
+  at::parallel_for(0, groups, plane_grain(hw * L), [&](int64_t b, int64_t e) {
+    for (int64_t g = b; g < e; ++g) {
+      const T* xg = x + g * hw * L;
+      T* yg = y + g * hw * L;
       // Two passes (mean, then squared deviations): no cancellation for
-      // planes with a large mean. Vectorised sums in T (16 partial sums for
-      // float), as LibTorch's own kernels accumulate.
-      T sum = 0;
-#pragma omp simd reduction(+ : sum)
-      for (int64_t i = 0; i < hw; ++i) sum += xc[i];
-      const T m = sum / T(hw);
-      T ss = 0;
-#pragma omp simd reduction(+ : ss)
-      for (int64_t i = 0; i < hw; ++i) {
-        const T d = xc[i] - m;
-        ss += d * d;
+      // channels with a large mean.
+      T sum[1][L], ss[1][L], m[L], is[L];
+      lane_sums<T, L, 1>(hw, [&](int64_t i, int l, T* v) { v[0] = xg[i * L + l]; }, sum);
+      for (int l = 0; l < L; ++l) m[l] = sum[0][l] / T(hw);
+      lane_sums<T, L, 1>(hw, [&](int64_t i, int l, T* v) {
+        const T d = xg[i * L + l] - m[l];
+        v[0] = d * d;
+      }, ss);
+      for (int l = 0; l < L; ++l) {
+        is[l] = T(1.0 / std::sqrt(double(ss[0][l]) / double(hw) + eps));
+        invstd[g * L + l] = is[l];
       }
-      const T is = T(1.0 / std::sqrt(double(ss) / double(hw) + eps));
-      invstd[c] = is;
+      for (int64_t i = 0; i < hw; ++i)
 #pragma omp simd
-      for (int64_t i = 0; i < hw; ++i) {
-        const T v = (xc[i] - m) * is;
-        yc[i] = v >= 0 ? v : slope * v;
-      }
+        for (int l = 0; l < L; ++l) {
+          const T v = (xg[i * L + l] - m[l]) * is[l];
+          yg[i * L + l] = v >= 0 ? v : slope * v;
+        }
     }
   });
 }
 
 // With xh the normalised input and g the gradient through the LeakyReLU:
-// dx = invstd (g - mean(g) - xh mean(g xh)).
-template <class T>
-void backward_planes(const T* y, const T* dy, const T* invstd, T* dx, int64_t planes, int64_t hw, T slope) {
+// dx = invstd (g - mean(g) - xh mean(g xh)). Layout as forward_groups.
+template <class T, int L>
+void backward_groups(const T* y, const T* dy, const T* invstd, T* dx, int64_t groups, int64_t hw, T slope) {
   const T inv_slope = T(1) / slope;
-  at::parallel_for(0, planes, plane_grain(hw), [&](int64_t b, int64_t e) {
-    for (int64_t c = b; c < e; ++c) {
-      const T* yc = y + c * hw;
-      const T* gc = dy + c * hw;
-      T* dc = dx + c * hw;
-      T sg = 0, sgx = 0;
-#pragma omp simd reduction(+ : sg, sgx)
-      for (int64_t i = 0; i < hw; ++i) {
-        const bool pos = yc[i] >= 0;
-        const T xh = pos ? yc[i] : yc[i] * inv_slope, g = pos ? gc[i] : gc[i] * slope;
-        sg += g;
-        sgx += g * xh;
-      }
-      const T mg = sg / T(hw), mgx = sgx / T(hw), is = invstd[c];
+  at::parallel_for(0, groups, plane_grain(hw * L), [&](int64_t b, int64_t e) {
+    for (int64_t g = b; g < e; ++g) {
+      const T* yg = y + g * hw * L;
+      const T* gg = dy + g * hw * L;
+      T* dg = dx + g * hw * L;
+      T sums[2][L], mg[L], mgx[L];
+      lane_sums<T, L, 2>(hw, [&](int64_t i, int l, T* v) {
+        const T yv = yg[i * L + l], gv = gg[i * L + l];
+        const bool pos = yv >= 0;
+        const T xh = pos ? yv : yv * inv_slope, gr = pos ? gv : gv * slope;
+        v[0] = gr;
+        v[1] = gr * xh;
+      }, sums);
+      for (int l = 0; l < L; ++l) mg[l] = sums[0][l] / T(hw), mgx[l] = sums[1][l] / T(hw);
+      for (int64_t i = 0; i < hw; ++i)
 #pragma omp simd
-      for (int64_t i = 0; i < hw; ++i) {
-        const bool pos = yc[i] >= 0;
-        const T xh = pos ? yc[i] : yc[i] * inv_slope, g = pos ? gc[i] : gc[i] * slope;
-        dc[i] = is * (g - mg - xh * mgx);
-      }
+        for (int l = 0; l < L; ++l) {
+          const T yv = yg[i * L + l], gv = gg[i * L + l];
+          const bool pos = yv >= 0;
+          const T xh = pos ? yv : yv * inv_slope, gr = pos ? gv : gv * slope;
+          dg[i * L + l] = invstd[g * L + l] * (gr - mg[l] - xh * mgx[l]);
+        }
     }
   });
 }
+
+// x's layout as forward_groups sees it: groups of `lanes` channels of hw values.
+struct Groups {
+  int64_t groups, hw, lanes;
+};
+Groups groups_of(const torch::Tensor& x) {
+  if (x.dim() == 5) return {x.size(0) * x.size(1), x.size(2) * x.size(3), x.size(4)};
+  return {x.size(0) * x.size(1), x.size(2) * x.size(3), 1};
+}
+
 
 struct InstanceNormLeakyReluFunction : public torch::autograd::Function<InstanceNormLeakyReluFunction> {
   static torch::Tensor forward(AutogradContext* ctx, const torch::Tensor& x_in, double slope, double eps) {
     RECORD_FUNCTION("iic::instance norm + LeakyReLU forward", std::vector<c10::IValue>());
     const torch::Tensor x = x_in.contiguous();
-    const int64_t planes = x.size(0) * x.size(1), hw = x.size(2) * x.size(3);
-    torch::Tensor y = torch::empty_like(x), invstd = torch::empty({planes}, x.options());
+    const Groups n = groups_of(x);
+    torch::Tensor y = torch::empty_like(x), invstd = torch::empty({n.groups * n.lanes}, x.options());
     AT_DISPATCH_FLOATING_TYPES(x.scalar_type(), "instance_norm_leaky_relu", [&] {
-      forward_planes<scalar_t>(x.data_ptr<scalar_t>(), y.data_ptr<scalar_t>(), invstd.data_ptr<scalar_t>(), planes, hw,
-                               scalar_t(slope), eps);
+      with_lanes(n.lanes, [&](auto lanes) {
+        forward_groups<scalar_t, decltype(lanes)::value>(x.data_ptr<scalar_t>(), y.data_ptr<scalar_t>(),
+                                                         invstd.data_ptr<scalar_t>(), n.groups, n.hw, scalar_t(slope), eps);
+      });
     });
     ctx->save_for_backward({y, invstd});
     ctx->saved_data["slope"] = slope;
@@ -96,10 +144,13 @@ struct InstanceNormLeakyReluFunction : public torch::autograd::Function<Instance
     const torch::Tensor dy = grads[0].contiguous();
     const double slope = ctx->saved_data["slope"].toDouble();
     torch::Tensor dx = torch::empty_like(y);
-    const int64_t planes = invstd.numel(), hw = y.numel() / std::max<int64_t>(1, planes);
+    const Groups n = groups_of(y);
     AT_DISPATCH_FLOATING_TYPES(y.scalar_type(), "instance_norm_leaky_relu_backward", [&] {
-      backward_planes<scalar_t>(y.data_ptr<scalar_t>(), dy.data_ptr<scalar_t>(), invstd.data_ptr<scalar_t>(),
-                                dx.data_ptr<scalar_t>(), planes, hw, scalar_t(slope));
+      with_lanes(n.lanes, [&](auto lanes) {
+        backward_groups<scalar_t, decltype(lanes)::value>(y.data_ptr<scalar_t>(), dy.data_ptr<scalar_t>(),
+                                                          invstd.data_ptr<scalar_t>(), dx.data_ptr<scalar_t>(), n.groups,
+                                                          n.hw, scalar_t(slope));
+      });
     });
     return {dx, torch::Tensor(), torch::Tensor()};
   }
@@ -108,7 +159,8 @@ struct InstanceNormLeakyReluFunction : public torch::autograd::Function<Instance
 }  // namespace
 
 torch::Tensor instance_norm_leaky_relu(const torch::Tensor& x, double slope, double eps) {
-  if (x.dim() != 4) throw InputError("instance_norm_leaky_relu: expected x [B, C, H, W]");
+  if (x.dim() != 4 && !(x.dim() == 5 && (x.size(4) == 8 || x.size(4) == 16)))
+    throw InputError("instance_norm_leaky_relu: expected x [B, C, H, W] or blocked [B, C/b, H, W, b] with b 8 or 16");
   if (!(slope > 0)) throw InputError("instance_norm_leaky_relu: the slope must be > 0");
   if (x.scalar_type() != torch::kFloat32 && x.scalar_type() != torch::kFloat64)
     throw InputError("instance_norm_leaky_relu: float32 or float64 only");

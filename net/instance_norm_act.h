@@ -13,7 +13,9 @@ namespace iic {
 
 // x: [B, C, H, W] float32 or float64; slope > 0 (the backward recovers the
 // normalised input from the output, which needs an invertible LeakyReLU).
-// Equal to leaky_relu(instance_norm(x, eps), slope) up to rounding.
+// Equal to leaky_relu(instance_norm(x, eps), slope) up to rounding. x may
+// also be channel-blocked, [B, C/b, H, W, b] (net/onednn_conv.h's
+// to_blocked): the same values to the bit, in that layout.
 torch::Tensor instance_norm_leaky_relu(const torch::Tensor& x, double slope, double eps = 1e-5);
 
 }  // namespace iic

@@ -12,6 +12,8 @@ namespace iic {
 // x: [B, C, H, W] float32 or float64, H and W even. Returns [B, C, H/2, W/2],
 // each value the maximum of its 2 x 2 block (ties: the first in row-major
 // order, as torch::max_pool2d). The gradient goes to that element only.
+// Blocked x [B, C/b, H, W, b] (net/onednn_conv.h's to_blocked): the same,
+// in that layout.
 torch::Tensor max_pool2(const torch::Tensor& x);
 
 }  // namespace iic

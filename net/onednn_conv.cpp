@@ -58,7 +58,7 @@ struct ConvPlan : torch::CustomClassHolder {
   dnnl::primitive fwd, bwd_data, bwd_weights;
   memory::desc fwd_scratch, data_scratch, wts_scratch;  // their scratchpads
   memory::desc bias;
-  std::vector<int64_t> out_sizes;                      // [B, Cout, H', W']
+  std::vector<int64_t> out_sizes;                      // [B, Cout, H', W'], or blocked [B, Cout/b, H', W', b]
   Reorder fwd_src, fwd_weights, fwd_dst;              // x -> src, w -> weights, dst -> y
   Reorder data_diff_dst, data_weights, data_diff_src;  // dy -> diff_dst, w -> weights, diff_src -> dx
   Reorder wts_src, wts_diff_dst, wts_diff_weights;     // x -> src, dy -> diff_dst, diff_weights -> dw
@@ -69,11 +69,18 @@ struct ConvPlan : torch::CustomClassHolder {
 
 enum class Op { conv3x3, up2x2 };
 
-// The op, B, Cin, Cout, H, W, and whether the weights come in the stored
-// layout (onednn_weights) rather than LibTorch's plain one.
-using Key = std::tuple<Op, int64_t, int64_t, int64_t, int64_t, int64_t, bool>;
+// The op, B, Cin, Cout, H, W, whether the weights come in the stored
+// layout (onednn_weights) rather than LibTorch's plain one, and the
+// activations' channel block (0: plain NCHW; see to_blocked).
+using Key = std::tuple<Op, int64_t, int64_t, int64_t, int64_t, int64_t, bool, int64_t>;
 
 bool is_reference(const std::string& impl) { return impl.rfind("ref", 0) == 0; }
+
+// The caller's activations: plain NCHW (block 0) or channel-blocked.
+memory::desc activation_desc(const memory::dims& d, int64_t block) {
+  const Tag tag = block == 16 ? Tag::nChw16c : block == 8 ? Tag::nChw8c : Tag::nchw;
+  return memory::desc(d, memory::data_type::f32, tag);
+}
 
 memory::desc plain_weights_desc(int64_t cin, int64_t cout) {
   return memory::desc({cout, cin, 3, 3}, memory::data_type::f32, Tag::oihw);
@@ -106,14 +113,15 @@ memory::desc stored_weights_desc(int64_t cin, int64_t cout) {
 
 // The three primitives of a convolution or a deconvolution (their
 // interfaces are the same), each in the layouts it asks for, and the
-// reorders from and to the caller's.
+// reorders from and to the caller's (activations in `block`, see activation_desc).
 template <class Fwd, class Data, class Weights>
 c10::intrusive_ptr<ConvPlan> plan_from(dnnl::algorithm alg, const memory::dims& src_d, const memory::dims& w_d,
                                        const memory::dims& dst_d, const memory::dims& stride, const memory::dims& pad,
-                                       const memory::desc& user_w) {
+                                       const memory::desc& user_w, int64_t block) {
   const auto f32 = memory::data_type::f32;
   const memory::desc any_src(src_d, f32, Tag::any), any_w(w_d, f32, Tag::any), any_dst(dst_d, f32, Tag::any);
-  const memory::desc bias({dst_d[1]}, f32, Tag::x), plain_src(src_d, f32, Tag::nchw), plain_dst(dst_d, f32, Tag::nchw);
+  const memory::desc bias({dst_d[1]}, f32, Tag::x), plain_src = activation_desc(src_d, block),
+                                                    plain_dst = activation_desc(dst_d, block);
   auto& eng = cpu_engine();
   const dnnl::primitive_attr attr = user_scratchpad();
   const typename Fwd::primitive_desc fpd(
@@ -132,6 +140,7 @@ c10::intrusive_ptr<ConvPlan> plan_from(dnnl::algorithm alg, const memory::dims& 
   plan->fwd_scratch = fpd.scratchpad_desc(), plan->data_scratch = dpd.scratchpad_desc();
   plan->wts_scratch = wpd.scratchpad_desc();
   plan->out_sizes.assign(dst_d.begin(), dst_d.end());
+  if (block) plan->out_sizes = {dst_d[0], dst_d[1] / block, dst_d[2], dst_d[3], block};
   const bool up = alg == dnnl::algorithm::deconvolution_direct;
   plan->fwd_name = up ? "iic::up2x2 forward" : "iic::conv3x3 forward";
   plan->data_name = up ? "iic::up2x2 backward data" : "iic::conv3x3 backward data";
@@ -149,19 +158,19 @@ c10::intrusive_ptr<ConvPlan> plan_from(dnnl::algorithm alg, const memory::dims& 
 }
 
 c10::intrusive_ptr<ConvPlan> make_plan(const Key& k) {
-  const auto [op, B, cin, cout, H, W, stored] = k;
+  const auto [op, B, cin, cout, H, W, stored, block] = k;
   if (op == Op::up2x2) {
     // LibTorch's transposed-convolution weights are [Cin, Cout, 2, 2]:
     // oneDNN's (Cout, Cin, kh, kw) stored input-channel first.
     const memory::dims w_d = {cout, cin, 2, 2};
     return plan_from<dnnl::deconvolution_forward, dnnl::deconvolution_backward_data, dnnl::deconvolution_backward_weights>(
         dnnl::algorithm::deconvolution_direct, {B, cin, H, W}, w_d, {B, cout, 2 * H, 2 * W}, {2, 2}, {0, 0},
-        memory::desc(w_d, memory::data_type::f32, Tag::iohw));
+        memory::desc(w_d, memory::data_type::f32, Tag::iohw), block);
   }
   // The caller's weight layout: plain OIHW, or the stored one.
   return plan_from<dnnl::convolution_forward, dnnl::convolution_backward_data, dnnl::convolution_backward_weights>(
       dnnl::algorithm::convolution_direct, {B, cin, H, W}, {cout, cin, 3, 3}, {B, cout, H, W}, {1, 1}, {1, 1},
-      stored ? stored_weights_desc(cin, cout) : plain_weights_desc(cin, cout));
+      stored ? stored_weights_desc(cin, cout) : plain_weights_desc(cin, cout), block);
 }
 
 // One plan per shape for the life of the process, made under a mutex (as
@@ -304,32 +313,88 @@ torch::Tensor plain_weights(const torch::Tensor& w, int64_t cout, int64_t cin) {
   return out;
 }
 
+int activation_block() {
+  static const int block = [] {
+    // A mid-sized convolution of the U-Net (64 -> 64 channels at 32 x 32)
+    // with the layouts left to oneDNN: its choice for this CPU.
+    const auto f32 = memory::data_type::f32;
+    const memory::dims act = {1, 64, 32, 32};
+    const dnnl::convolution_forward::primitive_desc fpd(
+        dnnl::convolution_forward::desc(dnnl::prop_kind::forward_training, dnnl::algorithm::convolution_direct,
+                                        memory::desc(act, f32, Tag::any), memory::desc({64, 64, 3, 3}, f32, Tag::any),
+                                        memory::desc({64}, f32, Tag::x), memory::desc(act, f32, Tag::any), {1, 1}, {1, 1},
+                                        {1, 1}),
+        cpu_engine());
+    if (is_reference(fpd.impl_info_str())) return 0;
+    for (int b : {16, 8})
+      if (fpd.src_desc() == activation_desc(act, b) && fpd.dst_desc() == activation_desc(act, b)) return b;
+    return 0;
+  }();
+  return block;
+}
+
+torch::Tensor to_blocked(const torch::Tensor& x, int64_t block) {
+  if (x.dim() != 4 || (block != 8 && block != 16) || x.size(1) % block)
+    throw InputError("to_blocked: expected x [B, C, H, W] with C a multiple of the block (8 or 16)");
+  const int64_t B = x.size(0), C = x.size(1), H = x.size(2), W = x.size(3);
+  return x.reshape({B, C / block, block, H, W}).permute({0, 1, 3, 4, 2}).contiguous();
+}
+
+torch::Tensor to_plain(const torch::Tensor& x) {
+  if (x.dim() != 5) throw InputError("to_plain: expected a blocked x [B, C/b, H, W, b]");
+  return x.permute({0, 1, 4, 2, 3}).reshape({x.size(0), x.size(1) * x.size(4), x.size(2), x.size(3)});
+}
+
+namespace {
+
+// The activations' channel block of x (0: plain [B, C, H, W]), checked.
+int64_t block_of(const torch::Tensor& x, const char* what) {
+  if (x.dim() == 4) return 0;
+  if (x.dim() == 5 && (x.size(4) == 8 || x.size(4) == 16)) return x.size(4);
+  throw InputError(std::string(what) + ": expected x [B, Cin, H, W] or blocked [B, Cin/b, H, W, b] with b 8 or 16");
+}
+
+void check_float_cpu(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias, const char* what) {
+  if (x.scalar_type() != torch::kFloat32 || weight.scalar_type() != torch::kFloat32 || bias.scalar_type() != torch::kFloat32 ||
+      !x.device().is_cpu())
+    throw InputError(std::string(what) + ": float32 CPU tensors only");
+}
+
+}  // namespace
+
 torch::Tensor onednn_conv3x3(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias) {
-  if (x.dim() != 4 || !bias.defined() || bias.dim() != 1)
-    throw InputError("onednn_conv3x3: expected x [B, Cin, H, W] and a bias [Cout]");
-  const int64_t cin = x.size(1), cout = bias.size(0);
+  const int64_t block = block_of(x, "onednn_conv3x3");
+  if (!bias.defined() || bias.dim() != 1) throw InputError("onednn_conv3x3: expected x [B, Cin, H, W] and a bias [Cout]");
+  const int64_t cin = block ? x.size(1) * block : x.size(1), cout = bias.size(0);
   const bool stored = weight.dim() == 1;
   if (stored ? weight.numel() != cout * cin * 9
              : (weight.dim() != 4 || weight.size(0) != cout || weight.size(1) != cin || weight.size(2) != 3 || weight.size(3) != 3))
     throw InputError("onednn_conv3x3: expected weight [Cout, Cin, 3, 3] or onednn_weights() of it");
-  if (x.scalar_type() != torch::kFloat32 || weight.scalar_type() != torch::kFloat32 || bias.scalar_type() != torch::kFloat32 ||
-      !x.device().is_cpu())
-    throw InputError("onednn_conv3x3: float32 CPU tensors only");
-  auto plan = plan_for(Key{Op::conv3x3, x.size(0), cin, cout, x.size(2), x.size(3), stored});
+  if (block && cout % block) throw InputError("onednn_conv3x3: blocked x needs Cout a multiple of the block");
+  check_float_cpu(x, weight, bias, "onednn_conv3x3");
+  auto plan = plan_for(Key{Op::conv3x3, x.size(0), cin, cout, x.size(2), x.size(3), stored, block});
   // Where oneDNN has only its reference kernels (an unusual CPU), LibTorch's own path is faster.
-  if (!plan->optimised) return torch::conv2d(x, stored ? plain_weights(weight, cout, cin) : weight, bias, 1, 1);
+  if (!plan->optimised) {
+    const torch::Tensor y = torch::conv2d(block ? to_plain(x) : x, stored ? plain_weights(weight, cout, cin) : weight, bias, 1, 1);
+    return block ? to_blocked(y, block) : y;
+  }
   return OneDnnConvFunction::apply(x, weight, bias, plan);
 }
 
 torch::Tensor onednn_up2x2(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias) {
-  if (x.dim() != 4 || weight.dim() != 4 || weight.size(0) != x.size(1) || weight.size(2) != 2 || weight.size(3) != 2 ||
-      !bias.defined() || bias.dim() != 1 || bias.size(0) != weight.size(1))
+  const int64_t block = block_of(x, "onednn_up2x2");
+  const int64_t cin = block ? x.size(1) * block : x.size(1);
+  if (weight.dim() != 4 || weight.size(0) != cin || weight.size(2) != 2 || weight.size(3) != 2 || !bias.defined() ||
+      bias.dim() != 1 || bias.size(0) != weight.size(1))
     throw InputError("onednn_up2x2: expected x [B, Cin, H, W], weight [Cin, Cout, 2, 2] and bias [Cout]");
-  if (x.scalar_type() != torch::kFloat32 || weight.scalar_type() != torch::kFloat32 || bias.scalar_type() != torch::kFloat32 ||
-      !x.device().is_cpu())
-    throw InputError("onednn_up2x2: float32 CPU tensors only");
-  auto plan = plan_for(Key{Op::up2x2, x.size(0), x.size(1), weight.size(1), x.size(2), x.size(3), false});
-  if (!plan->optimised) return torch::conv_transpose2d(x, weight, bias, 2);
+  const int64_t cout = weight.size(1);
+  if (block && cout % block) throw InputError("onednn_up2x2: blocked x needs Cout a multiple of the block");
+  check_float_cpu(x, weight, bias, "onednn_up2x2");
+  auto plan = plan_for(Key{Op::up2x2, x.size(0), cin, cout, x.size(2), x.size(3), false, block});
+  if (!plan->optimised) {
+    const torch::Tensor y = torch::conv_transpose2d(block ? to_plain(x) : x, weight, bias, 2);
+    return block ? to_blocked(y, block) : y;
+  }
   return OneDnnConvFunction::apply(x, weight, bias, plan);
 }
 

@@ -1,5 +1,6 @@
 #include "net/unet.h"
 
+#include <algorithm>
 #include <sstream>
 
 #include "io/error.h"
@@ -94,6 +95,10 @@ UNetImpl::UNetImpl(const UNetOptions& options) : options_(options) {
     throw InputError("kernels '" + options_.kernels() + "': expected iic or torch");
   if (!(options_.leaky_slope() > 0)) throw InputError("net.leaky_slope: must be > 0");
   own_kernels_ = options_.kernels() == "iic";
+  block_ = own_kernels_ ? activation_block() : 0;
+  for (int64_t l = 0; l < options_.levels(); ++l)
+    if ((options_.base_channels() << l) % std::max<int64_t>(block_, 1)) block_ = 0;
+  if (options_.in_channels() % std::max<int64_t>(block_, 1)) block_ = 0;
   down_ = register_module("down", nn::ModuleList());
   up_ = register_module("up", nn::ModuleList());
   dec_ = register_module("dec", nn::ModuleList());
@@ -117,6 +122,8 @@ torch::Tensor UNetImpl::forward(torch::Tensor x) {
   const int64_t m = int64_t(1) << (options_.levels() - 1);
   const int64_t ph = (m - h % m) % m, pw = (m - w % m) % m;
   if (ph || pw) x = F::pad(x, F::PadFuncOptions({0, pw, 0, ph}));
+  // In the convolutions' own layout from the input to the last block.
+  if (block_) x = to_blocked(x, block_);
   std::vector<torch::Tensor> skips;
   const size_t L = down_->size();
   for (size_t i = 0; i < L; ++i) {
@@ -131,6 +138,7 @@ torch::Tensor UNetImpl::forward(torch::Tensor x) {
     x = own_kernels_ ? onednn_up2x2(x, up.weight, up.bias) : up.forward(x);
     x = dec_[i]->as<nn::Sequential>()->forward(torch::cat({x, skips[skips.size() - 1 - i]}, 1));
   }
+  if (block_) x = to_plain(x);
   x = own_kernels_ ? conv1x1(x, out_->weight, out_->bias) : out_->forward(x);
   const std::string& o = options_.output();
   if (o == "sigmoid") x = torch::sigmoid(x);

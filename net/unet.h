@@ -20,7 +20,8 @@ struct UNetOptions {
   // Whose kernels run the network: "iic" (the 3x3 and transposed
   // convolutions by oneDNN directly, net/onednn_conv.h; instance norm +
   // LeakyReLU fused, net/instance_norm_act.h; net/max_pool2.h; the 1x1 output
-  // convolution as a matrix product; about 1.4x faster steps here) or
+  // convolution as a matrix product; the activations kept in oneDNN's
+  // channel-blocked layout throughout; about 1.4x faster steps here) or
   // "torch" (LibTorch's modules). The same network either way, to float rounding.
   TORCH_ARG(std::string, kernels) = "iic";
 };
@@ -40,6 +41,9 @@ class UNetImpl : public torch::nn::Module {
   torch::nn::Sequential block(int64_t cin, int64_t cout);
   UNetOptions options_;
   bool own_kernels_ = true;  // options_.kernels() == "iic", decided once
+  // > 0: the activations stay channel-blocked between the input and the
+  // output convolution (own kernels, every channel count a multiple of it).
+  int64_t block_ = 0;
   torch::nn::ModuleList down_{nullptr}, up_{nullptr}, dec_{nullptr};
   torch::nn::Conv2d out_{nullptr};
 };

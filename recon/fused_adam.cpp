@@ -7,6 +7,30 @@
 
 namespace iic {
 
+namespace {
+
+// One Adam update of n values. The build targets plain x86-64 (4-wide
+// SSE), where the square root and the division bound this loop, so it is
+// also compiled for AVX2 and AVX-512 and the CPU's best is picked at load
+// time. No fused multiply-adds (-ffp-contract=off, recon/CMakeLists.txt):
+// every clone rounds each operation as the plain one does, the same bits.
+__attribute__((target_clones("avx512f", "avx2", "default"))) void adam_update(float* p, const float* g, float* mom,
+                                                                                float* var, int64_t n, float b1, float b2,
+                                                                                float a1, float a2, float inv_sqrt_bc2,
+                                                                                float eps, float step_size) {
+#pragma omp simd
+  for (int64_t i = 0; i < n; ++i) {
+    const float gi = g[i];
+    const float m = b1 * mom[i] + a1 * gi;
+    const float v = b2 * var[i] + a2 * gi * gi;
+    mom[i] = m;
+    var[i] = v;
+    p[i] -= step_size * m / (std::sqrt(v) * inv_sqrt_bc2 + eps);
+  }
+}
+
+}  // namespace
+
 FusedAdam::FusedAdam(std::vector<torch::Tensor> params, double lr, double beta1, double beta2, double eps)
     : params_(std::move(params)), lr_(lr), beta1_(beta1), beta2_(beta2), eps_(eps) {
   for (const auto& p : params_) {
@@ -39,15 +63,7 @@ void FusedAdam::step() {
     // Parameters of a few thousand elements run on the calling thread;
     // the big ones are split over the intra-op threads.
     at::parallel_for(0, p.numel(), 32768, [&](int64_t begin, int64_t end) {
-#pragma omp simd
-      for (int64_t i = begin; i < end; ++i) {
-        const float gi = gp[i];
-        const float m = b1 * mp[i] + a1 * gi;
-        const float v = b2 * vp[i] + a2 * gi * gi;
-        mp[i] = m;
-        vp[i] = v;
-        pp[i] -= step_size * m / (std::sqrt(v) * inv_sqrt_bc2 + eps);
-      }
+      adam_update(pp + begin, gp + begin, mp + begin, vp + begin, end - begin, b1, b2, a1, a2, inv_sqrt_bc2, eps, step_size);
     });
   }
 }

@@ -305,6 +305,64 @@ TEST(MaxPool2, MatchesLibTorchsMaxPoolAndItsGradient) {
   EXPECT_THROW(max_pool2(torch::randn({1, 1, 3, 4})), InputError);
 }
 
+namespace {
+
+using BlockedOp = std::function<torch::Tensor(const torch::Tensor& x, const std::vector<torch::Tensor>& params)>;
+
+// Runs `op` on x (plain) and on to_blocked(x), with the same gradient, and
+// checks that the blocked result and every gradient (the input's, the
+// parameters') are the plain ones to the bit: the U-Net's step must not
+// depend on the layout it runs in.
+void expect_blocked_same_bits(const BlockedOp& op, const torch::Tensor& x0, const std::vector<torch::Tensor>& params,
+                              int64_t block, const std::string& where) {
+  auto run = [&](bool blocked) {
+    std::vector<torch::Tensor> ps;
+    for (const auto& p : params) ps.push_back(p.detach().clone().requires_grad_(true));
+    auto x = (blocked ? to_blocked(x0, block) : x0.clone()).requires_grad_(true);
+    const torch::Tensor y = op(x, ps);
+    const torch::Tensor y_plain = blocked ? to_plain(y) : y;
+    torch::manual_seed(5);
+    const auto gy = torch::randn(y_plain.sizes(), y_plain.options());
+    y.backward(blocked ? to_blocked(gy, block) : gy);
+    std::vector<torch::Tensor> out{y_plain.detach(), blocked ? to_plain(x.grad()) : x.grad()};
+    for (const auto& p : ps) out.push_back(p.grad());
+    return out;
+  };
+  const auto plain = run(false), blocked = run(true);
+  for (size_t i = 0; i < plain.size(); ++i) EXPECT_TRUE(torch::equal(plain[i], blocked[i])) << where << ", output " << i;
+}
+
+}  // namespace
+
+TEST(BlockedLayout, EveryKernelGivesThePlainBitsInTheBlockedLayout) {
+  EXPECT_TRUE(activation_block() == 0 || activation_block() == 8 || activation_block() == 16) << activation_block();
+  torch::manual_seed(13);
+  const auto x = torch::randn({2, 32, 9, 6});
+  EXPECT_TRUE(torch::equal(to_plain(to_blocked(x, 16)), x));
+  EXPECT_EQ(to_blocked(x, 8)[1][2][4][3][5].item<float>(), x[1][21][4][3].item<float>());  // channel 2 * 8 + 5
+  const BlockedOp conv = [](const torch::Tensor& v, const std::vector<torch::Tensor>& p) { return onednn_conv3x3(v, p[0], p[1]); };
+  const BlockedOp up = [](const torch::Tensor& v, const std::vector<torch::Tensor>& p) { return onednn_up2x2(v, p[0], p[1]); };
+  const BlockedOp norm = [](const torch::Tensor& v, const std::vector<torch::Tensor>&) { return instance_norm_leaky_relu(v, 0.2); };
+  const BlockedOp pool = [](const torch::Tensor& v, const std::vector<torch::Tensor>&) { return max_pool2(v); };
+  for (int64_t block : {8, 16}) {
+    const std::string b = "block " + std::to_string(block);
+    const std::vector<torch::Tensor> cw{onednn_weights(torch::randn({16, 32, 3, 3}) * 0.1), torch::randn({16})};
+    expect_blocked_same_bits(conv, torch::randn({1, 32, 12, 10}), cw, block, b + ", conv3x3");
+    expect_blocked_same_bits(conv, torch::randn({2, 32, 4, 4}), cw, block, b + ", conv3x3 batch 2, 4 x 4");
+    expect_blocked_same_bits(up, torch::randn({1, 32, 5, 6}), {torch::randn({32, 16, 2, 2}) * 0.1, torch::randn({16})}, block,
+                             b + ", up2x2");
+    // The norm's sums: positions a multiple of 4, with a tail, and a single one.
+    for (const auto& shape : {std::vector<int64_t>{2, 32, 8, 8}, std::vector<int64_t>{1, 16, 9, 7}, std::vector<int64_t>{1, 16, 1, 1}})
+      expect_blocked_same_bits(norm, torch::randn(shape) * 3 + 1, {}, block, b + ", norm " + std::to_string(shape[2]));
+    auto tied = torch::randn({1, 16, 8, 6});
+    tied[0][3].fill_(1.5);
+    expect_blocked_same_bits(pool, tied, {}, block, b + ", max-pool");
+  }
+  EXPECT_THROW(to_blocked(torch::randn({1, 12, 4, 4}), 8), InputError);
+  EXPECT_THROW(onednn_conv3x3(to_blocked(torch::randn({1, 16, 4, 4}), 16), torch::randn({12, 16, 3, 3}), torch::zeros({12})),
+               InputError);
+}
+
 TEST(SeparableBlur, EqualsTheDepthwiseConvolutionWithTheOuterWindow) {
   // An asymmetric kernel, so a flipped pass or a transposed adjoint shows.
   const std::vector<double> g = {0.1, 0.5, 0.3, -0.2, 0.05};

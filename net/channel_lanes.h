@@ -1,0 +1,19 @@
+#pragma once
+// The U-Net's own kernels run on plain [B, C, H, W] planes (one channel's
+// values contiguous) or on channel-blocked [B, C/b, H, W, b] activations
+// (net/onednn_conv.h); with_lanes hands a kernel the block as a
+// compile-time constant, so its inner loop over a position's channels
+// vectorises (1: plain).
+#include <cstdint>
+#include <type_traits>
+
+namespace iic {
+
+template <class F>
+void with_lanes(int64_t lanes, F f) {
+  if (lanes == 16) f(std::integral_constant<int, 16>{});
+  else if (lanes == 8) f(std::integral_constant<int, 8>{});
+  else f(std::integral_constant<int, 1>{});
+}
+
+}  // namespace iic
