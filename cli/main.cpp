@@ -13,7 +13,6 @@
 #include "cli/common.h"
 #include "io/error.h"
 #include "io/heap_reuse.h"
-#include "net/tensor_cache.h"
 #include "io/interrupt.h"
 
 namespace {
@@ -73,7 +72,6 @@ void print_version() {
 int main(int argc, char** argv) {
   // Freed buffers stay in the heap: a U-Net step reuses them (README, "Runtime set-up").
   iic::keep_freed_memory_for_reuse();
-  iic::cache_freed_tensor_memory();
   iic::install_interrupt_handler();
 
   if (argc < 2) {

@@ -1,4 +1,4 @@
-add_library(iic_net unet.cpp onednn_conv.cpp instance_norm_act.cpp max_pool2.cpp tensor_cache.cpp)
+add_library(iic_net unet.cpp onednn_conv.cpp instance_norm_act.cpp max_pool2.cpp)
 target_include_directories(iic_net PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(iic_net PUBLIC iic_io ${TORCH_LIBRARIES} PRIVATE iic_options iic_dnnl)
 # `#pragma omp simd` in the fused norm's loops (vectorisation hints only; no OpenMP runtime).

@@ -49,40 +49,29 @@ void lane_sums(int64_t n, Term term, T (&out)[S][L]) {
 
 // Instance norm + LeakyReLU over `groups` groups of L channels, each
 // channel's hw values at x[g * hw * L + i * L + l] (L = 1: plain planes; L
-// = the block: blocked [B, C/L, H, W, L]); invstd[g * L + l]. The work is
-// split into units of S of a group's channels (a 16-channel block in two
-// halves), so that even a single group (the top level's 16 channels)
-// spreads over two threads; each channel's sums stay on one thread, in
-// their order.
-template <int L>
-constexpr int unit_lanes() {
-  return L >= 16 ? L / 2 : L;
-}
-
+// = the block: blocked [B, C/L, H, W, L]); invstd[g * L + l].
 template <class T, int L>
 void forward_groups(const T* x, T* y, T* invstd, int64_t groups, int64_t hw, T slope, double eps) {
-  constexpr int S = unit_lanes<L>();
-  at::parallel_for(0, groups * (L / S), plane_grain(hw * S), [&](int64_t b, int64_t e) {
-    for (int64_t u = b; u < e; ++u) {
-      const int64_t g = u / (L / S), l0 = (u % (L / S)) * S;
-      const T* xg = x + g * hw * L + l0;
-      T* yg = y + g * hw * L + l0;
+  at::parallel_for(0, groups, plane_grain(hw * L), [&](int64_t b, int64_t e) {
+    for (int64_t g = b; g < e; ++g) {
+      const T* xg = x + g * hw * L;
+      T* yg = y + g * hw * L;
       // Two passes (mean, then squared deviations): no cancellation for
       // channels with a large mean.
-      T sum[1][S], ss[1][S], m[S], is[S];
-      lane_sums<T, S, 1>(hw, [&](int64_t i, int l, T* v) { v[0] = xg[i * L + l]; }, sum);
-      for (int l = 0; l < S; ++l) m[l] = sum[0][l] / T(hw);
-      lane_sums<T, S, 1>(hw, [&](int64_t i, int l, T* v) {
+      T sum[1][L], ss[1][L], m[L], is[L];
+      lane_sums<T, L, 1>(hw, [&](int64_t i, int l, T* v) { v[0] = xg[i * L + l]; }, sum);
+      for (int l = 0; l < L; ++l) m[l] = sum[0][l] / T(hw);
+      lane_sums<T, L, 1>(hw, [&](int64_t i, int l, T* v) {
         const T d = xg[i * L + l] - m[l];
         v[0] = d * d;
       }, ss);
-      for (int l = 0; l < S; ++l) {
+      for (int l = 0; l < L; ++l) {
         is[l] = T(1.0 / std::sqrt(double(ss[0][l]) / double(hw) + eps));
-        invstd[g * L + l0 + l] = is[l];
+        invstd[g * L + l] = is[l];
       }
       for (int64_t i = 0; i < hw; ++i)
 #pragma omp simd
-        for (int l = 0; l < S; ++l) {
+        for (int l = 0; l < L; ++l) {
           const T v = (xg[i * L + l] - m[l]) * is[l];
           yg[i * L + l] = v >= 0 ? v : slope * v;
         }
@@ -91,34 +80,31 @@ void forward_groups(const T* x, T* y, T* invstd, int64_t groups, int64_t hw, T s
 }
 
 // With xh the normalised input and g the gradient through the LeakyReLU:
-// dx = invstd (g - mean(g) - xh mean(g xh)). Layout and units as forward_groups.
+// dx = invstd (g - mean(g) - xh mean(g xh)). Layout as forward_groups.
 template <class T, int L>
 void backward_groups(const T* y, const T* dy, const T* invstd, T* dx, int64_t groups, int64_t hw, T slope) {
-  constexpr int S = unit_lanes<L>();
   const T inv_slope = T(1) / slope;
-  at::parallel_for(0, groups * (L / S), plane_grain(hw * S), [&](int64_t b, int64_t e) {
-    for (int64_t u = b; u < e; ++u) {
-      const int64_t g = u / (L / S), l0 = (u % (L / S)) * S;
-      const T* yg = y + g * hw * L + l0;
-      const T* gg = dy + g * hw * L + l0;
-      T* dg = dx + g * hw * L + l0;
-      const T* is = invstd + g * L + l0;
-      T sums[2][S], mg[S], mgx[S];
-      lane_sums<T, S, 2>(hw, [&](int64_t i, int l, T* v) {
+  at::parallel_for(0, groups, plane_grain(hw * L), [&](int64_t b, int64_t e) {
+    for (int64_t g = b; g < e; ++g) {
+      const T* yg = y + g * hw * L;
+      const T* gg = dy + g * hw * L;
+      T* dg = dx + g * hw * L;
+      T sums[2][L], mg[L], mgx[L];
+      lane_sums<T, L, 2>(hw, [&](int64_t i, int l, T* v) {
         const T yv = yg[i * L + l], gv = gg[i * L + l];
         const bool pos = yv >= 0;
         const T xh = pos ? yv : yv * inv_slope, gr = pos ? gv : gv * slope;
         v[0] = gr;
         v[1] = gr * xh;
       }, sums);
-      for (int l = 0; l < S; ++l) mg[l] = sums[0][l] / T(hw), mgx[l] = sums[1][l] / T(hw);
+      for (int l = 0; l < L; ++l) mg[l] = sums[0][l] / T(hw), mgx[l] = sums[1][l] / T(hw);
       for (int64_t i = 0; i < hw; ++i)
 #pragma omp simd
-        for (int l = 0; l < S; ++l) {
+        for (int l = 0; l < L; ++l) {
           const T yv = yg[i * L + l], gv = gg[i * L + l];
           const bool pos = yv >= 0;
           const T xh = pos ? yv : yv * inv_slope, gr = pos ? gv : gv * slope;
-          dg[i * L + l] = is[l] * (gr - mg[l] - xh * mgx[l]);
+          dg[i * L + l] = invstd[g * L + l] * (gr - mg[l] - xh * mgx[l]);
         }
     }
   });
@@ -132,6 +118,7 @@ Groups groups_of(const torch::Tensor& x) {
   if (x.dim() == 5) return {x.size(0) * x.size(1), x.size(2) * x.size(3), x.size(4)};
   return {x.size(0) * x.size(1), x.size(2) * x.size(3), 1};
 }
+
 
 struct InstanceNormLeakyReluFunction : public torch::autograd::Function<InstanceNormLeakyReluFunction> {
   static torch::Tensor forward(AutogradContext* ctx, const torch::Tensor& x_in, double slope, double eps) {

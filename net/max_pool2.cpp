@@ -20,34 +20,29 @@ using torch::autograd::tensor_list;
 // 2 x 2 pooling over `groups` groups of L channels, each channel's H x W
 // values at x[g * H * W * L + (r * W + c) * L + l] (L = 1: plain planes;
 // L = the block: blocked [B, C/L, H, W, L]); arg: which of the four won.
-// 2 x 2 pooling over `groups` groups of L channels, each channel's H x W
-// values at x[g * H * W * L + (r * W + c) * L + l] (L = 1: plain planes;
-// L = the block: blocked [B, C/L, H, W, L]); arg: which of the four won.
-// Split by output rows, so that a single large group still spreads over
-// the threads (every output is computed alone: any split gives the same values).
 template <class T, int L>
 void pool_groups(const T* x, T* y, uint8_t* arg, int64_t groups, int64_t H, int64_t W) {
   const int64_t h = H / 2, w = W / 2;
-  at::parallel_for(0, groups * h, plane_grain(2 * W * L), [&](int64_t b, int64_t e) {
-    for (int64_t row = b; row < e; ++row) {
-      const int64_t p = row / h, i = row % h;
+  at::parallel_for(0, groups, plane_grain(H * W * L), [&](int64_t b, int64_t e) {
+    for (int64_t p = b; p < e; ++p) {
       const T* xp = x + p * H * W * L;
       T* yp = y + p * h * w * L;
       uint8_t* ap = arg + p * h * w * L;
-      for (int64_t j = 0; j < w; ++j) {
-        const T* q[4] = {xp + ((2 * i) * W + 2 * j) * L, xp + ((2 * i) * W + 2 * j + 1) * L,
-                         xp + ((2 * i + 1) * W + 2 * j) * L, xp + ((2 * i + 1) * W + 2 * j + 1) * L};
-        for (int l = 0; l < L; ++l) {
-          // Row-major order, strict > : the first maximum wins, as in LibTorch.
-          // A NaN is kept (it compares false), so it propagates as LibTorch's does.
-          T m = q[0][l];
-          uint8_t a = 0;
-          for (uint8_t k = 1; k < 4; ++k)
-            if (q[k][l] > m || std::isnan(q[k][l])) m = q[k][l], a = k;
-          yp[(i * w + j) * L + l] = m;
-          ap[(i * w + j) * L + l] = a;
+      for (int64_t i = 0; i < h; ++i)
+        for (int64_t j = 0; j < w; ++j) {
+          const T* q[4] = {xp + ((2 * i) * W + 2 * j) * L, xp + ((2 * i) * W + 2 * j + 1) * L,
+                           xp + ((2 * i + 1) * W + 2 * j) * L, xp + ((2 * i + 1) * W + 2 * j + 1) * L};
+          for (int l = 0; l < L; ++l) {
+            // Row-major order, strict > : the first maximum wins, as in LibTorch.
+            // A NaN is kept (it compares false), so it propagates as LibTorch's does.
+            T m = q[0][l];
+            uint8_t a = 0;
+            for (uint8_t k = 1; k < 4; ++k)
+              if (q[k][l] > m || std::isnan(q[k][l])) m = q[k][l], a = k;
+            yp[(i * w + j) * L + l] = m;
+            ap[(i * w + j) * L + l] = a;
+          }
         }
-      }
     }
   });
 }
@@ -55,24 +50,25 @@ void pool_groups(const T* x, T* y, uint8_t* arg, int64_t groups, int64_t H, int6
 template <class T, int L>
 void unpool_groups(const T* dy, const uint8_t* arg, T* dx, int64_t groups, int64_t H, int64_t W) {
   const int64_t h = H / 2, w = W / 2;
-  at::parallel_for(0, groups * h, plane_grain(2 * W * L), [&](int64_t b, int64_t e) {
-    for (int64_t row = b; row < e; ++row) {
-      const int64_t p = row / h, i = row % h;
+  at::parallel_for(0, groups, plane_grain(H * W * L), [&](int64_t b, int64_t e) {
+    for (int64_t p = b; p < e; ++p) {
       const T* dp = dy + p * h * w * L;
       const uint8_t* ap = arg + p * h * w * L;
       T* xp = dx + p * H * W * L;
-      for (int64_t j = 0; j < w; ++j) {
-        T* q[4] = {xp + ((2 * i) * W + 2 * j) * L, xp + ((2 * i) * W + 2 * j + 1) * L, xp + ((2 * i + 1) * W + 2 * j) * L,
-                   xp + ((2 * i + 1) * W + 2 * j + 1) * L};
-        for (int l = 0; l < L; ++l) {
-          const T g = dp[(i * w + j) * L + l];
-          const uint8_t a = ap[(i * w + j) * L + l];
-          for (uint8_t k = 0; k < 4; ++k) q[k][l] = a == k ? g : T(0);
+      for (int64_t i = 0; i < h; ++i)
+        for (int64_t j = 0; j < w; ++j) {
+          T* q[4] = {xp + ((2 * i) * W + 2 * j) * L, xp + ((2 * i) * W + 2 * j + 1) * L, xp + ((2 * i + 1) * W + 2 * j) * L,
+                     xp + ((2 * i + 1) * W + 2 * j + 1) * L};
+          for (int l = 0; l < L; ++l) {
+            const T g = dp[(i * w + j) * L + l];
+            const uint8_t a = ap[(i * w + j) * L + l];
+            for (uint8_t k = 0; k < 4; ++k) q[k][l] = a == k ? g : T(0);
+          }
         }
-      }
     }
   });
 }
+
 
 struct MaxPool2Function : public torch::autograd::Function<MaxPool2Function> {
   static torch::Tensor forward(AutogradContext* ctx, const torch::Tensor& x_in) {

@@ -19,7 +19,6 @@
 #include "io/interrupt.h"
 #include "io/progress.h"
 #include "losses/losses.h"
-#include "net/tensor_cache.h"
 #include "net/unet.h"
 #include "physics/autocorr.h"
 #include "recon/dip_model.h"
@@ -855,7 +854,6 @@ DipSummary solve_dip(const cv::Mat& ac_in, const DipOptions& opt, const cv::Mat&
   opt.validate(ac_in.rows);
   set_torch_threads(opt.threads);
   keep_freed_memory_for_reuse();
-  cache_freed_tensor_memory();
   const DipProblem problem = make_dip_problem(ac_in, opt, mask);
   if (opt.ensemble <= 1) return DipRun(problem, opt, truth).solve();
   return solve_ensemble(problem, opt, truth);

@@ -6,7 +6,6 @@
 #include <cmath>
 #include <cstdio>
 #include <functional>
-#include <thread>
 
 #include "io/error.h"
 #include "losses/gaussian_blur.h"
@@ -14,7 +13,6 @@
 #include "net/instance_norm_act.h"
 #include "net/max_pool2.h"
 #include "net/onednn_conv.h"
-#include "net/tensor_cache.h"
 #include "net/unet.h"
 #include "physics/autocorr.h"
 #include "physics/glyphs.h"
@@ -363,41 +361,6 @@ TEST(BlockedLayout, EveryKernelGivesThePlainBitsInTheBlockedLayout) {
   EXPECT_THROW(to_blocked(torch::randn({1, 12, 4, 4}), 8), InputError);
   EXPECT_THROW(onednn_conv3x3(to_blocked(torch::randn({1, 16, 4, 4}), 16), torch::randn({12, 16, 3, 3}), torch::zeros({12})),
                InputError);
-}
-
-TEST(TensorCache, AFreedBlockServesTheNextTensorOfItsSize) {
-  cache_freed_tensor_memory();
-  cache_freed_tensor_memory();  // once only
-  const size_t before = cached_tensor_bytes();
-  void* first = nullptr;
-  {
-    torch::Tensor a = torch::empty({1000, 300});  // 1.2 MB: whole pages
-    first = a.data_ptr();
-  }
-  EXPECT_GE(cached_tensor_bytes(), before + 1200000);
-  torch::Tensor b = torch::full({300, 1000}, 2.5f);  // the same size class
-  EXPECT_EQ(cached_tensor_bytes(), before);
-  EXPECT_EQ(b.data_ptr(), first);
-  EXPECT_EQ(reinterpret_cast<uintptr_t>(b.data_ptr()) % 64, 0u);
-  EXPECT_EQ(b.sum().item<double>(), 2.5 * 300000);
-  const torch::Tensor other = torch::ones({7, 3});  // a small one: its own block
-  EXPECT_NE(other.data_ptr(), first);
-  EXPECT_EQ(torch::empty({0}).numel(), 0);
-  // Two threads making and freeing tensors of the same sizes at once.
-  auto churn = [](int seed) {
-    double total = 0;
-    for (int i = 0; i < 300; ++i) {
-      torch::Tensor t = torch::full({64 + (i + seed) % 5, 512}, float(seed));
-      total += t[0][0].item<float>();
-    }
-    return total;
-  };
-  double ra = 0, rb = 0;
-  std::thread ta([&] { ra = churn(1); }), tb([&] { rb = churn(2); });
-  ta.join();
-  tb.join();
-  EXPECT_EQ(ra, 300.0);
-  EXPECT_EQ(rb, 600.0);
 }
 
 TEST(SeparableBlur, EqualsTheDepthwiseConvolutionWithTheOuterWindow) {
