@@ -24,7 +24,7 @@ using torch::autograd::tensor_list;
 // add the same numbers in the same order and agree to the bit, whatever the
 // compiler vectorises. `term(i, l, v)` writes position i's S terms of lane l.
 template <class T, int L, int S, class Term>
-void lane_sums(int64_t n, Term term, T (&out)[S][L]) {
+__attribute__((always_inline)) inline void lane_sums(int64_t n, Term term, T (&out)[S][L]) {
   T acc[S][4][L] = {};
   T v[S];
   int64_t i = 0;
@@ -47,66 +47,75 @@ void lane_sums(int64_t n, Term term, T (&out)[S][L]) {
     }
 }
 
-// Instance norm + LeakyReLU over `groups` groups of L channels, each
-// channel's hw values at x[g * hw * L + i * L + l] (L = 1: plain planes; L
-// = the block: blocked [B, C/L, H, W, L]); invstd[g * L + l].
+// One group of L channels of instance norm + LeakyReLU: each channel's hw
+// values at xg[i * L + l] (L = 1: a plain plane; L = the block: one block
+// of blocked [B, C/L, H, W, L]). Compiled for AVX2 and AVX-512 besides plain
+// x86-64 (the CPU's best is picked at load time: a block's 16 channels are
+// one AVX-512 vector) without fused multiply-adds (net/CMakeLists.txt), so
+// every clone gives the plain build's bits.
 template <class T, int L>
-void forward_groups(const T* x, T* y, T* invstd, int64_t groups, int64_t hw, T slope, double eps) {
-  at::parallel_for(0, groups, plane_grain(hw * L), [&](int64_t b, int64_t e) {
-    for (int64_t g = b; g < e; ++g) {
-      const T* xg = x + g * hw * L;
-      T* yg = y + g * hw * L;
-      // Two passes (mean, then squared deviations): no cancellation for
-      // channels with a large mean.
-      T sum[1][L], ss[1][L], m[L], is[L];
-      lane_sums<T, L, 1>(hw, [&](int64_t i, int l, T* v) { v[0] = xg[i * L + l]; }, sum);
-      for (int l = 0; l < L; ++l) m[l] = sum[0][l] / T(hw);
-      lane_sums<T, L, 1>(hw, [&](int64_t i, int l, T* v) {
-        const T d = xg[i * L + l] - m[l];
-        v[0] = d * d;
-      }, ss);
-      for (int l = 0; l < L; ++l) {
-        is[l] = T(1.0 / std::sqrt(double(ss[0][l]) / double(hw) + eps));
-        invstd[g * L + l] = is[l];
-      }
-      for (int64_t i = 0; i < hw; ++i)
+__attribute__((target_clones("avx512f", "avx2", "default"))) void forward_group(const T* xg, T* yg, T* invstd, int64_t hw,
+                                                                                  T slope, double eps) {
+  // Two passes (mean, then squared deviations): no cancellation for
+  // channels with a large mean.
+  T sum[1][L], ss[1][L], m[L], is[L];
+  lane_sums<T, L, 1>(hw, [&](int64_t i, int l, T* v) { v[0] = xg[i * L + l]; }, sum);
+  for (int l = 0; l < L; ++l) m[l] = sum[0][l] / T(hw);
+  lane_sums<T, L, 1>(hw, [&](int64_t i, int l, T* v) {
+    const T d = xg[i * L + l] - m[l];
+    v[0] = d * d;
+  }, ss);
+  for (int l = 0; l < L; ++l) {
+    is[l] = T(1.0 / std::sqrt(double(ss[0][l]) / double(hw) + eps));
+    invstd[l] = is[l];
+  }
+  for (int64_t i = 0; i < hw; ++i)
 #pragma omp simd
-        for (int l = 0; l < L; ++l) {
-          const T v = (xg[i * L + l] - m[l]) * is[l];
-          yg[i * L + l] = v >= 0 ? v : slope * v;
-        }
+    for (int l = 0; l < L; ++l) {
+      const T v = (xg[i * L + l] - m[l]) * is[l];
+      yg[i * L + l] = v >= 0 ? v : slope * v;
     }
-  });
 }
 
 // With xh the normalised input and g the gradient through the LeakyReLU:
-// dx = invstd (g - mean(g) - xh mean(g xh)). Layout as forward_groups.
+// dx = invstd (g - mean(g) - xh mean(g xh)). One group, as forward_group.
+template <class T, int L>
+__attribute__((target_clones("avx512f", "avx2", "default"))) void backward_group(const T* yg, const T* gg, const T* invstd,
+                                                                                   T* dg, int64_t hw, T slope) {
+  const T inv_slope = T(1) / slope;
+  T sums[2][L], mg[L], mgx[L];
+  lane_sums<T, L, 2>(hw, [&](int64_t i, int l, T* v) {
+    const T yv = yg[i * L + l], gv = gg[i * L + l];
+    const bool pos = yv >= 0;
+    const T xh = pos ? yv : yv * inv_slope, gr = pos ? gv : gv * slope;
+    v[0] = gr;
+    v[1] = gr * xh;
+  }, sums);
+  for (int l = 0; l < L; ++l) mg[l] = sums[0][l] / T(hw), mgx[l] = sums[1][l] / T(hw);
+  for (int64_t i = 0; i < hw; ++i)
+#pragma omp simd
+    for (int l = 0; l < L; ++l) {
+      const T yv = yg[i * L + l], gv = gg[i * L + l];
+      const bool pos = yv >= 0;
+      const T xh = pos ? yv : yv * inv_slope, gr = pos ? gv : gv * slope;
+      dg[i * L + l] = invstd[l] * (gr - mg[l] - xh * mgx[l]);
+    }
+}
+
+// Over `groups` groups of L channels (the layout of forward_group, group g
+// at g * hw * L; invstd[g * L + l]).
+template <class T, int L>
+void forward_groups(const T* x, T* y, T* invstd, int64_t groups, int64_t hw, T slope, double eps) {
+  at::parallel_for(0, groups, plane_grain(hw * L), [&](int64_t b, int64_t e) {
+    for (int64_t g = b; g < e; ++g) forward_group<T, L>(x + g * hw * L, y + g * hw * L, invstd + g * L, hw, slope, eps);
+  });
+}
+
 template <class T, int L>
 void backward_groups(const T* y, const T* dy, const T* invstd, T* dx, int64_t groups, int64_t hw, T slope) {
-  const T inv_slope = T(1) / slope;
   at::parallel_for(0, groups, plane_grain(hw * L), [&](int64_t b, int64_t e) {
-    for (int64_t g = b; g < e; ++g) {
-      const T* yg = y + g * hw * L;
-      const T* gg = dy + g * hw * L;
-      T* dg = dx + g * hw * L;
-      T sums[2][L], mg[L], mgx[L];
-      lane_sums<T, L, 2>(hw, [&](int64_t i, int l, T* v) {
-        const T yv = yg[i * L + l], gv = gg[i * L + l];
-        const bool pos = yv >= 0;
-        const T xh = pos ? yv : yv * inv_slope, gr = pos ? gv : gv * slope;
-        v[0] = gr;
-        v[1] = gr * xh;
-      }, sums);
-      for (int l = 0; l < L; ++l) mg[l] = sums[0][l] / T(hw), mgx[l] = sums[1][l] / T(hw);
-      for (int64_t i = 0; i < hw; ++i)
-#pragma omp simd
-        for (int l = 0; l < L; ++l) {
-          const T yv = yg[i * L + l], gv = gg[i * L + l];
-          const bool pos = yv >= 0;
-          const T xh = pos ? yv : yv * inv_slope, gr = pos ? gv : gv * slope;
-          dg[i * L + l] = invstd[g * L + l] * (gr - mg[l] - xh * mgx[l]);
-        }
-    }
+    for (int64_t g = b; g < e; ++g)
+      backward_group<T, L>(y + g * hw * L, dy + g * hw * L, invstd + g * L, dx + g * hw * L, hw, slope);
   });
 }
 
