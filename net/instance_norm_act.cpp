@@ -8,6 +8,7 @@
 #include "io/error.h"
 #include "net/channel_lanes.h"
 #include "net/plane_grain.h"
+#include "net/vector_clones.h"
 
 namespace iic {
 
@@ -49,13 +50,11 @@ __attribute__((always_inline)) inline void lane_sums(int64_t n, Term term, T (&o
 
 // One group of L channels of instance norm + LeakyReLU: each channel's hw
 // values at xg[i * L + l] (L = 1: a plain plane; L = the block: one block
-// of blocked [B, C/L, H, W, L]). Compiled for AVX2 and AVX-512 besides plain
-// x86-64 (the CPU's best is picked at load time: a block's 16 channels are
-// one AVX-512 vector) without fused multiply-adds (net/CMakeLists.txt), so
-// every clone gives the plain build's bits.
+// of blocked [B, C/L, H, W, L]). Cloned for wider vectors (a block's 16
+// channels are one AVX-512 vector; net/vector_clones.h), without fused
+// multiply-adds (net/CMakeLists.txt), so every clone gives the same bits.
 template <class T, int L>
-__attribute__((target_clones("avx512f", "avx2", "default"))) void forward_group(const T* xg, T* yg, T* invstd, int64_t hw,
-                                                                                  T slope, double eps) {
+IIC_VECTOR_CLONES void forward_group(const T* xg, T* yg, T* invstd, int64_t hw, T slope, double eps) {
   // Two passes (mean, then squared deviations): no cancellation for
   // channels with a large mean.
   T sum[1][L], ss[1][L], m[L], is[L];
@@ -80,8 +79,7 @@ __attribute__((target_clones("avx512f", "avx2", "default"))) void forward_group(
 // With xh the normalised input and g the gradient through the LeakyReLU:
 // dx = invstd (g - mean(g) - xh mean(g xh)). One group, as forward_group.
 template <class T, int L>
-__attribute__((target_clones("avx512f", "avx2", "default"))) void backward_group(const T* yg, const T* gg, const T* invstd,
-                                                                                   T* dg, int64_t hw, T slope) {
+IIC_VECTOR_CLONES void backward_group(const T* yg, const T* gg, const T* invstd, T* dg, int64_t hw, T slope) {
   const T inv_slope = T(1) / slope;
   T sums[2][L], mg[L], mgx[L];
   lane_sums<T, L, 2>(hw, [&](int64_t i, int l, T* v) {

@@ -4,20 +4,18 @@
 #include <cmath>
 
 #include "io/error.h"
+#include "net/vector_clones.h"
 
 namespace iic {
 
 namespace {
 
-// One Adam update of n values. The build targets plain x86-64 (4-wide
-// SSE), where the square root and the division bound this loop, so it is
-// also compiled for AVX2 and AVX-512 and the CPU's best is picked at load
-// time. No fused multiply-adds (-ffp-contract=off, recon/CMakeLists.txt):
-// every clone rounds each operation as the plain one does, the same bits.
-__attribute__((target_clones("avx512f", "avx2", "default"))) void adam_update(float* p, const float* g, float* mom,
-                                                                                float* var, int64_t n, float b1, float b2,
-                                                                                float a1, float a2, float inv_sqrt_bc2,
-                                                                                float eps, float step_size) {
+// One Adam update of n values. On plain x86-64 (4-wide SSE) the square
+// root and the division bound this loop, so it is cloned for wider vectors
+// (net/vector_clones.h; no fused multiply-adds, recon/CMakeLists.txt: every
+// clone gives the same bits).
+IIC_VECTOR_CLONES void adam_update(float* p, const float* g, float* mom, float* var, int64_t n, float b1, float b2, float a1,
+                                   float a2, float inv_sqrt_bc2, float eps, float step_size) {
 #pragma omp simd
   for (int64_t i = 0; i < n; ++i) {
     const float gi = g[i];
