@@ -3,13 +3,14 @@
 # real short-exposure estimate in ../shared/data/metzler/ShortExposureData
 # (one character, 2 frames x 64 patches, 7.8 ms to 1.5 s) and a simulated
 # series of the same shape (bench/series/sim_series.yaml; two glyphs, the
-# photon count falling like the exposure: 2 photons per pixel per second, so
-# that the 125 ms estimate has the real one's SNR, about 16),
+# photon count falling like the exposure: 0.14 photons per pixel per second
+# and no read noise, shot-noise limited as the real estimates are, whose
+# SNR it then follows from 62.5 ms to 1.25 s: docs/real-data.md),
 # each reconstructed with --method auto (HIO, DIP and the choice) as one
 # `iic batch` (two one-thread shards side by side; a rerun resumes). Then
 # bench/exposure_report.py prints the consistency table and draws the
 # labelled montage.
-# usage: [SERIES=both|real|sim] [GLYPHS="latin-5 latin-R"] bench/exposure_series.sh OUT_DIR [--set KEY=VALUE]...
+# usage: [SERIES=both|real|sim] [GLYPHS="latin-5 latin-R"] [PHOTON_RATE=0.14] bench/exposure_series.sh OUT_DIR [--set KEY=VALUE]...
 # (about 15 min on 2 cores for both series)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -35,7 +36,7 @@ here=$(pwd)
   [ "${SERIES:-both}" = real ] && GLYPHS=""
   for glyph in ${GLYPHS-latin-5 latin-R}; do
     for ms in 1500 1000 500 250 125 62.5 31.25 15.625 7.8125; do
-      photons=$(python3 -c "print(round($ms * 0.002, 6))")  # 2 photons / px / s: the real 125 ms SNR (about 16)
+      photons=$(python3 -c "print(round($ms / 1000 * ${PHOTON_RATE:-0.14}, 6))")  # photons / px at this exposure
       echo "  - config: $here/bench/series/sim_series.yaml"
       echo "    name: sim_${glyph}_${ms}ms"
       echo "    set: [simulate.object=$glyph, simulate.photons=$photons]"
