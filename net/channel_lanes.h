@@ -7,7 +7,17 @@
 #include <cstdint>
 #include <type_traits>
 
+#include <ATen/core/Tensor.h>
+
 namespace iic {
+
+// x's channel block: 1 for plain [B, C, H, W], b for blocked
+// [B, C/b, H, W, b] with b 8 or 16, 0 for any other shape.
+inline int64_t lanes_of(const at::Tensor& x) {
+  if (x.dim() == 4) return 1;
+  if (x.dim() == 5 && (x.size(4) == 8 || x.size(4) == 16)) return x.size(4);
+  return 0;
+}
 
 template <class F>
 void with_lanes(int64_t lanes, F f) {

@@ -121,11 +121,7 @@ void backward_groups(const T* y, const T* dy, const T* invstd, T* dx, int64_t gr
 struct Groups {
   int64_t groups, hw, lanes;
 };
-Groups groups_of(const torch::Tensor& x) {
-  if (x.dim() == 5) return {x.size(0) * x.size(1), x.size(2) * x.size(3), x.size(4)};
-  return {x.size(0) * x.size(1), x.size(2) * x.size(3), 1};
-}
-
+Groups groups_of(const torch::Tensor& x) { return {x.size(0) * x.size(1), x.size(2) * x.size(3), lanes_of(x)}; }
 
 struct InstanceNormLeakyReluFunction : public torch::autograd::Function<InstanceNormLeakyReluFunction> {
   static torch::Tensor forward(AutogradContext* ctx, const torch::Tensor& x_in, double slope, double eps) {
@@ -166,7 +162,7 @@ struct InstanceNormLeakyReluFunction : public torch::autograd::Function<Instance
 }  // namespace
 
 torch::Tensor instance_norm_leaky_relu(const torch::Tensor& x, double slope, double eps) {
-  if (x.dim() != 4 && !(x.dim() == 5 && (x.size(4) == 8 || x.size(4) == 16)))
+  if (!lanes_of(x))
     throw InputError("instance_norm_leaky_relu: expected x [B, C, H, W] or blocked [B, C/b, H, W, b] with b 8 or 16");
   if (!(slope > 0)) throw InputError("instance_norm_leaky_relu: the slope must be > 0");
   if (x.scalar_type() != torch::kFloat32 && x.scalar_type() != torch::kFloat64)

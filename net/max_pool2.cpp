@@ -69,12 +69,11 @@ void unpool_groups(const T* dy, const uint8_t* arg, T* dx, int64_t groups, int64
   });
 }
 
-
 struct MaxPool2Function : public torch::autograd::Function<MaxPool2Function> {
   static torch::Tensor forward(AutogradContext* ctx, const torch::Tensor& x_in) {
     RECORD_FUNCTION("iic::max-pool forward", std::vector<c10::IValue>());
     const torch::Tensor x = x_in.contiguous();
-    const int64_t H = x.size(2), W = x.size(3), lanes = x.dim() == 5 ? x.size(4) : 1;
+    const int64_t H = x.size(2), W = x.size(3), lanes = lanes_of(x);
     std::vector<int64_t> sizes = x.sizes().vec();
     sizes[2] = H / 2, sizes[3] = W / 2;
     torch::Tensor y = torch::empty(sizes, x.options());
@@ -98,7 +97,7 @@ struct MaxPool2Function : public torch::autograd::Function<MaxPool2Function> {
     const torch::Tensor dy = grads[0].contiguous();
     std::vector<int64_t> sizes = dy.sizes().vec();
     sizes[2] = H, sizes[3] = W;
-    const int64_t lanes = dy.dim() == 5 ? dy.size(4) : 1;
+    const int64_t lanes = lanes_of(dy);
     torch::Tensor dx = torch::empty(sizes, dy.options());
     AT_DISPATCH_FLOATING_TYPES(dy.scalar_type(), "max_pool2_backward", [&] {
       with_lanes(lanes, [&](auto L) {
@@ -113,8 +112,7 @@ struct MaxPool2Function : public torch::autograd::Function<MaxPool2Function> {
 }  // namespace
 
 torch::Tensor max_pool2(const torch::Tensor& x) {
-  const bool shape_ok = x.dim() == 4 || (x.dim() == 5 && (x.size(4) == 8 || x.size(4) == 16));
-  if (!shape_ok || x.size(2) % 2 || x.size(3) % 2)
+  if (!lanes_of(x) || x.size(2) % 2 || x.size(3) % 2)
     throw InputError("max_pool2: expected x [B, C, H, W] (or blocked [B, C/b, H, W, b], b 8 or 16) with H, W even");
   if (x.scalar_type() != torch::kFloat32 && x.scalar_type() != torch::kFloat64)
     throw InputError("max_pool2: float32 or float64 only");

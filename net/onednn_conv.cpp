@@ -9,6 +9,7 @@
 #include <oneapi/dnnl/dnnl.hpp>
 
 #include "io/error.h"
+#include "net/channel_lanes.h"
 #include "net/unet_summary.h"
 
 namespace iic {
@@ -349,8 +350,8 @@ namespace {
 
 // The activations' channel block of x (0: plain [B, C, H, W]), checked.
 int64_t block_of(const torch::Tensor& x, const char* what) {
-  if (x.dim() == 4) return 0;
-  if (x.dim() == 5 && (x.size(4) == 8 || x.size(4) == 16)) return x.size(4);
+  const int64_t lanes = lanes_of(x);
+  if (lanes) return lanes == 1 ? 0 : lanes;
   throw InputError(std::string(what) + ": expected x [B, Cin, H, W] or blocked [B, Cin/b, H, W, b] with b 8 or 16");
 }
 
