@@ -191,9 +191,9 @@ void DipOptions::validate(int M) const {
   auto bad = [](const std::string& k, const std::string& m) { throw InputError("dip." + k + ": " + m); };
   if (size < 0) bad("size", "must be >= 0 (0 = automatic)");
   const int N = size > 0 ? size : (M + 1) / 2;
-  if (N > 2 * ((M + 1) / 2))
-    bad("size", "latent " + std::to_string(N) + " is more than twice the " + std::to_string((M + 1) / 2) +
-                    " that this " + std::to_string(M) + " x " + std::to_string(M) + " autocorrelation covers");
+  if (2 * N - 1 > M)
+    bad("size", "latent " + std::to_string(N) + " needs a " + std::to_string(2 * N - 1) + " x " + std::to_string(2 * N - 1) +
+                    " autocorrelation; this one is " + std::to_string(M) + " x " + std::to_string(M));
   if (support_rows < 0 || support_rows > N) bad("support_rows", "must be in [0, " + std::to_string(N) + "] (0 = N)");
   if (support_cols < 0 || support_cols > N) bad("support_cols", "must be in [0, " + std::to_string(N) + "] (0 = N)");
   if (iterations < 0) bad("iterations", "must be >= 0");
@@ -448,21 +448,12 @@ torch::Tensor normalized_target(const cv::Mat& ac, const cv::Mat& w, double acma
 
 DipProblem make_dip_problem(const cv::Mat& ac_in, const DipOptions& opt, const cv::Mat& mask) {
   DipProblem p;
-  const int fits = (ac_in.rows + 1) / 2;  // the largest latent the estimate's lags cover
-  const int N = p.N = opt.size > 0 ? opt.size : fits;
-  const int side = std::min(2 * N - 1, ac_in.rows);
-  p.ac = p.ac_measured = crop_center(ac_in, side, side);
+  const int N = p.N = opt.size > 0 ? opt.size : (ac_in.rows + 1) / 2;
+  p.ac = p.ac_measured = crop_center(ac_in, 2 * N - 1, 2 * N - 1);
   p.noise_error = noise_fourier_error(p.ac_measured);
   p.tv = total_variation_weight(opt.tv, p.noise_error);
   if (opt.spectrum_floor > 0) p.ac = floor_power_spectrum(p.ac, opt.spectrum_floor).autocorr;
-  p.w = mask.empty() ? cv::Mat() : crop_center(mask, side, side);
-  if (N > fits) {
-    // A latent larger than the estimate covers: the lags beyond it are
-    // unmeasured, so the loss and the held-out lags never see them.
-    const int pad = N - fits;
-    if (p.w.empty()) p.w = cv::Mat::ones(side, side, CV_64F);
-    p.w = pad_centred(p.w, pad), p.ac = pad_centred(p.ac, pad), p.ac_measured = pad_centred(p.ac_measured, pad);
-  }
+  p.w = mask.empty() ? cv::Mat() : crop_center(mask, 2 * N - 1, 2 * N - 1);
   double acmax;
   cv::minMaxLoc(p.ac, nullptr, &acmax);
   if (!(acmax > 0)) throw InputError("dip: the autocorrelation has no positive value; nothing to retrieve");
