@@ -134,7 +134,7 @@ std::vector<KeyDoc> DipOptions::describe(const DipOptions& d) {
       {"kernels", "string", default_text(d.kernels), "iic (oneDNN called directly) or torch (LibTorch's modules): the same network"},
       {"holdout", "number", default_text(d.holdout), "fraction of the measured lags held out of the loss to choose the result and stop (0: lowest loss)"},
       {"average", "number", default_text(d.average), "in (0, 1): the result is a moving average of the outputs with this factor (0: the output itself)"},
-      {"tv", "number", default_text(d.tv), "weight of a total-variation prior, relative to the latent's mass, for data whose noise gives a Fourier error of 0.35 or more, on a latent of 37; below, it falls with that error squared, so exact data get none; in proportion to the latent (0: none)"},
+      {"tv", "number", default_text(d.tv), "weight of a total-variation prior, relative to the latent's mass, for data whose noise gives a Fourier error of 0.35 or more; below, it falls with that error squared, so exact data get none (0: none)"},
       {"spectrum_floor", "number", default_text(d.spectrum_floor), "the target's power spectrum less this many noise sigmas, clipped at 0 (0: off)"},
       {"band_limit", "number", default_text(d.band_limit), "the result keeps the frequencies whose measured power exceeds this many noise sigmas (0: those with positive power; negative: off)"},
   };
@@ -226,8 +226,8 @@ void DipOptions::validate(int M) const {
   if (kernels != "iic" && kernels != "torch") bad("kernels", "expected iic or torch, got '" + kernels + "'");
 }
 
-double total_variation_weight(double tv, double noise_error, int N) {
-  return tv * std::min(1.0, std::pow(noise_error / kTvReferenceNoise, 2)) * N / kTvReferenceLatent;
+double total_variation_weight(double tv, double noise_error) {
+  return tv * std::min(1.0, std::pow(noise_error / kTvReferenceNoise, 2));
 }
 
 std::string DipSummary::brief_report() const {
@@ -241,9 +241,7 @@ std::string DipSummary::brief_report() const {
   if (ensemble_members > 1)
     s << " over an ensemble of " << ensemble_members << " runs" << (ensemble_side_by_side > 1 ? " side by side" : "")
       << " (spread " << ensemble_spread << ")";
-  if (tv_weight > 0)
-    s << "; total-variation weight " << tv_weight << " (for a noise Fourier error of " << noise_error << " on a latent of "
-      << best.rows << ")";
+  if (tv_weight > 0) s << "; total-variation weight " << tv_weight << " (for a noise Fourier error of " << noise_error << ")";
   if (band_limited) s << "; band limit removed " << 100 * band_removed_fraction << " % of its energy";
   if (!polish_ran && polish_noise_error > 0)
     s << "; no HIO polish (the data's noise alone gives a Fourier error of " << polish_noise_error << ")";
@@ -453,7 +451,7 @@ DipProblem make_dip_problem(const cv::Mat& ac_in, const DipOptions& opt, const c
   const int N = p.N = opt.size > 0 ? opt.size : (ac_in.rows + 1) / 2;
   p.ac = p.ac_measured = crop_center(ac_in, 2 * N - 1, 2 * N - 1);
   p.noise_error = noise_fourier_error(p.ac_measured);
-  p.tv = total_variation_weight(opt.tv, p.noise_error, N);
+  p.tv = total_variation_weight(opt.tv, p.noise_error);
   if (opt.spectrum_floor > 0) p.ac = floor_power_spectrum(p.ac, opt.spectrum_floor).autocorr;
   p.w = mask.empty() ? cv::Mat() : crop_center(mask, 2 * N - 1, 2 * N - 1);
   double acmax;

@@ -92,19 +92,15 @@ struct DipOptions {
   // latent (anisotropic, relative to the latent's mass, so that scaling the
   // latent, which the normalised autocorrelation cannot see, does not lower
   // it). It suppresses the speckle the network otherwise fits into binary
-  // objects from noisy lags. Its weight follows the data's own noise and
-  // the latent's size: w = tv * min(1, (e / kTvReferenceNoise)^2) * N /
-  // kTvReferenceLatent, e the Fourier error the noise alone gives
-  // (noise_fourier_error). tv = 0.025 was measured on data of e about 0.35
-  // (32 realizations, the real two-frame estimates; docs/quality.md) and
-  // latents of about 37; on cleaner data a prior's weight falls with the
-  // noise variance (exact data: none, nothing to suppress and nothing to
-  // bias), and a fixed 0.025 measured too strong there (256 realizations).
-  // It is not raised above tv on noisier data: a stronger weight made the
-  // real exposure series less self-consistent (docs/real-data.md). The
-  // relative total variation of an object is inversely proportional to its
-  // size in pixels, so N keeps the prior as strong for a large object as
-  // for a small one. 0: none.
+  // objects from noisy lags. Its weight follows the data's own noise:
+  // w = tv * min(1, (e / kTvReferenceNoise)^2), e the Fourier error the
+  // noise alone gives (noise_fourier_error). tv = 0.025 was measured on data
+  // of e about 0.35 (32 realizations, the real two-frame estimates;
+  // docs/quality.md); on cleaner data a prior's weight falls with the noise
+  // variance (exact data: none, nothing to suppress and nothing to bias),
+  // and a fixed 0.025 measured too strong there (256 realizations). It is
+  // not raised above tv on noisier data: a stronger weight made the real
+  // exposure series less self-consistent (docs/real-data.md). 0: none.
   double tv = 0.025;
   // The target's noise floor: the DIP fits the measured autocorrelation with
   // its power spectrum less this many noise sigmas, clipped at 0
@@ -197,16 +193,9 @@ DipSummary solve_dip(const cv::Mat& autocorr, const DipOptions& opt, const cv::M
 // The Fourier noise error at which the total-variation prior has the weight
 // DipOptions::tv: the noise of the data that weight was measured on.
 constexpr double kTvReferenceNoise = 0.35;
-// The latent size at which the prior has the weight DipOptions::tv: the
-// median conditioned latent of the data that weight was measured on.
-constexpr int kTvReferenceLatent = 37;
 // The prior's weight for data whose noise alone gives the Fourier error
-// `noise_error`, on a latent of N pixels:
-// tv * min(1, (noise_error / kTvReferenceNoise)^2) * N / kTvReferenceLatent.
-// The relative total variation of an object drawn n times larger is 1/n
-// of its own; the factor N keeps the prior's strength the same for one
-// object at every pixel scale.
-double total_variation_weight(double tv, double noise_error, int N);
+// `noise_error`: tv * min(1, (noise_error / kTvReferenceNoise)^2).
+double total_variation_weight(double tv, double noise_error);
 
 // LibTorch's intra-op thread count and version, for --version and summaries.
 void set_torch_threads(int n);

@@ -680,9 +680,7 @@ TEST(Run, DefaultConfigProducesItsReport) {
   // The prior's weight used, for the noise the report names.
   const auto& tv = j["reconstruction"]["methods"]["dip"]["total_variation"];
   EXPECT_NEAR(tv["weight"].get<double>(),
-              0.025 * std::min(1.0, std::pow(tv["noise_fourier_error"].get<double>() / 0.35, 2)) *
-                  tv["latent"].get<int>() / 37,
-              1e-12);
+              0.025 * std::min(1.0, std::pow(tv["noise_fourier_error"].get<double>() / 0.35, 2)), 1e-12);
   EXPECT_NE(report.find("total-variation weight"), std::string::npos) << report;
   // The scene gives the geometry: each reconstruction on the object plane,
   // its size near the truth's through the same map.

@@ -818,17 +818,14 @@ TEST(Dip, ZeroIterationsAndBadOptions) {
 }
 
 TEST(Dip, TheTotalVariationWeightFollowsTheDatasNoise) {
-  // The prior's weight is tv * min(1, (e / 0.35)^2) * N / 37, e the Fourier
-  // error the data's noise alone gives, N the latent: none on an exact
-  // autocorrelation (the run is then the run without a prior, bit for
-  // bit), more on noisier data, tv from e = 0.35 up on a latent of 37,
-  // twice that on a latent twice as large.
-  const int ref = kTvReferenceLatent;
-  EXPECT_DOUBLE_EQ(total_variation_weight(0.025, kTvReferenceNoise / 2, ref), 0.025 / 4);
-  EXPECT_DOUBLE_EQ(total_variation_weight(0.025, kTvReferenceNoise, ref), 0.025);
-  EXPECT_DOUBLE_EQ(total_variation_weight(0.025, 2 * kTvReferenceNoise, ref), 0.025);
-  EXPECT_DOUBLE_EQ(total_variation_weight(0.025, 2 * kTvReferenceNoise, 2 * ref), 0.05);
-  EXPECT_EQ(total_variation_weight(0.025, 0.0, ref), 0.0);
+  // The prior's weight is tv * min(1, (e / 0.35)^2), e the Fourier error the
+  // data's noise alone gives: none on an exact autocorrelation (the run is
+  // then the run without a prior, bit for bit), more on noisier data, tv
+  // from e = 0.35 up.
+  EXPECT_DOUBLE_EQ(total_variation_weight(0.025, kTvReferenceNoise / 2), 0.025 / 4);
+  EXPECT_DOUBLE_EQ(total_variation_weight(0.025, kTvReferenceNoise), 0.025);
+  EXPECT_DOUBLE_EQ(total_variation_weight(0.025, 2 * kTvReferenceNoise), 0.025);
+  EXPECT_EQ(total_variation_weight(0.025, 0.0), 0.0);
   const cv::Mat exact = autocorrelation(render_glyph("latin-F", 16));
   DipOptions o;
   o.iterations = 15, o.threads = 1, o.polish_iterations = 0, o.ensemble = 1, o.tv = 0.025;
@@ -844,7 +841,7 @@ TEST(Dip, TheTotalVariationWeightFollowsTheDatasNoise) {
     ASSERT_LT(s.noise_error, kTvReferenceNoise) << noise;  // below the reference: the weight still rising
     EXPECT_GT(s.noise_error, previous_error) << noise;
     EXPECT_GT(s.tv_weight, previous_weight) << noise;
-    EXPECT_DOUBLE_EQ(s.tv_weight, 0.025 * std::pow(s.noise_error / 0.35, 2) * 16 / 37) << noise;  // latent 16
+    EXPECT_DOUBLE_EQ(s.tv_weight, 0.025 * std::pow(s.noise_error / 0.35, 2)) << noise;
     EXPECT_GT(cv::norm(s.best - plain.best, cv::NORM_INF), 0.0) << noise;  // the weight is applied
     previous_error = s.noise_error, previous_weight = s.tv_weight;
   }
