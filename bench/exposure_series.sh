@@ -10,8 +10,11 @@
 # `iic batch` (two one-thread shards side by side; a rerun resumes). Then
 # bench/exposure_report.py prints the consistency table and draws the
 # labelled montage.
-# usage: [SERIES=both|real|sim] [GLYPHS="latin-5 latin-R"] [PHOTON_RATE=0.14] bench/exposure_series.sh OUT_DIR [--set KEY=VALUE]...
-# (about 15 min on 2 cores for both series)
+# Each glyph at two sizes: 32 px, and 56 px, an object that fills most of
+# the 127-lag window as the real character does (53 x 15 px).
+# usage: [SERIES=both|real|sim] [GLYPHS="latin-5 latin-R"] [GLYPH_SIZES="32 56"] [PHOTON_RATE=0.14]
+#        bench/exposure_series.sh OUT_DIR [--set KEY=VALUE]...
+# (about 25 min on 2 cores for both series)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:?usage: bench/exposure_series.sh OUT_DIR [--set KEY=VALUE]...}
@@ -34,12 +37,17 @@ here=$(pwd)
     echo "exposure_series: ../shared/data/metzler/ShortExposureData is absent: simulated series only" >&2
   fi
   [ "${SERIES:-both}" = real ] && GLYPHS=""
-  for glyph in ${GLYPHS-latin-5 latin-R}; do
-    for ms in 1500 1000 500 250 125 62.5 31.25 15.625 7.8125; do
-      photons=$(python3 -c "print(round($ms / 1000 * ${PHOTON_RATE:-0.14}, 6))")  # photons / px at this exposure
-      echo "  - config: $here/bench/series/sim_series.yaml"
-      echo "    name: sim_${glyph}_${ms}ms"
-      echo "    set: [simulate.object=$glyph, simulate.photons=$photons]"
+  for size in ${GLYPH_SIZES-32 56}; do
+    for glyph in ${GLYPHS-latin-5 latin-R}; do
+      for ms in 1500 1000 500 250 125 62.5 31.25 15.625 7.8125; do
+        # photons / px at this exposure: the rate is a 32 px glyph's; a larger
+        # glyph of the same albedo under the same laser sends more light, in
+        # proportion to its area
+        photons=$(python3 -c "print(round($ms / 1000 * ${PHOTON_RATE:-0.14} * ($size / 32) ** 2, 6))")
+        echo "  - config: $here/bench/series/sim_series.yaml"
+        echo "    name: sim_${glyph}-${size}px_${ms}ms"
+        echo "    set: [simulate.object=$glyph, simulate.size=$size, simulate.photons=$photons]"
+      done
     done
   done
 } > "$manifest"

@@ -7,6 +7,8 @@
 #   bench/quality.sh OUT_DIR [-- EXTRA_RECONSTRUCT_OPTIONS...]
 #
 # Environment: OBJECT_SET (fixed, pick or report; below), SEEDS (default "0 1 2"), SIZE (object pixels, default 32),
+# SUBIMAGE (sub-image pixels, default 4 x SIZE; 128 with SIZE=56: an object
+# that fills most of a 127-lag estimate, as the real short-exposure one does),
 # JOBS (parallel one-thread runs, default 2), OBJECTS, LEVELS (subsets),
 # IIC (the iic binary, default build/bin/iic: two builds side by side),
 # METHOD (default auto: HIO, DIP and the choice; both: without the choice).
@@ -45,7 +47,7 @@ OBJECTS=${OBJECTS:-$DEFAULT_OBJECTS}
 LEVELS=${LEVELS:-clean r256 r32 r8 photon}
 export IIC_FFTW_PLANNER=estimate
 mkdir -p "$O/runs"
-S=$((4 * SIZE))  # sub-image: room for the object's lags, speckle well sampled
+S=${SUBIMAGE:-$((4 * SIZE))}  # sub-image: room for the object's lags, speckle well sampled
 
 # level -> simulate options (realizations = frames x tiles)
 level_options() {
@@ -74,7 +76,7 @@ for obj in $OBJECTS; do
         if [ "$lev" = clean ]; then
           cp "$d/autocorr_true.tiff" "$d/input.tiff"
         else
-          $W autocorr --frames "$d/frames.tiff" --subimage $S --crop $((4 * SIZE - 1)) --fft-plan estimate \
+          $W autocorr --frames "$d/frames.tiff" --subimage $S --crop $((S - 1)) --fft-plan estimate \
             --threads 1 --quiet --out "$d/fe" > /dev/null
           cp "$d/fe/autocorr.tiff" "$d/input.tiff"
         fi

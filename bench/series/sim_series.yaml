@@ -1,7 +1,8 @@
 # The simulated exposure series of bench/exposure_series.sh: the simulator
 # and front end at the shape of Metzler et al.'s short-exposure data (2
-# frames of 8 x 8 = 64 patches of 128 px, a 127-lag estimate, a 32 px
-# stroke glyph), the photon count set per item (falling like the exposure).
+# frames of 8 x 8 = 64 patches of 128 px, a 127-lag estimate, a stroke
+# glyph of 32 px, or of 56 px set per item), the photon count set per item
+# (falling like the exposure).
 # No read noise: the real estimates are shot-noise limited (their SNR grows
 # like the exposure, not its square; docs/real-data.md).
 simulate:
