@@ -1,0 +1,52 @@
+"""How well the held-out lags choose the DIP's result, from the traces of runs with a truth.
+
+usage: /usr/bin/python3 bench/holdout_choice.py RUNS_DIR [RUNS_DIR ...]
+RUNS_DIR: a folder of run folders with trace_dip.csv (bench/quality.sh's OUT/runs,
+bench/exposure_series.sh's OUT/items). For every ensemble member of every run,
+the registered error against the truth (the trace's image_error) of the iterate
+the held-out error chooses (the default), of the trajectory's best iterate (an
+oracle that needs the truth), of the lowest-loss iterate and of the iterate a
+centred moving average of the held-out error over W iterations would choose.
+Medians per folder; "better" / "worse": members whose error changes by more
+than 0.01 against the default's choice. Bench-only: needs python3-numpy.
+"""
+import csv
+import glob
+import sys
+
+import numpy as np
+
+WINDOWS = (11, 31, 61)
+
+
+def members(path):
+    rows = list(csv.DictReader(open(path)))
+    if not rows or "image_error" not in rows[0] or "holdout_error" not in rows[0]:
+        return
+    for run in sorted({r["run"] for r in rows}):
+        r = [x for x in rows if x["run"] == run]
+        if len(r) >= 30:
+            yield (np.array([float(x[k]) for x in r]) for k in ("holdout_error", "image_error", "loss"))
+
+
+def smoothed_argmin(h, w):
+    k = np.ones(w) / w
+    return np.argmin(np.convolve(h, k, "same") / np.convolve(np.ones_like(h), k, "same"))
+
+
+for folder in sys.argv[1:]:
+    chosen = []
+    for f in sorted(glob.glob(folder + "/*/trace_dip.csv")):
+        for held, image, loss in members(f):
+            chosen.append([image[np.argmin(held)], image.min(), image[np.argmin(loss)]] +
+                          [image[smoothed_argmin(held, w)] for w in WINDOWS])
+    if not chosen:
+        print(f"{folder}: no DIP traces with a truth")
+        continue
+    c = np.array(chosen)
+    line = (f"{folder}: {len(c)} members; held-out choice {np.median(c[:, 0]):.3f}, "
+            f"best on the trajectory {np.median(c[:, 1]):.3f}, lowest loss {np.median(c[:, 2]):.3f}")
+    for i, w in enumerate(WINDOWS):
+        d = c[:, 3 + i] - c[:, 0]
+        line += f"; smoothed over {w}: {np.median(c[:, 3 + i]):.3f} (better {(d < -0.01).sum()}, worse {(d > 0.01).sum()})"
+    print(line)
