@@ -1,6 +1,7 @@
 #include "net/unet.h"
 
 #include <algorithm>
+#include <limits>
 #include <sstream>
 
 #include "io/error.h"
@@ -117,11 +118,23 @@ UNetImpl::UNetImpl(const UNetOptions& options) : options_(options) {
   out_ = register_module("out", nn::Conv2d(nn::Conv2dOptions(c, 1, 1)));
 }
 
+// 2 x 2 max-pooling in ceil mode: an odd side's last row (column) is
+// pooled alone (padded with -inf, which no maximum takes).
+torch::Tensor UNetImpl::pool(torch::Tensor x) const {
+  const int64_t ph = x.size(2) % 2, pw = x.size(3) % 2;
+  if (ph || pw) {
+    const double lowest = -std::numeric_limits<double>::infinity();
+    std::vector<int64_t> pad = {0, pw, 0, ph};  // the last dimension first: W, then H
+    if (x.dim() == 5) pad.insert(pad.begin(), {0, 0});  // blocked: the block's lanes are last
+    x = F::pad(x, F::PadFuncOptions(pad).value(lowest));
+  }
+  return own_kernels_ ? max_pool2(x) : F::max_pool2d(x, F::MaxPool2dFuncOptions(2));
+}
+
 torch::Tensor UNetImpl::forward(torch::Tensor x) {
-  const int64_t h = x.size(2), w = x.size(3);
-  const int64_t m = int64_t(1) << (options_.levels() - 1);
-  const int64_t ph = (m - h % m) % m, pw = (m - w % m) % m;
-  if (ph || pw) x = F::pad(x, F::PadFuncOptions({0, pw, 0, ph}));
+  // Every level on the grid it has (no padding to a multiple of 16: a
+  // latent of 33 would cost what 48 does): the pooling in ceil mode, each
+  // up-sampling cropped to its skip.
   // In the convolutions' own layout from the input to the last block.
   if (block_) x = to_blocked(x, block_);
   std::vector<torch::Tensor> skips;
@@ -130,13 +143,16 @@ torch::Tensor UNetImpl::forward(torch::Tensor x) {
     x = down_[i]->as<nn::Sequential>()->forward(x);
     if (i + 1 < L) {
       skips.push_back(x);
-      x = own_kernels_ ? max_pool2(x) : F::max_pool2d(x, F::MaxPool2dFuncOptions(2));
+      x = pool(x);
     }
   }
   for (size_t i = 0; i < up_->size(); ++i) {
     auto& up = *up_[i]->as<nn::ConvTranspose2d>();
+    const torch::Tensor& skip = skips[skips.size() - 1 - i];
     x = own_kernels_ ? onednn_up2x2(x, up.weight, up.bias) : up.forward(x);
-    x = dec_[i]->as<nn::Sequential>()->forward(torch::cat({x, skips[skips.size() - 1 - i]}, 1));
+    if (x.size(2) != skip.size(2) || x.size(3) != skip.size(3))
+      x = x.narrow(2, 0, skip.size(2)).narrow(3, 0, skip.size(3));
+    x = dec_[i]->as<nn::Sequential>()->forward(torch::cat({x, skip}, 1));
   }
   if (block_) x = to_plain(x);
   x = own_kernels_ ? conv1x1(x, out_->weight, out_->bias) : out_->forward(x);
@@ -145,7 +161,6 @@ torch::Tensor UNetImpl::forward(torch::Tensor x) {
   else if (o == "softplus") x = F::softplus(x);
   else if (o == "relu") x = torch::relu(x);
   else x = x * x;
-  if (ph || pw) x = x.narrow(2, 0, h).narrow(3, 0, w);
   return x;
 }
 
@@ -157,10 +172,7 @@ int64_t UNetImpl::parameter_count() const {
 
 std::string UNetImpl::describe(int64_t size) {
   std::ostringstream s;
-  const int64_t m = int64_t(1) << (options_.levels() - 1);
-  const int64_t padded = (size + m - 1) / m * m;
   s << "U-Net: " << options_.levels() << " levels, input " << options_.in_channels() << " x " << size << " x " << size;
-  if (padded != size) s << " (padded to " << padded << ")";
   s << ", output 1 x " << size << " x " << size << " (" << options_.output() << ")\n";
   s << "layer                         shape (C x H x W)      parameters\n";
   auto row = [&](const std::string& name, int64_t c, int64_t hw, torch::nn::Module& mod) {
@@ -171,19 +183,17 @@ std::string UNetImpl::describe(int64_t size) {
                   (long long)hw, (long long)n);
     s << buf;
   };
-  int64_t hw = padded;
-  for (size_t i = 0; i < down_->size(); ++i) {
-    if (i > 0) hw /= 2;
-    row("down" + std::to_string(i + 1) + " (2x conv3x3+IN+LReLU)" + (i > 0 ? "" : ""), options_.base_channels() << i, hw,
-        *down_[i]);
-  }
+  std::vector<int64_t> side = {size};  // each level's grid (ceil-mode pooling)
+  for (size_t i = 1; i < down_->size(); ++i) side.push_back((side.back() + 1) / 2);
+  for (size_t i = 0; i < down_->size(); ++i)
+    row("down" + std::to_string(i + 1) + " (2x conv3x3+IN+LReLU)", options_.base_channels() << i, side[i], *down_[i]);
   for (size_t i = 0; i < up_->size(); ++i) {
-    hw *= 2;
+    const int64_t hw = side[up_->size() - 1 - i];
     const int64_t k = options_.base_channels() << (up_->size() - 1 - i);
     row("up" + std::to_string(i + 1) + " (convT 2x2 s2)", k, hw, *up_[i]);
     row("dec" + std::to_string(i + 1) + " (cat skip, 2x conv)", k, hw, *dec_[i]);
   }
-  row("out (conv1x1 + " + options_.output() + ")", 1, hw, *out_);
+  row("out (conv1x1 + " + options_.output() + ")", 1, size, *out_);
   s << "total parameters: " << parameter_count() << "\n";
   return s.str();
 }

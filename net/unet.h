@@ -29,8 +29,9 @@ struct UNetOptions {
 class UNetImpl : public torch::nn::Module {
  public:
   explicit UNetImpl(const UNetOptions& options = {});
-  // x: [B, in_channels, H, W], any H, W >= 1: padded to a multiple of
-  // 2^(levels-1) and cropped back. Returns [B, 1, H, W], non-negative.
+  // x: [B, in_channels, H, W], any H, W >= 1, each level on its own grid
+  // (ceil-mode pooling, up-sampling cropped to the skip). Returns
+  // [B, 1, H, W], non-negative.
   torch::Tensor forward(torch::Tensor x);
   // One line per layer and the parameter count, for `iic net`.
   std::string describe(int64_t size);
@@ -39,6 +40,7 @@ class UNetImpl : public torch::nn::Module {
 
  private:
   torch::nn::Sequential block(int64_t cin, int64_t cout);
+  torch::Tensor pool(torch::Tensor x) const;
   UNetOptions options_;
   bool own_kernels_ = true;  // options_.kernels() == "iic", decided once
   // > 0: the activations stay channel-blocked between the input and the

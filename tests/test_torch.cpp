@@ -437,6 +437,36 @@ TEST(UNet, ShapesParameterCountAndNonNegativeOutput) {
   }
 }
 
+TEST(UNet, EachLevelComputesOnItsOwnGrid) {
+  // No padding to a multiple of 16: a 33 x 33 latent runs on 33, 17, 9, 5
+  // and 3 (ceil-mode pooling), each up-sampling cropped to its skip; the
+  // -inf that pads an odd side for the pooling reaches neither the output
+  // nor a gradient, and both convolution paths agree there too.
+  UNet net(UNetOptions{});
+  const std::string d = net->describe(33);
+  for (const char* level : {" 16 x   33 x   33", " 32 x   17 x   17", " 64 x    9 x    9", "128 x    5 x    5",
+                            "256 x    3 x    3"})
+    EXPECT_NE(d.find(level), std::string::npos) << level << "\n" << d;
+  EXPECT_EQ(d.find("padded"), std::string::npos) << d;
+  torch::manual_seed(3);
+  UNet a(UNetOptions{});
+  torch::manual_seed(3);
+  UNet b(UNetOptions().kernels("torch"));
+  for (int n : {33, 21}) {
+    const auto z = torch::rand({1, 32, n, n + 2}).requires_grad_(true);
+    const auto y = a->forward(z);
+    ASSERT_EQ(y.size(2), n);
+    ASSERT_EQ(y.size(3), n + 2);
+    EXPECT_LT((y - b->forward(z)).abs().max().item<double>(), 1e-4) << n;
+    y.sum().backward();
+    EXPECT_TRUE(torch::isfinite(y).all().item<bool>()) << n;
+    EXPECT_TRUE(torch::isfinite(z.grad()).all().item<bool>()) << n;
+    for (const auto& p : a->parameters()) ASSERT_TRUE(torch::isfinite(p.grad()).all().item<bool>()) << n;
+    EXPECT_GT(z.grad().abs().sum().item<double>(), 0.0) << n;
+    a->zero_grad();
+  }
+}
+
 TEST(FusedAdam, MatchesLibTorchsAdam) {
   // Same parameters and gradient sequence through both optimisers: the
   // trajectories agree to float rounding, over tensors below and above the
