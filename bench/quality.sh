@@ -2,7 +2,8 @@
 # The reconstruction quality benchmark (docs/quality.md): both methods and
 # their automatic choice (--method auto), side
 # by side, on simulated objects of five scripts, a point cloud, a grey
-# textured disc and a letter with two glints, at five data levels, over seeds.
+# textured disc and a letter with two glints, at six data levels (the last
+# the real short-exposure estimates' regime), over seeds.
 #
 #   bench/quality.sh OUT_DIR [-- EXTRA_RECONSTRUCT_OPTIONS...]
 #
@@ -44,7 +45,7 @@ case ${OBJECT_SET:-fixed} in
   *) echo "OBJECT_SET: fixed, pick or report, not '$OBJECT_SET'" >&2; exit 2 ;;
 esac
 OBJECTS=${OBJECTS:-$DEFAULT_OBJECTS}
-LEVELS=${LEVELS:-clean r256 r32 r8 photon}
+LEVELS=${LEVELS:-clean r256 r32 r8 photon short}
 export IIC_FFTW_PLANNER=estimate
 mkdir -p "$O/runs"
 S=${SUBIMAGE:-$((4 * SIZE))}  # sub-image: room for the object's lags, speckle well sampled
@@ -56,6 +57,12 @@ level_options() {
     r32)    echo "--set simulate.tiles=[4,4] --set simulate.frames=2 --set simulate.photons=200 --set simulate.read_noise=2" ;;
     r8)     echo "--set simulate.tiles=[4,2] --set simulate.frames=1 --set simulate.photons=200 --set simulate.read_noise=2" ;;
     photon) echo "--set simulate.tiles=[4,4] --set simulate.frames=2 --set simulate.photons=2 --set simulate.read_noise=1" ;;
+    # The real short-exposure estimates' regime (docs/real-data.md): 2 frames
+    # of 8 x 8 sub-images, shot noise alone, the photons of a glyph at 125 ms
+    # (bench/exposure_series.sh's rate: 0.14 photons / px / s for 32 px, in
+    # proportion to the object's area).
+    short)  echo "--set simulate.tiles=[8,8] --set simulate.frames=2 --set simulate.read_noise=0" \
+              "--set simulate.photons=$(awk "BEGIN { print 0.0175 * ($SIZE / 32) ^ 2 }")" ;;
     clean)  echo "--set simulate.tiles=[1,1] --set simulate.frames=1" ;;
     *) echo "unknown level $1" >&2; exit 2 ;;
   esac

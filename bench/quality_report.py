@@ -14,9 +14,9 @@ import json
 import os
 import statistics
 
-LEVELS = ["clean", "r256", "r32", "r8", "photon"]
+LEVELS = ["clean", "r256", "r32", "r8", "photon", "short"]
 LEVEL_NAMES = {"clean": "clean", "r256": "256 realizations", "r32": "32 realizations",
-               "r8": "8 realizations", "photon": "32, 2 photons/px"}
+               "r8": "8 realizations", "photon": "32, 2 photons/px", "short": "128, 125 ms of light"}
 METHODS = ["hio", "dip", "auto"]
 
 p = argparse.ArgumentParser()
