@@ -6,17 +6,22 @@ bench/exposure_series.sh's OUT/items). For every ensemble member of every run,
 the registered error against the truth (the trace's image_error) of the iterate
 the held-out error chooses (the default), of the trajectory's best iterate (an
 oracle that needs the truth), of the lowest-loss iterate and of the iterate a
-centred moving average of the held-out error over W iterations would choose.
+centred moving average of the held-out error over W iterations would choose, and
+of the first iterate whose data error reaches TAU times the data's own noise error
+(the discrepancy principle; summary.json's noise_fourier_error).
 Medians per folder; "better" / "worse": members whose error changes by more
 than 0.01 against the default's choice. Bench-only: needs python3-numpy.
 """
 import csv
 import glob
+import json
+import os
 import sys
 
 import numpy as np
 
 WINDOWS = (11, 31, 61)
+TAUS = (0.3, 0.5)
 
 
 def members(path):
@@ -26,7 +31,7 @@ def members(path):
     for run in sorted({r["run"] for r in rows}):
         r = [x for x in rows if x["run"] == run]
         if len(r) >= 30:
-            yield (np.array([float(x[k]) for x in r]) for k in ("holdout_error", "image_error", "loss"))
+            yield (np.array([float(x[k]) for x in r]) for k in ("holdout_error", "image_error", "loss", "data_error"))
 
 
 def smoothed_argmin(h, w):
@@ -34,12 +39,21 @@ def smoothed_argmin(h, w):
     return np.argmin(np.convolve(h, k, "same") / np.convolve(np.ones_like(h), k, "same"))
 
 
+def discrepancy_stop(data, level):
+    """The first iterate whose data error is at most `level` (else the last)."""
+    reached = np.nonzero(data <= level)[0]
+    return reached[0] if len(reached) else len(data) - 1
+
+
 for folder in sys.argv[1:]:
     chosen = []
     for f in sorted(glob.glob(folder + "/*/trace_dip.csv")):
-        for held, image, loss in members(f):
+        summary = json.load(open(os.path.join(os.path.dirname(f), "summary.json")))
+        noise = summary["methods"]["dip"].get("total_variation", {}).get("noise_fourier_error", 0)
+        for held, image, loss, data in members(f):
             chosen.append([image[np.argmin(held)], image.min(), image[np.argmin(loss)]] +
-                          [image[smoothed_argmin(held, w)] for w in WINDOWS])
+                          [image[smoothed_argmin(held, w)] for w in WINDOWS] +
+                          [image[discrepancy_stop(data, tau * noise)] for tau in TAUS])
     if not chosen:
         print(f"{folder}: no DIP traces with a truth")
         continue
@@ -49,4 +63,8 @@ for folder in sys.argv[1:]:
     for i, w in enumerate(WINDOWS):
         d = c[:, 3 + i] - c[:, 0]
         line += f"; smoothed over {w}: {np.median(c[:, 3 + i]):.3f} (better {(d < -0.01).sum()}, worse {(d > 0.01).sum()})"
+    for i, tau in enumerate(TAUS):
+        d = c[:, 3 + len(WINDOWS) + i] - c[:, 0]
+        line += (f"; data error at {tau} x the noise's: {np.median(c[:, 3 + len(WINDOWS) + i]):.3f} "
+                 f"(better {(d < -0.01).sum()}, worse {(d > 0.01).sum()})")
     print(line)
