@@ -8,7 +8,10 @@ the held-out error chooses (the default), of the trajectory's best iterate (an
 oracle that needs the truth), of the lowest-loss iterate and of the iterate a
 centred moving average of the held-out error over W iterations would choose, and
 of the first iterate whose data error reaches TAU times the data's own noise error
-(the discrepancy principle; summary.json's noise_fourier_error).
+(the discrepancy principle; summary.json's noise_fourier_error), and of the earliest
+iterate whose held-out error is within EPS (relative) of its minimum (the
+one-standard-error rule of cross-validation: of the iterates the held-out lags
+cannot tell apart, the earliest, the smoothest).
 Medians per folder; "better" / "worse": members whose error changes by more
 than 0.01 against the default's choice. Bench-only: needs python3-numpy.
 """
@@ -22,6 +25,7 @@ import numpy as np
 
 WINDOWS = (11, 31, 61)
 TAUS = (0.3, 0.5)
+EPSILONS = (0.02, 0.05)
 
 
 def members(path):
@@ -53,7 +57,8 @@ for folder in sys.argv[1:]:
         for held, image, loss, data in members(f):
             chosen.append([image[np.argmin(held)], image.min(), image[np.argmin(loss)]] +
                           [image[smoothed_argmin(held, w)] for w in WINDOWS] +
-                          [image[discrepancy_stop(data, tau * noise)] for tau in TAUS])
+                          [image[discrepancy_stop(data, tau * noise)] for tau in TAUS] +
+                          [image[np.nonzero(held <= held.min() * (1 + eps))[0][0]] for eps in EPSILONS])
     if not chosen:
         print(f"{folder}: no DIP traces with a truth")
         continue
@@ -66,5 +71,10 @@ for folder in sys.argv[1:]:
     for i, tau in enumerate(TAUS):
         d = c[:, 3 + len(WINDOWS) + i] - c[:, 0]
         line += (f"; data error at {tau} x the noise's: {np.median(c[:, 3 + len(WINDOWS) + i]):.3f} "
+                 f"(better {(d < -0.01).sum()}, worse {(d > 0.01).sum()})")
+    for i, eps in enumerate(EPSILONS):
+        k = 3 + len(WINDOWS) + len(TAUS) + i
+        d = c[:, k] - c[:, 0]
+        line += (f"; earliest within {eps} of the minimum: {np.median(c[:, k]):.3f} "
                  f"(better {(d < -0.01).sum()}, worse {(d > 0.01).sum()})")
     print(line)
