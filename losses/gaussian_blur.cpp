@@ -4,6 +4,7 @@
 #include <ATen/Parallel.h>
 
 #include "io/error.h"
+#include "net/vector_clones.h"
 
 namespace iic {
 
@@ -13,9 +14,11 @@ using torch::autograd::AutogradContext;
 using torch::autograd::tensor_list;
 
 // One H x W plane -> Ho x Wo: rows first (tmp is Ho x W), then columns.
-// The inner loops run along contiguous rows, so they vectorise.
+// The inner loops run along contiguous rows, so they vectorise, and are
+// compiled for AVX2 and AVX-512 as well (net/vector_clones.h; without fused
+// multiply-adds, losses/CMakeLists.txt: every clone gives the same bits).
 template <class T>
-void blur_plane(const T* x, T* tmp, T* out, int64_t H, int64_t W, const std::vector<T>& g) {
+IIC_VECTOR_CLONES void blur_plane(const T* x, T* tmp, T* out, int64_t H, int64_t W, const std::vector<T>& g) {
   const int64_t k = int64_t(g.size()), Ho = H - k + 1, Wo = W - k + 1;
   for (int64_t i = 0; i < Ho; ++i) {
     T* r = tmp + i * W;
@@ -42,7 +45,7 @@ void blur_plane(const T* x, T* tmp, T* out, int64_t H, int64_t W, const std::vec
 
 // The adjoint: dout (Ho x Wo) -> dx (H x W), scattering both passes back.
 template <class T>
-void blur_plane_adjoint(const T* dout, T* dtmp, T* dx, int64_t H, int64_t W, const std::vector<T>& g) {
+IIC_VECTOR_CLONES void blur_plane_adjoint(const T* dout, T* dtmp, T* dx, int64_t H, int64_t W, const std::vector<T>& g) {
   const int64_t k = int64_t(g.size()), Ho = H - k + 1, Wo = W - k + 1;
   std::fill(dtmp, dtmp + Ho * W, T(0));
   for (int64_t i = 0; i < Ho; ++i) {

@@ -384,6 +384,38 @@ TEST(SeparableBlur, EqualsTheDepthwiseConvolutionWithTheOuterWindow) {
   EXPECT_THROW(separable_blur(torch::randn({1, 1, 4, 9}), g), InputError);
 }
 
+// The blur runs a clone for the CPU's widest vectors (AVX2, AVX-512); each
+// must give the bits of the plain loop, so a DIP run does not depend on the
+// CPU's vector width. The reference below adds the taps in the kernel's
+// order, one value at a time (this file has no vector clones).
+TEST(SeparableBlur, TheCpusVectorCloneGivesThePlainLoopsBits) {
+  const std::vector<double> gd = {0.1, 0.5, 0.3, -0.2, 0.05};
+  const std::vector<float> g(gd.begin(), gd.end());
+  const int64_t H = 37, W = 45, k = 5, Ho = H - k + 1, Wo = W - k + 1;  // odd sizes: every vector tail
+  torch::manual_seed(5);
+  const auto x = torch::randn({1, 2, H, W});
+  const auto y = separable_blur(x, gd).contiguous();
+  for (int64_t p = 0; p < 2; ++p) {
+    const float* xp = x.data_ptr<float>() + p * H * W;
+    const float* yp = y.data_ptr<float>() + p * Ho * Wo;
+    std::vector<float> rows(size_t(Ho * W));
+    for (int64_t i = 0; i < Ho; ++i)
+      for (int64_t j = 0; j < W; ++j) {
+        float r = g[0] * xp[i * W + j];
+        for (int64_t t = 1; t < k; ++t) r += g[t] * xp[(i + t) * W + j];
+        rows[size_t(i * W + j)] = r;
+      }
+    int64_t differ = 0;
+    for (int64_t i = 0; i < Ho; ++i)
+      for (int64_t j = 0; j < Wo; ++j) {
+        float o = g[0] * rows[size_t(i * W + j)];
+        for (int64_t t = 1; t < k; ++t) o += g[t] * rows[size_t(i * W + j + t)];
+        differ += o != yp[i * Wo + j];
+      }
+    EXPECT_EQ(differ, 0) << "plane " << p;
+  }
+}
+
 TEST(Dip, InputNoiseIsTheSameForAnyThreadCountAndHasTheRightMoments) {
   const auto z = torch::rand({1, 32, 40, 40});
   const int before = torch::get_num_threads();
