@@ -530,6 +530,12 @@ Conditioned condition_autocorr(const cv::Mat& input, const ConditionOptions& opt
   const cv::Mat& a = out.autocorr;
   rep.peak = a.at<double>(a.rows / 2, a.cols / 2);
   rep.snr = rep.noise_sigma > 0 ? rep.peak / rep.noise_sigma : 0.0;
+  // An autocorrelation's zero lag is its largest value: where even it is
+  // not three noise sigmas above zero, nothing in the estimate is.
+  if (rep.noise_sigma > 0 && rep.snr < kLowSnr)
+    rep.steps.push_back("SNR " + fmt(rep.snr) + " (the zero lag over the noise sigma) is below " + fmt(kLowSnr) +
+                        ": not even the brightest lag stands out of the noise; no reconstruction from this "
+                        "estimate can be trusted");
   return out;
 }
 

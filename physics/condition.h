@@ -58,6 +58,11 @@ struct ConditionOptions {
 
 ConditionOptions condition_options_from_config(const ConfigSection& s);
 
+// Below this SNR (the conditioned zero lag over the noise sigma) the
+// report says that nothing in the estimate stands out of its noise (a
+// three-sigma detection of the brightest lag).
+constexpr double kLowSnr = 3.0;
+
 struct ConditionReport {
   std::vector<std::string> steps;  // what was done, in order, in words
   // An exact autocorrelation (is_exact_autocorrelation: noise-free, whole,
@@ -69,7 +74,7 @@ struct ConditionReport {
   double background = 0;           // subtracted offset
   double noise_sigma = 0;          // robust (MAD) noise level in the background region
   double peak = 0;                 // centre value after conditioning
-  double snr = 0;                  // peak / noise_sigma (inf-free: 0 when sigma is 0)
+  double snr = 0;                  // peak / noise_sigma (inf-free: 0 when sigma is 0); below kLowSnr a step says so
   std::string zero_lag = "none";   // "none", "spike", "zeroed", "sparse" (a spike kept: the object's own)
   double peak_sharpness = 0;       // median peak / largest neighbour of the off-centre peaks (spikes only)
   double zero_lag_original = 0, zero_lag_filled = 0;

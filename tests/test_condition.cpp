@@ -236,6 +236,28 @@ TEST(Condition, SupportKeepsAStrokesLengthAsTheSnrFalls) {
   EXPECT_EQ(noise.autocorr.rows, 127);
 }
 
+// The report says when not even the zero lag stands three noise sigmas
+// out of the noise, and only then.
+TEST(Condition, SaysWhenNothingStandsOutOfTheNoise) {
+  auto warned = [](const ConditionReport& r) {
+    for (const auto& step : r.steps)
+      if (step.find("stands out of the noise") != std::string::npos) return true;
+    return false;
+  };
+  const Conditioned noise = condition_autocorr(test::gaussian_noise(127, 1.0, 7));
+  EXPECT_LT(noise.report.snr, kLowSnr);
+  EXPECT_TRUE(warned(noise.report)) << noise.report.steps.back();
+  cv::Mat obj = cv::Mat::zeros(64, 64, CV_64F);
+  obj(cv::Rect(10, 10, 20, 3)).setTo(1.0);
+  cv::Mat a = autocorrelation(obj);
+  double mx;
+  cv::minMaxLoc(a, nullptr, &mx);
+  const Conditioned clear = condition_autocorr(a / mx + test::gaussian_noise(a.rows, 0.01, 8));
+  EXPECT_GT(clear.report.snr, kLowSnr);
+  EXPECT_FALSE(warned(clear.report));
+  EXPECT_FALSE(warned(condition_autocorr(a).report));  // exact: no noise sigma, no warning
+}
+
 TEST(Condition, ElongatedSupportGivesHioAnElongatedBox) {
   // A tall object (10 wide, 30 high) in a 64 x 64 frame: the pipeline
   // passes a box of ceil(1.25 x extent) per axis to HIO, which stays in it.
