@@ -9,41 +9,63 @@
 
 namespace iic {
 
-cv::Mat cross_correlation(const cv::Mat& a, const cv::Mat& b) {
-  CV_Assert(a.type() == CV_64FC1 && b.type() == CV_64FC1);
-  const int out_r = a.rows + b.rows - 1, out_c = a.cols + b.cols - 1;
-  const int P = next_fast_size(out_r), Q = next_fast_size(out_c);
-  const int Qh = Q / 2 + 1;
-  FftPlan2D fwd(FftPlan2D::Kind::kR2C, P, Q), inv(FftPlan2D::Kind::kC2R, P, Q);
-  RealBuffer ra(size_t(P) * Q), rb(size_t(P) * Q);
-  ComplexBuffer fa(size_t(P) * Qh), fb(size_t(P) * Qh);
-  for (size_t i = 0; i < ra.size(); ++i) ra[i] = rb[i] = 0.0;
-  for (int r = 0; r < a.rows; ++r)
-    for (int c = 0; c < a.cols; ++c) ra[size_t(r) * Q + c] = a.at<double>(r, c);
-  for (int r = 0; r < b.rows; ++r)
-    for (int c = 0; c < b.cols; ++c) rb[size_t(r) * Q + c] = b.at<double>(r, c);
-  fwd.r2c(ra.data(), fa.data());
-  fwd.r2c(rb.data(), fb.data());
-  // F(a) conj(F(b)) is the transform of sum_x a(x + d) b(x).
-  for (size_t i = 0; i < fa.size(); ++i) {
-    const double re = fa[i][0] * fb[i][0] + fa[i][1] * fb[i][1];
-    const double im = fa[i][1] * fb[i][0] - fa[i][0] * fb[i][1];
-    fa[i][0] = re;
-    fa[i][1] = im;
+struct CrossCorrelator::Impl {
+  Impl(int ar, int ac, int br, int bc)
+      : a_rows(ar), a_cols(ac), b_rows(br), b_cols(bc), out_r(ar + br - 1), out_c(ac + bc - 1),
+        P(next_fast_size(out_r)), Q(next_fast_size(out_c)), Qh(Q / 2 + 1),
+        fwd(FftPlan2D::Kind::kR2C, P, Q), inv(FftPlan2D::Kind::kC2R, P, Q), fa(size_t(P) * Qh) {}
+  const int a_rows, a_cols, b_rows, b_cols, out_r, out_c, P, Q, Qh;
+  FftPlan2D fwd, inv;
+  ComplexBuffer fa;  // a's transform
+
+  // `m` zero-padded to P x Q and transformed into `f`.
+  void transform(const cv::Mat& m, RealBuffer& buf, ComplexBuffer& f) const {
+    for (size_t i = 0; i < buf.size(); ++i) buf[i] = 0.0;
+    for (int r = 0; r < m.rows; ++r)
+      for (int c = 0; c < m.cols; ++c) buf[size_t(r) * Q + c] = m.at<double>(r, c);
+    fwd.r2c(buf.data(), f.data());
   }
-  inv.c2r(fa.data(), ra.data());
+};
+
+CrossCorrelator::CrossCorrelator(const cv::Mat& a, int rows, int cols) {
+  CV_Assert(a.type() == CV_64FC1 && rows > 0 && cols > 0);
+  impl_ = std::make_unique<Impl>(a.rows, a.cols, rows, cols);
+  RealBuffer buf(size_t(impl_->P) * impl_->Q);
+  impl_->transform(a, buf, impl_->fa);
+}
+
+CrossCorrelator::~CrossCorrelator() = default;
+
+cv::Mat CrossCorrelator::correlate(const cv::Mat& b) const {
+  const Impl& k = *impl_;
+  CV_Assert(b.type() == CV_64FC1 && b.rows == k.b_rows && b.cols == k.b_cols);
+  const int P = k.P, Q = k.Q;
+  RealBuffer rb(size_t(P) * Q);
+  ComplexBuffer fb(size_t(P) * k.Qh), prod(size_t(P) * k.Qh);
+  k.transform(b, rb, fb);
+  // F(a) conj(F(b)) is the transform of sum_x a(x + d) b(x).
+  for (size_t i = 0; i < fb.size(); ++i) {
+    prod[i][0] = k.fa[i][0] * fb[i][0] + k.fa[i][1] * fb[i][1];
+    prod[i][1] = k.fa[i][1] * fb[i][0] - k.fa[i][0] * fb[i][1];
+  }
+  k.inv.c2r(prod.data(), rb.data());
   const double norm = 1.0 / (double(P) * Q);
-  cv::Mat out(out_r, out_c, CV_64F);
-  for (int i = 0; i < out_r; ++i) {
-    const int dr = i - (b.rows - 1);
+  cv::Mat out(k.out_r, k.out_c, CV_64F);
+  for (int i = 0; i < k.out_r; ++i) {
+    const int dr = i - (k.b_rows - 1);
     const int sr = (dr % P + P) % P;
-    for (int j = 0; j < out_c; ++j) {
-      const int dc = j - (b.cols - 1);
+    for (int j = 0; j < k.out_c; ++j) {
+      const int dc = j - (k.b_cols - 1);
       const int sc = (dc % Q + Q) % Q;
-      out.at<double>(i, j) = ra[size_t(sr) * Q + sc] * norm;
+      out.at<double>(i, j) = rb[size_t(sr) * Q + sc] * norm;
     }
   }
   return out;
+}
+
+cv::Mat cross_correlation(const cv::Mat& a, const cv::Mat& b) {
+  CV_Assert(a.type() == CV_64FC1 && b.type() == CV_64FC1);
+  return CrossCorrelator(a, b.rows, b.cols).correlate(b);
 }
 
 cv::Mat autocorrelation(const cv::Mat& a) { return cross_correlation(a, a); }

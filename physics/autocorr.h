@@ -3,6 +3,8 @@
 // CV_64FC1 images, with zero lag in the middle of the output.
 #include <vector>
 
+#include <memory>
+
 #include <opencv2/core.hpp>
 
 #include "physics/fftw_plan.h"
@@ -19,6 +21,23 @@ cv::Mat autocorrelation_direct(const cv::Mat& a);
 // C(d) = sum_x a(x + d) b(x) for d from -(Rb-1) to Ra-1 (rows; columns
 // alike): a (Ra+Rb-1) x (Ca+Cb-1) array whose zero lag is at (Rb-1, Cb-1).
 cv::Mat cross_correlation(const cv::Mat& a, const cv::Mat& b);
+
+// cross_correlation(a, b) for one fixed `a` and many b of one shape
+// (rows x cols), a's transform and the FFT plans made once: the same
+// values to the bit, without redoing a's half of the work for every b (a
+// trace that scores every iterate against one truth).
+class CrossCorrelator {
+ public:
+  CrossCorrelator(const cv::Mat& a, int rows, int cols);
+  ~CrossCorrelator();
+  CrossCorrelator(const CrossCorrelator&) = delete;
+  CrossCorrelator& operator=(const CrossCorrelator&) = delete;
+  cv::Mat correlate(const cv::Mat& b) const;  // b: rows x cols, CV_64FC1
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
 
 // The noise level of a measured power spectrum `S` (n values) from its
 // negative values: a true power spectrum is >= 0, so a bin below zero is

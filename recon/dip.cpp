@@ -691,7 +691,7 @@ class DipRun {
       sum_.best_iter = it;
       sum_.best_holdout_error = held_error;
     }
-    if (!truth_.empty()) rec.image_error = register_to_truth(to_mat(candidate), truth_).error;
+    if (!truth_.empty()) rec.image_error = registrar_(to_mat(candidate)).error;
     return score;
   }
 
@@ -738,6 +738,7 @@ class DipRun {
   DipSummary sum_;
   std::unique_ptr<Trial> trial_;
   torch::Tensor averaged_;  // dip.average's moving average of the outputs
+  TruthRegistrar registrar_{truth_};  // the trace's image errors
   double best_loss_ = 1e300, min_loss_ = 1e300, first_loss_ = 0, last_improve_ = 1e300, best_score_ = 1e300;
   long last_improve_it_ = 0;
   int above_ = 0;

@@ -454,7 +454,7 @@ class StartRun {
     if (traced) {
       const cv::Mat est = extract(g_, support_);
       rec.data_error = p_.masked ? data_error(est, p_.ac, p_.w) : unmasked_data_error(est);
-      if (!truth_.empty()) rec.image_error = register_to_truth(est, truth_).error;
+      if (!truth_.empty()) rec.image_error = registrar_(est).error;
     }
     rec.seconds = shared_.elapsed();
     const long total = ++shared_.done;
@@ -475,6 +475,7 @@ class StartRun {
   std::vector<double> mag_, mhat_;
   cv::Mat ac_work_, estimate_;
   std::vector<double> support_;
+  TruthRegistrar registrar_{truth_};  // the trace's image errors
 };
 
 // Runs `run(s)` for s = 0..count-1 on up to `workers` threads; the first

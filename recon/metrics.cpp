@@ -10,16 +10,32 @@ namespace iic {
 
 Registration register_to_truth(const cv::Mat& recon, const cv::Mat& truth) {
   CV_Assert(recon.type() == CV_64FC1 && truth.type() == CV_64FC1);
+  return TruthRegistrar(truth)(recon);
+}
+
+TruthRegistrar::TruthRegistrar(const cv::Mat& truth) : truth_(truth) {
+  CV_Assert(truth.empty() || truth.type() == CV_64FC1);  // empty: a solver run without a truth never calls it
+}
+
+TruthRegistrar::~TruthRegistrar() = default;
+
+Registration TruthRegistrar::operator()(const cv::Mat& recon) {
+  CV_Assert(recon.type() == CV_64FC1);
+  const cv::Mat& truth = truth_;
   const double tt = truth.dot(truth), rr = recon.dot(recon);
   if (!(tt > 0)) throw InputError("registered error: the true image is all zero");
   Registration best;
   best.aligned = cv::Mat::zeros(truth.size(), CV_64F);
   if (!(rr > 0) || !std::isfinite(rr)) return best;  // error 1: nothing explains the truth
+  if (!correlator_ || rows_ != recon.rows || cols_ != recon.cols) {
+    correlator_ = std::make_unique<CrossCorrelator>(truth, recon.rows, recon.cols);
+    rows_ = recon.rows, cols_ = recon.cols;
+  }
   double best_c = 0;
   for (int twin = 0; twin < 2; ++twin) {
     const cv::Mat r = twin ? rotate180(recon) : recon;
     // C(d) = sum_x t(x + d) r(x): r shifted by d against t.
-    const cv::Mat C = cross_correlation(truth, r);
+    const cv::Mat C = correlator_->correlate(r);
     double cmax;
     cv::Point at;
     cv::minMaxLoc(C, nullptr, &cmax, nullptr, &at);

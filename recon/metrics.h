@@ -4,10 +4,13 @@
 // translation, the 180-degree "twin" and (for HIO) a scale, so every error
 // against a true image minimises over those.
 #include <cstdint>
+#include <memory>
 
 #include <opencv2/core.hpp>
 
 namespace iic {
+
+class CrossCorrelator;  // physics/autocorr.h
 
 struct Registration {
   cv::Mat aligned;   // s * shift(twin?(recon)), on the truth's grid
@@ -22,6 +25,21 @@ struct Registration {
 // cross-correlation (zero-padded: shifts are not circular), the best scale in
 // closed form. r and t may differ in size. Throws InputError if t is all zero.
 Registration register_to_truth(const cv::Mat& recon, const cv::Mat& truth);
+
+// register_to_truth against one truth for many reconstructions (a
+// solver's trace): the truth's transform is made once per reconstruction
+// shape, not once per call; the same registration to the bit.
+class TruthRegistrar {
+ public:
+  explicit TruthRegistrar(const cv::Mat& truth);  // keeps a reference to truth's data
+  ~TruthRegistrar();
+  Registration operator()(const cv::Mat& recon);
+
+ private:
+  cv::Mat truth_;
+  int rows_ = 0, cols_ = 0;  // the shape correlator_ was made for
+  std::unique_ptr<CrossCorrelator> correlator_;
+};
 
 // SSIM (data range = truth's max - min) between the registered reconstruction and the truth.
 double registered_ssim(const Registration& reg, const cv::Mat& truth);

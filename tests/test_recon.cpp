@@ -28,6 +28,31 @@ TEST(Metrics, RegisteredErrorIsZeroForShiftedTwinnedScaledCopies) {
   EXPECT_LT(iic::test::max_abs_diff(tw.aligned, t), 1e-9);
 }
 
+// A trace registers every iterate against one truth with one registrar
+// (the truth's transform kept): each call must give what a registration of
+// its own gives, bit for bit, whatever came before it, across a change of
+// shape too, and the kept transform must give the lags a direct sum gives.
+TEST(Metrics, OneRegistrarForATraceGivesEachCallsOwnRegistration) {
+  const cv::Mat t = render_glyph("latin-R", 24);
+  TruthRegistrar reuse(t);
+  for (int k = 0; k < 6; ++k) {
+    const int n = k < 4 ? 30 : 27;  // a change of shape after four calls
+    const cv::Mat r = iic::test::gaussian_noise(n, 1.0, 40 + k) + 0.5;
+    const Registration a = reuse(r), b = TruthRegistrar(t)(r);
+    EXPECT_EQ(a.error, b.error) << k;
+    EXPECT_EQ(a.twin, b.twin) << k;
+    EXPECT_EQ(a.shift_rows, b.shift_rows) << k;
+    EXPECT_EQ(a.shift_cols, b.shift_cols) << k;
+    EXPECT_EQ(a.scale, b.scale) << k;
+    EXPECT_EQ(cv::norm(a.aligned, b.aligned, cv::NORM_INF), 0.0) << k;
+  }
+  const cv::Mat u = iic::test::gaussian_noise(7, 1.0, 50), v = iic::test::gaussian_noise(7, 1.0, 51);
+  CrossCorrelator xc(u, 7, 7);
+  xc.correlate(v);  // a first call must leave nothing behind
+  const cv::Mat C = xc.correlate(u);
+  EXPECT_LT(iic::test::max_abs_diff(C, autocorrelation_direct(u)), 1e-12 * cv::norm(u, cv::NORM_L2SQR));
+}
+
 TEST(Metrics, RegisteredErrorIsPositiveOtherwise) {
   const cv::Mat t = render_glyph("latin-R", 24);
   cv::Mat mirrored;
