@@ -49,32 +49,30 @@ def discrepancy_stop(data, level):
     return reached[0] if len(reached) else len(data) - 1
 
 
+def alternatives(held, data, noise):
+    """(label, chosen iterate) for each rule set against the held-out choice."""
+    return ([(f"smoothed over {w}", smoothed_argmin(held, w)) for w in WINDOWS] +
+            [(f"data error at {tau} x the noise's", discrepancy_stop(data, tau * noise)) for tau in TAUS] +
+            [(f"earliest within {eps} of the minimum", np.nonzero(held <= held.min() * (1 + eps))[0][0])
+             for eps in EPSILONS])
+
+
 for folder in sys.argv[1:]:
-    chosen = []
+    chosen, labels = [], []
     for f in sorted(glob.glob(folder + "/*/trace_dip.csv")):
         summary = json.load(open(os.path.join(os.path.dirname(f), "summary.json")))
         noise = summary["methods"]["dip"].get("total_variation", {}).get("noise_fourier_error", 0)
         for held, image, loss, data in members(f):
-            chosen.append([image[np.argmin(held)], image.min(), image[np.argmin(loss)]] +
-                          [image[smoothed_argmin(held, w)] for w in WINDOWS] +
-                          [image[discrepancy_stop(data, tau * noise)] for tau in TAUS] +
-                          [image[np.nonzero(held <= held.min() * (1 + eps))[0][0]] for eps in EPSILONS])
+            rules = alternatives(held, data, noise)
+            labels = [label for label, _ in rules]
+            chosen.append([image[np.argmin(held)], image.min(), image[np.argmin(loss)]] + [image[i] for _, i in rules])
     if not chosen:
         print(f"{folder}: no DIP traces with a truth")
         continue
     c = np.array(chosen)
     line = (f"{folder}: {len(c)} members; held-out choice {np.median(c[:, 0]):.3f}, "
             f"best on the trajectory {np.median(c[:, 1]):.3f}, lowest loss {np.median(c[:, 2]):.3f}")
-    for i, w in enumerate(WINDOWS):
-        d = c[:, 3 + i] - c[:, 0]
-        line += f"; smoothed over {w}: {np.median(c[:, 3 + i]):.3f} (better {(d < -0.01).sum()}, worse {(d > 0.01).sum()})"
-    for i, tau in enumerate(TAUS):
-        d = c[:, 3 + len(WINDOWS) + i] - c[:, 0]
-        line += (f"; data error at {tau} x the noise's: {np.median(c[:, 3 + len(WINDOWS) + i]):.3f} "
-                 f"(better {(d < -0.01).sum()}, worse {(d > 0.01).sum()})")
-    for i, eps in enumerate(EPSILONS):
-        k = 3 + len(WINDOWS) + len(TAUS) + i
+    for k, label in enumerate(labels, start=3):
         d = c[:, k] - c[:, 0]
-        line += (f"; earliest within {eps} of the minimum: {np.median(c[:, k]):.3f} "
-                 f"(better {(d < -0.01).sum()}, worse {(d > 0.01).sum()})")
+        line += f"; {label}: {np.median(c[:, k]):.3f} (better {(d < -0.01).sum()}, worse {(d > 0.01).sum()})"
     print(line)

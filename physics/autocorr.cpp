@@ -11,10 +11,10 @@ namespace iic {
 
 struct CrossCorrelator::Impl {
   Impl(int ar, int ac, int br, int bc)
-      : a_rows(ar), a_cols(ac), b_rows(br), b_cols(bc), out_r(ar + br - 1), out_c(ac + bc - 1),
-        P(next_fast_size(out_r)), Q(next_fast_size(out_c)), Qh(Q / 2 + 1),
-        fwd(FftPlan2D::Kind::kR2C, P, Q), inv(FftPlan2D::Kind::kC2R, P, Q), fa(size_t(P) * Qh) {}
-  const int a_rows, a_cols, b_rows, b_cols, out_r, out_c, P, Q, Qh;
+      : b_rows(br), b_cols(bc), out_r(ar + br - 1), out_c(ac + bc - 1), P(next_fast_size(out_r)),
+        Q(next_fast_size(out_c)), Qh(Q / 2 + 1), fwd(FftPlan2D::Kind::kR2C, P, Q), inv(FftPlan2D::Kind::kC2R, P, Q),
+        fa(size_t(P) * Qh) {}
+  const int b_rows, b_cols, out_r, out_c, P, Q, Qh;
   FftPlan2D fwd, inv;
   ComplexBuffer fa;  // a's transform
 
@@ -41,14 +41,16 @@ cv::Mat CrossCorrelator::correlate(const cv::Mat& b) const {
   CV_Assert(b.type() == CV_64FC1 && b.rows == k.b_rows && b.cols == k.b_cols);
   const int P = k.P, Q = k.Q;
   RealBuffer rb(size_t(P) * Q);
-  ComplexBuffer fb(size_t(P) * k.Qh), prod(size_t(P) * k.Qh);
+  ComplexBuffer fb(size_t(P) * k.Qh);
   k.transform(b, rb, fb);
   // F(a) conj(F(b)) is the transform of sum_x a(x + d) b(x).
   for (size_t i = 0; i < fb.size(); ++i) {
-    prod[i][0] = k.fa[i][0] * fb[i][0] + k.fa[i][1] * fb[i][1];
-    prod[i][1] = k.fa[i][1] * fb[i][0] - k.fa[i][0] * fb[i][1];
+    const double re = k.fa[i][0] * fb[i][0] + k.fa[i][1] * fb[i][1];
+    const double im = k.fa[i][1] * fb[i][0] - k.fa[i][0] * fb[i][1];
+    fb[i][0] = re;
+    fb[i][1] = im;
   }
-  k.inv.c2r(prod.data(), rb.data());
+  k.inv.c2r(fb.data(), rb.data());
   const double norm = 1.0 / (double(P) * Q);
   cv::Mat out(k.out_r, k.out_c, CV_64F);
   for (int i = 0; i < k.out_r; ++i) {

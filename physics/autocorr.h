@@ -1,9 +1,8 @@
 #pragma once
 // Linear (zero-padded, never circular) auto- and cross-correlation of
 // CV_64FC1 images, with zero lag in the middle of the output.
-#include <vector>
-
 #include <memory>
+#include <vector>
 
 #include <opencv2/core.hpp>
 
