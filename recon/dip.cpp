@@ -22,6 +22,7 @@
 #include "net/unet.h"
 #include "physics/autocorr.h"
 #include "recon/dip_model.h"
+#include "recon/ensemble_stop.h"
 #include "recon/fused_adam.h"
 #include "recon/metrics.h"
 
@@ -119,7 +120,7 @@ std::vector<KeyDoc> DipOptions::describe(const DipOptions& d) {
       {"normalize", "string", default_text(d.normalize), "how the prediction is scaled onto the measurement: peak, peak_unmasked, sum or fit"},
       {"restarts", "int", default_text(d.restarts), "> 1: that many short trials from different seeds; the best at the held-out lags (else the lowest loss) continues"},
       {"restart_iterations", "int", default_text(d.restart_iterations), "length of each restart trial"},
-      {"ensemble", "int", default_text(d.ensemble), "> 1: that many independent runs (seeds seed, seed + 1, ...), registered and averaged; side by side, one per thread, where there are threads"},
+      {"ensemble", "int", default_text(d.ensemble), "> 1: that many independent runs (seeds seed, seed + 1, ...), registered and averaged, stopping when the first stops itself; side by side, one per thread, where there are threads"},
       {"init", "string", default_text(d.init), "random, or hio: first fit the output to an HIO reconstruction"},
       {"warm_iterations", "int", default_text(d.warm_iterations), "iterations of that fit (init: hio)"},
       {"threads", "int", default_text(d.threads), "LibTorch threads (0: as the process set them; `--threads`)"},
@@ -508,9 +509,11 @@ void finish_result(const DipProblem& p, const DipOptions& opt, DipSummary& sum,
 class DipRun {
  public:
   // `show_progress` false: no progress line (a member beside others).
-  DipRun(const DipProblem& p, const DipOptions& opt, const cv::Mat& truth, bool show_progress = true)
+  // `together`: the ensemble's shared stop, this run its member `member`.
+  DipRun(const DipProblem& p, const DipOptions& opt, const cv::Mat& truth, bool show_progress = true,
+         EnsembleStop* together = nullptr, int member = 0)
       : p_(p), opt_(opt), truth_(truth), loss_fn_(find_loss(opt.loss).fn), t0_(std::chrono::steady_clock::now()),
-        show_progress_(show_progress) {
+        show_progress_(show_progress), together_(together), member_(member) {
     sum_.termination = "completed all iterations";
     sum_.holdout_lags = p.n_held;
     sum_.noise_error = p.noise_error;
@@ -524,6 +527,7 @@ class DipRun {
     Progress progress("dip", opt_.iterations, "it", show_progress_);
     for (long it = 0; it < opt_.iterations; ++it)
       if (!iteration(it, progress)) break;
+    if (together_) together_->finished(member_);
     progress.finish();
     if (sum_.best.empty()) untrained_result();
     if (finish) finish_result(p_, opt_, sum_);
@@ -661,8 +665,24 @@ class DipRun {
     progress.update(it + 1, v);
     if (opt_.checkpoint_every > 0 && opt_.checkpoint && (it + 1) % opt_.checkpoint_every == 0)
       opt_.checkpoint(sum_.best, it);
-    return !diverging(v, it) && !converged(score, it);
+    if (diverging(v, it)) return false;
+    const bool own_stop = converged(score, it);
+    if (!together_) return !own_stop;
+    if (own_stop) {
+      together_->stopped_itself(member_, it);
+      return false;
+    }
+    together_->reached(member_, it);
+    if (it < together_->limit()) return true;
+    sum_.termination = "stopped with the ensemble at iteration " + std::to_string(together_->limit());
+    return false;
   }
+
+ public:
+  // As a member of an ensemble: the improvements its stop may fall back on.
+  KeptIterates take_kept() { return std::move(kept_); }
+
+ private:
 
   // What this iteration offers as the result (the latent, or with
   // dip.average the moving average of the latents), its data and held-out
@@ -690,9 +710,19 @@ class DipRun {
       sum_.best = to_mat(candidate);
       sum_.best_iter = it;
       sum_.best_holdout_error = held_error;
+      if (together_) keep_for_the_ensemble(it, candidate_loss, held_error);
     }
     if (!truth_.empty()) rec.image_error = registrar_(to_mat(candidate)).error;
     return score;
+  }
+
+  // An improvement the ensemble's stop may fall back on (the best itself is
+  // float32 from the network, so kept as float32 without rounding).
+  void keep_for_the_ensemble(long it, double loss, double held_error) {
+    KeptIterate k;
+    k.iter = it, k.loss = loss, k.holdout_error = held_error;
+    sum_.best.convertTo(k.image, CV_32F);
+    kept_.add(std::move(k), together_->settled());
   }
 
   // Divergence: far above both the start and the best for 50 iterations in a row.
@@ -735,6 +765,9 @@ class DipRun {
   const LossFn& loss_fn_;
   const std::chrono::steady_clock::time_point t0_;
   const bool show_progress_;
+  EnsembleStop* const together_;
+  const int member_;
+  KeptIterates kept_;  // with `together_`: the improvements it may fall back on
   DipSummary sum_;
   std::unique_ptr<Trial> trial_;
   torch::Tensor averaged_;  // dip.average's moving average of the outputs
@@ -757,12 +790,28 @@ cv::Mat registered_mean(const std::vector<cv::Mat>& members, const cv::Mat& refe
 // two-thread run (docs/reconstruction.md). With one thread: one after another.
 int members_side_by_side(const DipOptions& opt) { return std::max(1, std::min(opt.ensemble, torch_threads())); }
 
+// An ensemble member's run and the improvements it may fall back on.
+struct MemberRun {
+  DipSummary summary;
+  KeptIterates kept;
+
+  // Its result at the ensemble's stop `limit`: its best iterate up to
+  // there (LONG_MAX: the best of its whole run).
+  void stop_at(long limit) {
+    const KeptIterate* k = kept.at(limit);
+    if (!k || k->iter == summary.best_iter) return;
+    k->image.convertTo(summary.best, CV_64F);
+    summary.best_iter = k->iter, summary.best_loss = k->loss, summary.best_holdout_error = k->holdout_error;
+  }
+};
+
 // Members [first, first + count) at once, each on its own thread with
-// `threads` intra-op threads; only the first shows progress and
-// checkpoints. Results in member order; a member's exception is rethrown.
-std::vector<DipSummary> run_members(const DipProblem& p, const DipOptions& opt, const cv::Mat& truth, int first,
-                                    int count, int threads) {
-  std::vector<DipSummary> out(static_cast<size_t>(count));
+// `threads` intra-op threads, stopping with the others (`together`); only
+// the first shows progress and checkpoints. Runs in member order; a
+// member's exception is rethrown.
+std::vector<MemberRun> run_members(const DipProblem& p, const DipOptions& opt, const cv::Mat& truth, int first,
+                                   int count, int threads, EnsembleStop& together) {
+  std::vector<MemberRun> out(static_cast<size_t>(count));
   std::vector<std::exception_ptr> failed(static_cast<size_t>(count));
   auto run = [&](int i) {
     try {
@@ -773,7 +822,9 @@ std::vector<DipSummary> run_members(const DipProblem& p, const DipOptions& opt, 
         at::internal::lazy_init_num_threads();  // then this thread's own count
         at::set_num_threads(threads);
       }
-      out[size_t(i)] = DipRun(p, member, truth, i == 0).solve(false);
+      DipRun run(p, member, truth, i == 0, &together, first + i);
+      out[size_t(i)].summary = run.solve(false);
+      out[size_t(i)].kept = run.take_kept();
     } catch (...) {
       failed[size_t(i)] = std::current_exception();
     }
@@ -801,35 +852,48 @@ DipSummary solve_ensemble(const DipProblem& p, const DipOptions& opt, const cv::
   const int threads = torch_threads(), side = members_side_by_side(opt);
   DipSummary sum;
   sum.ensemble_side_by_side = side;
-  std::vector<cv::Mat> members;
-  long iter_offset = 0;
-  bool stop = false;
-  for (int first = 0; first < opt.ensemble && !stop; first += side) {
+  EnsembleStop together(opt.ensemble, opt.patience > 0 ? opt.patience : LONG_MAX);
+  std::vector<MemberRun> runs;
+  std::vector<double> offsets;  // each member's start in the ensemble's time
+  for (int first = 0; first < opt.ensemble; first += side) {
     const double offset = since_start();
-    const std::vector<DipSummary> batch =
-        run_members(p, opt, truth, first, std::min(side, opt.ensemble - first), std::max(1, threads / side));
-    for (size_t i = 0; i < batch.size(); ++i) {
-      const DipSummary& s = batch[i];
-      const int k = first + int(i);
-      for (auto r : s.records) {
-        r.iter += iter_offset, r.seconds += offset, r.start = k;
-        sum.records.push_back(r);
-      }
-      iter_offset += long(s.records.size());
-      if (k == 0) {  // the first member's figures stand for the loss and the held-out error
-        sum.best = s.best, sum.best_iter = s.best_iter, sum.best_loss = s.best_loss;
-        sum.best_holdout_error = s.best_holdout_error, sum.holdout_lags = s.holdout_lags;
-        sum.noise_error = s.noise_error, sum.tv_weight = s.tv_weight;
-      }
-      sum.termination = s.termination, sum.interrupted = sum.interrupted || s.interrupted;
-      sum.diverged = sum.diverged || s.diverged;
-      double peak = 0;
-      cv::minMaxLoc(s.best, nullptr, &peak);
-      if (peak > 0) members.push_back(s.best);
-      stop = stop || s.interrupted;
+    std::vector<MemberRun> batch = run_members(p, opt, truth, first, std::min(side, opt.ensemble - first),
+                                               std::max(1, threads / side), together);
+    bool interrupted = false;
+    for (auto& r : batch) {
+      interrupted = interrupted || r.summary.interrupted;
+      offsets.push_back(offset);
+      runs.push_back(std::move(r));
     }
+    if (interrupted) break;
   }
   if (side > 1) at::set_num_threads(threads);  // the members set it for their own threads
+  const long limit = together.limit();
+  std::vector<cv::Mat> members;
+  long iter_offset = 0;
+  for (size_t k = 0; k < runs.size(); ++k) {
+    runs[k].stop_at(limit);
+    const DipSummary& s = runs[k].summary;
+    for (auto r : s.records) {
+      r.iter += iter_offset, r.seconds += offsets[k], r.start = int(k);
+      sum.records.push_back(r);
+    }
+    iter_offset += long(s.records.size());
+    if (k == 0) {  // the first member's figures stand for the loss and the held-out error
+      sum.best = s.best, sum.best_iter = s.best_iter, sum.best_loss = s.best_loss;
+      sum.best_holdout_error = s.best_holdout_error, sum.holdout_lags = s.holdout_lags;
+      sum.noise_error = s.noise_error, sum.tv_weight = s.tv_weight;
+    }
+    sum.termination = s.termination, sum.interrupted = sum.interrupted || s.interrupted;
+    sum.diverged = sum.diverged || s.diverged;
+    double peak = 0;
+    cv::minMaxLoc(s.best, nullptr, &peak);
+    if (peak > 0) members.push_back(s.best);
+  }
+  if (limit != LONG_MAX)
+    sum.termination = runs[size_t(together.limiting_member())].summary.termination + " (member " +
+                      std::to_string(together.limiting_member() + 1) + ", at its iteration " + std::to_string(limit) +
+                      "; the ensemble stopped with it)";
   if (members.size() > 1) {
     // Twice: onto the first member, then onto that average, so no member's
     // own position and twin decide.

@@ -67,7 +67,10 @@ struct DipOptions {
   // threads / members threads: the same result as a run with that many). 2 measured
   // (docs/quality.md): the real estimates' reconstructions as
   // self-consistent as HIO's (with the band limit), the simulations as
-  // accurate as one run. 1: a single run, half the time.
+  // accurate as one run. 1: a single run, half the time. The members stop
+  // together, when the first stops by its own rule (`patience`), each with
+  // its best iterate up to there (recon/ensemble_stop.h): the same result
+  // whatever the threads' timing.
   int ensemble = 2;
   int restart_iterations = 200; // length of each trial
   std::string init = "random";  // "random", or "hio": first fit the net's output to an HIO reconstruction
@@ -122,7 +125,8 @@ struct DipOptions {
   double band_limit = 0;
   // Stopping rule: stop when the watched value (the held-out error, else
   // the loss) has not improved by `tolerance` (relative) in `patience`
-  // iterations (0: never stop early).
+  // iterations (0: never stop early); an ensemble stops with its first
+  // member to stop.
   int patience = 200;
   double tolerance = 1e-4;
   double divergence_factor = 50;  // loss > factor * best loss (or non-finite): diverged, stop with the best

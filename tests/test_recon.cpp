@@ -8,6 +8,7 @@
 #include "io/error.h"
 #include "physics/autocorr.h"
 #include "physics/glyphs.h"
+#include "recon/ensemble_stop.h"
 #include "recon/hio.h"
 #include "recon/metrics.h"
 #include "recon/pipeline.h"
@@ -77,6 +78,65 @@ TEST(Metrics, DataErrorIsZeroForTheTrueAutocorrelationAndRespectsTheMask) {
   mask.at<double>(19, 19) = 0;
   EXPECT_GT(data_error(t, corrupt), 0.5);
   EXPECT_LT(data_error(t, corrupt, mask), 1e-12);
+}
+
+TEST(EnsembleStop, TheLimitIsTheLeastOwnStopInWhateverOrderTheMembersReport) {
+  // Three members whose own rules stop them at 700, 420 and 900: the
+  // ensemble stops at 420 (member 1), reported in any order.
+  const std::vector<long> own = {700, 420, 900};
+  std::vector<int> order = {0, 1, 2};
+  do {
+    EnsembleStop stop(3, 200);
+    EXPECT_EQ(stop.limit(), LONG_MAX);
+    EXPECT_EQ(stop.limiting_member(), -1);
+    for (int m : order) stop.stopped_itself(m, own[size_t(m)]);
+    EXPECT_EQ(stop.limit(), 420);
+    EXPECT_EQ(stop.limiting_member(), 1);
+  } while (std::next_permutation(order.begin(), order.end()));
+}
+
+TEST(EnsembleStop, SettledIsWhatNoOwnStopStillToComeCanUndercut) {
+  // No member's rule stops it before its patience (200); a member that has
+  // passed iteration p can stop no earlier than p + 1; a member that ended
+  // for another reason (budget, divergence, the ensemble) stops nothing.
+  EnsembleStop stop(2, 200);
+  EXPECT_EQ(stop.settled(), 200);  // neither has started
+  stop.reached(0, 150);
+  EXPECT_EQ(stop.settled(), 200);
+  stop.reached(0, 500), stop.reached(1, 320);
+  EXPECT_EQ(stop.settled(), 321);
+  stop.stopped_itself(0, 510);
+  EXPECT_EQ(stop.settled(), 321);  // member 1 may still stop before 510
+  stop.reached(1, 600);
+  EXPECT_EQ(stop.settled(), 510);  // it cannot any more
+  stop.finished(1);
+  EXPECT_EQ(stop.settled(), 510);
+  EnsembleStop never(2, LONG_MAX);  // patience 0: no member stops itself
+  never.reached(0, 1000);
+  EXPECT_EQ(never.settled(), LONG_MAX);
+}
+
+TEST(KeptIterates, AtAnyLimitNotBelowSettledGiveTheUnprunedListsAnswer) {
+  // A member's improvements, pruned as they come against a rising
+  // `settled`, against the whole list searched by hand: the same
+  // improvement at every limit the ensemble can still reach.
+  const std::vector<long> improved = {0, 3, 10, 50, 51, 120, 300, 301, 450, 800};
+  const std::vector<long> settled = {-1, 0, 2, 40, 60, 60, 200, 301, 301, 500};
+  KeptIterates kept;
+  for (size_t i = 0; i < improved.size(); ++i) {
+    KeptIterate k;
+    k.iter = improved[i];
+    k.loss = double(i);
+    kept.add(k, settled[i]);
+    for (long limit = settled[i]; limit <= 1000; ++limit) {
+      long expected = -1;
+      for (size_t j = 0; j <= i; ++j)
+        if (improved[j] <= limit) expected = improved[j];
+      const KeptIterate* got = kept.at(limit);
+      ASSERT_EQ(got ? got->iter : -1, expected) << "limit " << limit << " after " << i + 1 << " improvements";
+    }
+  }
+  EXPECT_EQ(kept.size(), 2u);  // 450 (the last at or before 500) and 800
 }
 
 TEST(Hio, RecoversACleanObject) {

@@ -777,6 +777,56 @@ TEST(Dip, EnsembleMembersSideBySideGiveTheOneThreadResult) {
   EXPECT_NE(side.brief_report().find("side by side"), std::string::npos) << side.brief_report();
 }
 
+TEST(Dip, AnEnsembleStopsWhenItsFirstMemberStopsItself) {
+  // Each member alone stops by its own rule at t_a and t_b; together they
+  // stop at T = min(t_a, t_b) and each keeps its best iterate up to T (the
+  // one a single run holds after iteration T: its checkpoint there), so the
+  // ensemble is the registered mean of those; the same bits whether the
+  // members run one after the other or side by side.
+  const cv::Mat noisy = test::with_noise_of_peak(autocorrelation(render_glyph("latin-F", 16)), 0.03, 5);
+  DipOptions one;
+  one.iterations = 300, one.threads = 1, one.polish_iterations = 0, one.holdout = 0, one.seed = 3;
+  one.patience = 8, one.tolerance = 0.01;  // the loss watched; stops early
+  one.band_limit = -1, one.ensemble = 1;
+  const auto best_after = [&](uint64_t seed, long at) {
+    DipOptions o = one;
+    o.seed = seed, o.checkpoint_every = 1;
+    cv::Mat kept;
+    o.checkpoint = [&](const cv::Mat& best, long it) {
+      if (it == at) kept = best.clone();
+    };
+    const DipSummary s = solve_dip(noisy, o);
+    return std::make_tuple(kept, long(s.records.size()) - 1, s.best);
+  };
+  const auto [unused_a, t_a, alone_a] = best_after(3, -1);
+  const auto [unused_b, t_b, alone_b] = best_after(4, -1);
+  ASSERT_NE(t_a, t_b) << "the two seeds should stop at different iterations for this test";
+  ASSERT_LT(std::max(t_a, t_b), one.iterations - 1) << "both should stop by their own rule";
+  const long T = std::min(t_a, t_b);
+  const cv::Mat a = std::get<0>(best_after(3, T)), b = std::get<0>(best_after(4, T));
+  // The later member improved after T: stopping it there changes its result.
+  ASSERT_GT(cv::norm((t_a > t_b ? alone_a : alone_b) - (t_a > t_b ? a : b), cv::NORM_INF), 0.0);
+  auto mean_onto = [&](const cv::Mat& ref) {
+    return (register_to_truth(a, ref).aligned + register_to_truth(b, ref).aligned) / 2.0;
+  };
+  const cv::Mat expected = mean_onto(mean_onto(a));
+  DipOptions two = one;
+  two.ensemble = 2;
+  const DipSummary in_turn = solve_dip(noisy, two);
+  EXPECT_LT(cv::norm(in_turn.best - expected, cv::NORM_INF), 1e-12 * cv::norm(expected, cv::NORM_INF));
+  const int limiting = t_a < t_b ? 1 : 2;
+  EXPECT_NE(in_turn.termination.find("member " + std::to_string(limiting) + ", at its iteration " + std::to_string(T)),
+            std::string::npos)
+      << in_turn.termination;
+  // One after the other: the first member to its own stop (no limit yet
+  // known), the second to its own stop or to T, whichever comes first.
+  EXPECT_EQ(in_turn.records.size(), size_t(t_a + 1 + T + 1));
+  two.threads = 2;
+  const DipSummary side = solve_dip(noisy, two);
+  EXPECT_EQ(side.ensemble_side_by_side, 2);
+  EXPECT_EQ(cv::norm(side.best - in_turn.best, cv::NORM_INF), 0.0);
+}
+
 TEST(Dip, TheBandLimitFiltersTheResultByTheMeasuredSpectrum) {
   // dip.band_limit = k: the result is band_limit_to_spectrum of the
   // unlimited run's result against the measurement (not the floored target).
