@@ -522,13 +522,28 @@ class DipRun {
 
   // `finish`: the band limit and the polish (an ensemble finishes its average instead).
   DipSummary solve(bool finish = true) {
+    begin();
+    for (long it = 0; advance(it); ++it) {
+    }
+    return end(finish);
+  }
+
+  // solve() in steps, for members that take turns on one thread: the
+  // restarts and the warm start; then iterations 0, 1, ... while advance()
+  // says the run goes on; then its result.
+  void begin() {
     choose_trial();
     if (opt_.init == "hio") warm_start_from_hio();
-    Progress progress("dip", opt_.iterations, "it", show_progress_);
-    for (long it = 0; it < opt_.iterations; ++it)
-      if (!iteration(it, progress)) break;
+    progress_ = std::make_unique<Progress>("dip", opt_.iterations, "it", show_progress_);
+  }
+  bool advance(long it) {
+    if (it >= opt_.iterations) return false;
+    if (together_ && it > together_->limit()) return stopped_with_the_ensemble();  // not one step too many
+    return iteration(it, *progress_);
+  }
+  DipSummary end(bool finish) {
     if (together_) together_->finished(member_);
-    progress.finish();
+    progress_->finish();
     if (sum_.best.empty()) untrained_result();
     if (finish) finish_result(p_, opt_, sum_);
     if (!std::isfinite(best_loss_)) best_loss_ = 1.0;
@@ -673,7 +688,10 @@ class DipRun {
       return false;
     }
     together_->reached(member_, it);
-    if (it < together_->limit()) return true;
+    return it < together_->limit() || stopped_with_the_ensemble();
+  }
+
+  bool stopped_with_the_ensemble() {
     sum_.termination = "stopped with the ensemble at iteration " + std::to_string(together_->limit());
     return false;
   }
@@ -767,6 +785,7 @@ class DipRun {
   const bool show_progress_;
   EnsembleStop* const together_;
   const int member_;
+  std::unique_ptr<Progress> progress_;
   KeptIterates kept_;  // with `together_`: the improvements it may fall back on
   DipSummary sum_;
   std::unique_ptr<Trial> trial_;
@@ -787,8 +806,12 @@ cv::Mat registered_mean(const std::vector<cv::Mat>& members, const cv::Mat& refe
 // How many ensemble members run side by side: one per thread, at most all
 // of them. A member's steps are small (64 x 64) and parallelise poorly, so
 // two one-thread members side by side take about the wall time of one
-// two-thread run (docs/reconstruction.md). With one thread: one after another.
+// two-thread run (docs/reconstruction.md). With one thread: they take turns on it.
 int members_side_by_side(const DipOptions& opt) { return std::max(1, std::min(opt.ensemble, torch_threads())); }
+
+// At most this many members take turns on one thread (each holds its
+// network, Adam's moments and activations in memory at once).
+constexpr int kMembersTakingTurns = 4;
 
 // An ensemble member's run and the improvements it may fall back on.
 struct MemberRun {
@@ -805,35 +828,50 @@ struct MemberRun {
   }
 };
 
-// Members [first, first + count) at once, each on its own thread with
-// `threads` intra-op threads, stopping with the others (`together`); only
-// the first shows progress and checkpoints. Runs in member order; a
-// member's exception is rethrown.
+// Members [first, first + count) on `lanes` threads of `threads` intra-op
+// threads each, stopping together (`together`). Where a lane has several
+// members they take turns, an iteration each, so that the ensemble's stop
+// ends them all at about the same time (one after the other, a member
+// would run to its own stop before the next began). Only the first shows
+// progress and checkpoints. Results in member order; a member's exception
+// is rethrown.
 std::vector<MemberRun> run_members(const DipProblem& p, const DipOptions& opt, const cv::Mat& truth, int first,
-                                   int count, int threads, EnsembleStop& together) {
+                                   int count, int lanes, int threads, EnsembleStop& together) {
+  std::vector<DipOptions> options(static_cast<size_t>(count), opt);
+  for (int i = 0; i < count; ++i) {
+    options[size_t(i)].seed = opt.seed + uint64_t(first + i);  // the held-out lags stay those of opt.seed (in p)
+    if (i > 0) options[size_t(i)].checkpoint = nullptr;
+  }
   std::vector<MemberRun> out(static_cast<size_t>(count));
-  std::vector<std::exception_ptr> failed(static_cast<size_t>(count));
-  auto run = [&](int i) {
+  std::vector<std::exception_ptr> failed(static_cast<size_t>(lanes));
+  auto lane = [&](int l) {
     try {
-      DipOptions member = opt;
-      member.seed = opt.seed + uint64_t(first + i);  // the held-out lags stay those of opt.seed (in p)
-      if (i > 0) member.checkpoint = nullptr;
-      if (count > 1) {
+      if (lanes > 1) {
         at::internal::lazy_init_num_threads();  // then this thread's own count
         at::set_num_threads(threads);
       }
-      DipRun run(p, member, truth, i == 0, &together, first + i);
-      out[size_t(i)].summary = run.solve(false);
-      out[size_t(i)].kept = run.take_kept();
+      std::vector<std::unique_ptr<DipRun>> runs;
+      for (int i = l; i < count; i += lanes)
+        runs.push_back(std::make_unique<DipRun>(p, options[size_t(i)], truth, i == 0, &together, first + i));
+      for (auto& r : runs) r->begin();
+      std::vector<bool> going(runs.size(), true);
+      for (long it = 0; std::find(going.begin(), going.end(), true) != going.end(); ++it)
+        for (size_t k = 0; k < runs.size(); ++k)
+          if (going[k]) going[k] = runs[k]->advance(it);
+      for (size_t k = 0; k < runs.size(); ++k) {
+        MemberRun& m = out[size_t(l) + k * size_t(lanes)];
+        m.summary = runs[k]->end(false);
+        m.kept = runs[k]->take_kept();
+      }
     } catch (...) {
-      failed[size_t(i)] = std::current_exception();
+      failed[size_t(l)] = std::current_exception();
     }
   };
-  if (count == 1) {
-    run(0);
+  if (lanes == 1) {
+    lane(0);
   } else {
     std::vector<std::thread> workers;
-    for (int i = 0; i < count; ++i) workers.emplace_back(run, i);
+    for (int l = 0; l < lanes; ++l) workers.emplace_back(lane, l);
     for (auto& w : workers) w.join();
   }
   for (const auto& e : failed)
@@ -855,10 +893,12 @@ DipSummary solve_ensemble(const DipProblem& p, const DipOptions& opt, const cv::
   EnsembleStop together(opt.ensemble, opt.patience > 0 ? opt.patience : LONG_MAX);
   std::vector<MemberRun> runs;
   std::vector<double> offsets;  // each member's start in the ensemble's time
-  for (int first = 0; first < opt.ensemble; first += side) {
+  const int batch_size = side * kMembersTakingTurns;
+  for (int first = 0; first < opt.ensemble; first += batch_size) {
     const double offset = since_start();
-    std::vector<MemberRun> batch = run_members(p, opt, truth, first, std::min(side, opt.ensemble - first),
-                                               std::max(1, threads / side), together);
+    const int count = std::min(batch_size, opt.ensemble - first);
+    std::vector<MemberRun> batch =
+        run_members(p, opt, truth, first, count, std::min(side, count), std::max(1, threads / side), together);
     bool interrupted = false;
     for (auto& r : batch) {
       interrupted = interrupted || r.summary.interrupted;

@@ -754,7 +754,7 @@ TEST(Dip, AnEnsembleIsTheRegisteredMeanOfItsMembers) {
 
 TEST(Dip, EnsembleMembersSideBySideGiveTheOneThreadResult) {
   // With two threads the two members run at once, one thread each: the
-  // same computations as one after another on one thread, so the same
+  // same computations as taking turns on one thread, so the same
   // result bit for bit, whatever the timing; records tagged by member.
   const cv::Mat noisy = test::with_noise_of_peak(autocorrelation(render_glyph("latin-F", 16)), 0.03, 5);
   DipOptions o;
@@ -782,7 +782,7 @@ TEST(Dip, AnEnsembleStopsWhenItsFirstMemberStopsItself) {
   // stop at T = min(t_a, t_b) and each keeps its best iterate up to T (the
   // one a single run holds after iteration T: its checkpoint there), so the
   // ensemble is the registered mean of those; the same bits whether the
-  // members run one after the other or side by side.
+  // members take turns on one thread or run side by side.
   const cv::Mat noisy = test::with_noise_of_peak(autocorrelation(render_glyph("latin-F", 16)), 0.03, 5);
   DipOptions one;
   one.iterations = 300, one.threads = 1, one.polish_iterations = 0, one.holdout = 0, one.seed = 3;
@@ -818,9 +818,8 @@ TEST(Dip, AnEnsembleStopsWhenItsFirstMemberStopsItself) {
   EXPECT_NE(in_turn.termination.find("member " + std::to_string(limiting) + ", at its iteration " + std::to_string(T)),
             std::string::npos)
       << in_turn.termination;
-  // One after the other: the first member to its own stop (no limit yet
-  // known), the second to its own stop or to T, whichever comes first.
-  EXPECT_EQ(in_turn.records.size(), size_t(t_a + 1 + T + 1));
+  // On one thread the members take turns, an iteration each: both end at T.
+  EXPECT_EQ(in_turn.records.size(), size_t(2 * (T + 1)));
   two.threads = 2;
   const DipSummary side = solve_dip(noisy, two);
   EXPECT_EQ(side.ensemble_side_by_side, 2);
