@@ -930,10 +930,12 @@ DipSummary solve_ensemble(const DipProblem& p, const DipOptions& opt, const cv::
     cv::minMaxLoc(s.best, nullptr, &peak);
     if (peak > 0) members.push_back(s.best);
   }
-  if (limit != LONG_MAX)
+  if (limit != LONG_MAX) {
+    sum.ensemble_stop_iteration = limit, sum.ensemble_stop_member = together.limiting_member() + 1;
     sum.termination = runs[size_t(together.limiting_member())].summary.termination + " (member " +
-                      std::to_string(together.limiting_member() + 1) + ", at its iteration " + std::to_string(limit) +
+                      std::to_string(sum.ensemble_stop_member) + ", at its iteration " + std::to_string(limit) +
                       "; the ensemble stopped with it)";
+  }
   if (members.size() > 1) {
     // Twice: onto the first member, then onto that average, so no member's
     // own position and twin decide.

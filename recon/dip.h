@@ -184,6 +184,10 @@ struct DipSummary {
   int ensemble_members = 1;
   double ensemble_spread = 0;
   int ensemble_side_by_side = 1;  // members run at once (one per thread)
+  // Where the members stopped together: the iteration and the member (1-based)
+  // whose own rule stopped there (-1, 0: no member stopped itself).
+  long ensemble_stop_iteration = -1;
+  int ensemble_stop_member = 0;
   bool interrupted = false, diverged = false;
   std::string termination;
   std::string brief_report() const;

@@ -815,6 +815,8 @@ TEST(Dip, AnEnsembleStopsWhenItsFirstMemberStopsItself) {
   const DipSummary in_turn = solve_dip(noisy, two);
   EXPECT_LT(cv::norm(in_turn.best - expected, cv::NORM_INF), 1e-12 * cv::norm(expected, cv::NORM_INF));
   const int limiting = t_a < t_b ? 1 : 2;
+  EXPECT_EQ(in_turn.ensemble_stop_iteration, T);
+  EXPECT_EQ(in_turn.ensemble_stop_member, limiting);
   EXPECT_NE(in_turn.termination.find("member " + std::to_string(limiting) + ", at its iteration " + std::to_string(T)),
             std::string::npos)
       << in_turn.termination;
