@@ -39,13 +39,7 @@ def members(path):
 
 def own_stop(held, patience):
     """The iteration after which the rule stops the member (its last if never)."""
-    best, last = np.inf, 0
-    for t, v in enumerate(held):
-        if v < best * (1 - TOLERANCE):
-            best, last = v, t
-        if t - last >= patience:
-            return t
-    return len(held) - 1
+    return stalled_after(held, len(held), patience, patience)
 
 
 def kept(held, image, stop):

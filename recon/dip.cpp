@@ -817,6 +817,7 @@ constexpr int kMembersTakingTurns = 4;
 struct MemberRun {
   DipSummary summary;
   KeptIterates kept;
+  double started = 0;  // its start in the ensemble's time (its records' seconds are since then)
 
   // Its result at the ensemble's stop `limit`: its best iterate up to
   // there (LONG_MAX: the best of its whole run).
@@ -892,7 +893,6 @@ DipSummary solve_ensemble(const DipProblem& p, const DipOptions& opt, const cv::
   sum.ensemble_side_by_side = side;
   EnsembleStop together(opt.ensemble, opt.patience > 0 ? opt.patience : LONG_MAX);
   std::vector<MemberRun> runs;
-  std::vector<double> offsets;  // each member's start in the ensemble's time
   const int batch_size = side * kMembersTakingTurns;
   for (int first = 0; first < opt.ensemble; first += batch_size) {
     const double offset = since_start();
@@ -902,7 +902,7 @@ DipSummary solve_ensemble(const DipProblem& p, const DipOptions& opt, const cv::
     bool interrupted = false;
     for (auto& r : batch) {
       interrupted = interrupted || r.summary.interrupted;
-      offsets.push_back(offset);
+      r.started = offset;
       runs.push_back(std::move(r));
     }
     if (interrupted) break;
@@ -915,7 +915,7 @@ DipSummary solve_ensemble(const DipProblem& p, const DipOptions& opt, const cv::
     runs[k].stop_at(limit);
     const DipSummary& s = runs[k].summary;
     for (auto r : s.records) {
-      r.iter += iter_offset, r.seconds += offsets[k], r.start = int(k);
+      r.iter += iter_offset, r.seconds += runs[k].started, r.start = int(k);
       sum.records.push_back(r);
     }
     iter_offset += long(s.records.size());
