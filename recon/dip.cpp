@@ -120,7 +120,7 @@ std::vector<KeyDoc> DipOptions::describe(const DipOptions& d) {
       {"normalize", "string", default_text(d.normalize), "how the prediction is scaled onto the measurement: peak, peak_unmasked, sum or fit"},
       {"restarts", "int", default_text(d.restarts), "> 1: that many short trials from different seeds; the best at the held-out lags (else the lowest loss) continues"},
       {"restart_iterations", "int", default_text(d.restart_iterations), "length of each restart trial"},
-      {"ensemble", "int", default_text(d.ensemble), "> 1: that many independent runs (seeds seed, seed + 1, ...), registered and averaged, stopping when the first stops itself; side by side, one per thread, where there are threads"},
+      {"ensemble", "int", default_text(d.ensemble), "> 1: that many independent runs (seeds seed, seed + 1, ...), registered and averaged, stopping when the first stops itself (the others once a quarter of the patience without improving); side by side, one per thread, where there are threads"},
       {"init", "string", default_text(d.init), "random, or hio: first fit the output to an HIO reconstruction"},
       {"warm_iterations", "int", default_text(d.warm_iterations), "iterations of that fit (init: hio)"},
       {"threads", "int", default_text(d.threads), "LibTorch threads (0: as the process set them; `--threads`)"},
@@ -538,7 +538,7 @@ class DipRun {
   }
   bool advance(long it) {
     if (it >= opt_.iterations) return false;
-    if (together_ && it > together_->limit()) return stopped_with_the_ensemble();  // not one step too many
+    if (together_ && it > 0 && ended_with_the_ensemble(it - 1)) return false;  // not one step too many
     return iteration(it, *progress_);
   }
   DipSummary end(bool finish) {
@@ -688,17 +688,25 @@ class DipRun {
       return false;
     }
     together_->reached(member_, it);
-    return it < together_->limit() || stopped_with_the_ensemble();
+    return !ended_with_the_ensemble(it);
   }
 
-  bool stopped_with_the_ensemble() {
-    sum_.termination = "stopped with the ensemble at iteration " + std::to_string(together_->limit());
-    return false;
+  // Past its end under the ensemble's stop, `now` the last iteration run
+  // (it may have run ahead before the stop was known: its result is then
+  // its best up to the end, MemberRun::stop_at).
+  bool ended_with_the_ensemble(long now) {
+    const long end = improvements_.end(*together_, now);
+    if (end > now) return false;
+    sum_.termination = "ended at iteration " + std::to_string(end) + " with the ensemble (stopped at iteration " +
+                       std::to_string(together_->limit()) + "), " + std::to_string(together_->stall()) +
+                       " iterations without improving";
+    return true;
   }
 
  public:
   // As a member of an ensemble: the improvements its stop may fall back on.
   KeptIterates take_kept() { return std::move(kept_); }
+  Improvements take_improvements() { return std::move(improvements_); }
 
  private:
 
@@ -758,6 +766,7 @@ class DipRun {
     if (opt_.patience <= 0) return false;
     if (score < last_improve_ * (1 - opt_.tolerance)) {
       last_improve_ = score, last_improve_it_ = it;
+      improvements_.add(it);
       return false;
     }
     if (it - last_improve_it_ < opt_.patience) return false;
@@ -787,6 +796,7 @@ class DipRun {
   const int member_;
   std::unique_ptr<Progress> progress_;
   KeptIterates kept_;  // with `together_`: the improvements it may fall back on
+  Improvements improvements_;  // the stopping rule's, for the ensemble's stop
   DipSummary sum_;
   std::unique_ptr<Trial> trial_;
   torch::Tensor averaged_;  // dip.average's moving average of the outputs
@@ -817,12 +827,18 @@ constexpr int kMembersTakingTurns = 4;
 struct MemberRun {
   DipSummary summary;
   KeptIterates kept;
+  Improvements improvements;
   double started = 0;  // its start in the ensemble's time (its records' seconds are since then)
 
-  // Its result at the ensemble's stop `limit`: its best iterate up to
-  // there (LONG_MAX: the best of its whole run).
-  void stop_at(long limit) {
-    const KeptIterate* k = kept.at(limit);
+  // Its end under the ensemble's stop (LONG_MAX: it ran out of iterations,
+  // or was interrupted or diverged, first) and its best iterate up to there.
+  long stop(const EnsembleStop& together) {
+    const long end = improvements.end(together, long(summary.records.size()) - 1);
+    stop_at(end);
+    return end;
+  }
+  void stop_at(long end) {
+    const KeptIterate* k = kept.at(end);
     if (!k || k->iter == summary.best_iter) return;
     k->image.convertTo(summary.best, CV_64F);
     summary.best_iter = k->iter, summary.best_loss = k->loss, summary.best_holdout_error = k->holdout_error;
@@ -863,6 +879,7 @@ std::vector<MemberRun> run_members(const DipProblem& p, const DipOptions& opt, c
         MemberRun& m = out[size_t(l) + k * size_t(lanes)];
         m.summary = runs[k]->end(false);
         m.kept = runs[k]->take_kept();
+        m.improvements = runs[k]->take_improvements();
       }
     } catch (...) {
       failed[size_t(l)] = std::current_exception();
@@ -891,7 +908,7 @@ DipSummary solve_ensemble(const DipProblem& p, const DipOptions& opt, const cv::
   const int threads = torch_threads(), side = members_side_by_side(opt);
   DipSummary sum;
   sum.ensemble_side_by_side = side;
-  EnsembleStop together(opt.ensemble, opt.patience > 0 ? opt.patience : LONG_MAX);
+  EnsembleStop together(opt.ensemble, opt.patience > 0 ? opt.patience : LONG_MAX, opt.patience / 4);
   std::vector<MemberRun> runs;
   const int batch_size = side * kMembersTakingTurns;
   for (int first = 0; first < opt.ensemble; first += batch_size) {
@@ -912,7 +929,8 @@ DipSummary solve_ensemble(const DipProblem& p, const DipOptions& opt, const cv::
   std::vector<cv::Mat> members;
   long iter_offset = 0;
   for (size_t k = 0; k < runs.size(); ++k) {
-    runs[k].stop_at(limit);
+    const long end = runs[k].stop(together);
+    sum.ensemble_member_ends.push_back(end == LONG_MAX ? long(runs[k].summary.records.size()) - 1 : end);
     const DipSummary& s = runs[k].summary;
     for (auto r : s.records) {
       r.iter += iter_offset, r.seconds += runs[k].started, r.start = int(k);
@@ -934,7 +952,8 @@ DipSummary solve_ensemble(const DipProblem& p, const DipOptions& opt, const cv::
     sum.ensemble_stop_iteration = limit, sum.ensemble_stop_member = together.limiting_member() + 1;
     sum.termination = runs[size_t(together.limiting_member())].summary.termination + " (member " +
                       std::to_string(sum.ensemble_stop_member) + ", at its iteration " + std::to_string(limit) +
-                      "; the ensemble stopped with it)";
+                      "; the others ended once " + std::to_string(together.stall()) +
+                      " iterations without improving from there)";
   }
   if (members.size() > 1) {
     // Twice: onto the first member, then onto that average, so no member's

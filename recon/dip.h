@@ -68,9 +68,10 @@ struct DipOptions {
   // (docs/quality.md): the real estimates' reconstructions as
   // self-consistent as HIO's (with the band limit), the simulations as
   // accurate as one run. 1: a single run, half the time. The members stop
-  // together, when the first stops by its own rule (`patience`), each with
-  // its best iterate up to there (recon/ensemble_stop.h): the same result
-  // whatever the threads' timing.
+  // together: when the first stops by its own rule (`patience`), each other
+  // ends once it has gone a quarter of the patience without improving, each
+  // with its best iterate up to its end (recon/ensemble_stop.h): the same
+  // result whatever the threads' timing.
   int ensemble = 2;
   int restart_iterations = 200; // length of each trial
   std::string init = "random";  // "random", or "hio": first fit the net's output to an HIO reconstruction
@@ -188,6 +189,7 @@ struct DipSummary {
   // whose own rule stopped there (-1, 0: no member stopped itself).
   long ensemble_stop_iteration = -1;
   int ensemble_stop_member = 0;
+  std::vector<long> ensemble_member_ends;  // each member's last iteration counted (its best up to there kept)
   bool interrupted = false, diverged = false;
   std::string termination;
   std::string brief_report() const;

@@ -4,9 +4,10 @@
 
 namespace iic {
 
-EnsembleStop::EnsembleStop(int members, long earliest_own_stop)
+EnsembleStop::EnsembleStop(int members, long earliest_own_stop, long stall)
     : passed_(static_cast<size_t>(std::max(members, 1)), std::max(earliest_own_stop, 0L) - 1),
-      done_(passed_.size(), false) {}
+      done_(passed_.size(), false),
+      stall_(std::max(stall, 1L)) {}
 
 void EnsembleStop::reached(int m, long it) {
   std::lock_guard<std::mutex> lock(m_);
@@ -42,6 +43,20 @@ long EnsembleStop::settled() const {
   for (size_t m = 0; m < passed_.size(); ++m)
     if (!done_[m]) s = std::min(s, passed_[m] + 1);
   return s;
+}
+
+long Improvements::stalled_from(long from, long stall, long now) const {
+  auto next = std::upper_bound(its_.begin(), its_.end(), from);
+  const long last = next == its_.begin() ? 0 : *(next - 1);  // at or before `from`
+  long t = std::max(from, last + stall);
+  // An improvement at or before t restarts the count from it.
+  for (; next != its_.end() && *next <= t; ++next) t = *next + stall;
+  return t <= now ? t : LONG_MAX;
+}
+
+long Improvements::end(const EnsembleStop& stop, long now) const {
+  const long T = stop.limit();
+  return T == LONG_MAX ? LONG_MAX : stalled_from(T, stop.stall(), now);
 }
 
 void KeptIterates::add(KeptIterate k, long settled) {

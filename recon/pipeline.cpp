@@ -335,7 +335,8 @@ MethodOutcome run_dip_method(const ReconstructOutcome& out, const DipOptions& di
   if (d.ensemble > 1)
     m.details["ensemble"] = {{"members", s.ensemble_members}, {"seeds", {d.seed, d.seed + uint64_t(d.ensemble) - 1}},
                              {"spread", s.ensemble_spread}, {"side_by_side", s.ensemble_side_by_side},
-                             {"stopped_at", {{"iteration", s.ensemble_stop_iteration}, {"member", s.ensemble_stop_member}}}};
+                             {"stopped_at", {{"iteration", s.ensemble_stop_iteration}, {"member", s.ensemble_stop_member}}},
+                             {"member_ends", s.ensemble_member_ends}};
   m.details["total_variation"] = {{"weight", s.tv_weight}, {"noise_fourier_error", s.noise_error}};
   m.details["band_limit"] = {{"sigmas", d.band_limit}, {"applied", s.band_limited}, {"removed_energy_fraction", s.band_removed_fraction}};
   if (d.polish_iterations > 0) {

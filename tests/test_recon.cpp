@@ -2,6 +2,8 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <climits>
+#include <random>
 
 #include <opencv2/imgproc.hpp>
 
@@ -86,7 +88,7 @@ TEST(EnsembleStop, TheLimitIsTheLeastOwnStopInWhateverOrderTheMembersReport) {
   const std::vector<long> own = {700, 420, 900};
   std::vector<int> order = {0, 1, 2};
   do {
-    EnsembleStop stop(3, 200);
+    EnsembleStop stop(3, 200, 50);
     EXPECT_EQ(stop.limit(), LONG_MAX);
     EXPECT_EQ(stop.limiting_member(), -1);
     for (int m : order) stop.stopped_itself(m, own[size_t(m)]);
@@ -99,7 +101,7 @@ TEST(EnsembleStop, SettledIsWhatNoOwnStopStillToComeCanUndercut) {
   // No member's rule stops it before its patience (200); a member that has
   // passed iteration p can stop no earlier than p + 1; a member that ended
   // for another reason (budget, divergence, the ensemble) stops nothing.
-  EnsembleStop stop(2, 200);
+  EnsembleStop stop(2, 200, 50);
   EXPECT_EQ(stop.settled(), 200);  // neither has started
   stop.reached(0, 150);
   EXPECT_EQ(stop.settled(), 200);
@@ -111,7 +113,7 @@ TEST(EnsembleStop, SettledIsWhatNoOwnStopStillToComeCanUndercut) {
   EXPECT_EQ(stop.settled(), 510);  // it cannot any more
   stop.finished(1);
   EXPECT_EQ(stop.settled(), 510);
-  EnsembleStop never(2, LONG_MAX);  // patience 0: no member stops itself
+  EnsembleStop never(2, LONG_MAX, 50);  // patience 0: no member stops itself
   never.reached(0, 1000);
   EXPECT_EQ(never.settled(), LONG_MAX);
 }
@@ -137,6 +139,41 @@ TEST(KeptIterates, AtAnyLimitNotBelowSettledGiveTheUnprunedListsAnswer) {
     }
   }
   EXPECT_EQ(kept.size(), 2u);  // 450 (the last at or before 500) and 800
+}
+
+TEST(Improvements, AMembersEndIsItsFirstStallFromTheStopAsAScanFindsIt) {
+  // Random improvement histories against a scan of every iteration from
+  // `from`: the first t whose last improvement (iteration 0 at the
+  // latest) is `stall` or more before it; unknown (LONG_MAX) while the
+  // history so far does not reach it.
+  std::mt19937 rng(7);
+  for (int trial = 0; trial < 200; ++trial) {
+    const long n = 20 + long(rng() % 200), stall = 1 + long(rng() % 12);
+    std::vector<bool> improved(size_t(n), false);
+    improved[0] = true;
+    Improvements imp;
+    for (long t = 0; t < n; ++t) {
+      if (t > 0) improved[size_t(t)] = rng() % 4 == 0 || (trial % 3 == 0 && t < n / 2);
+      if (improved[size_t(t)]) imp.add(t);
+      for (long from = 0; from <= t; ++from) {
+        long expected = LONG_MAX, last = 0;
+        for (long u = 0; u <= t && expected == LONG_MAX; ++u) {
+          if (improved[size_t(u)]) last = u;
+          if (u >= from && u - last >= stall) expected = u;
+        }
+        ASSERT_EQ(imp.stalled_from(from, stall, t), expected)
+            << "trial " << trial << ", from " << from << ", now " << t << ", stall " << stall;
+      }
+    }
+  }
+  // Through the ensemble's stop: unknown before it has a limit.
+  EnsembleStop stop(2, 8, 3);
+  Improvements imp;
+  for (long t : {0, 2, 9, 11}) imp.add(t);
+  EXPECT_EQ(imp.end(stop, 20), LONG_MAX);
+  stop.stopped_itself(1, 10);
+  EXPECT_EQ(imp.end(stop, 13), LONG_MAX);  // 11 improved: 14 is the first stall, not yet run
+  EXPECT_EQ(imp.end(stop, 20), 14);
 }
 
 TEST(Hio, RecoversACleanObject) {

@@ -779,15 +779,18 @@ TEST(Dip, EnsembleMembersSideBySideGiveTheOneThreadResult) {
 
 TEST(Dip, AnEnsembleStopsWhenItsFirstMemberStopsItself) {
   // Each member alone stops by its own rule at t_a and t_b; together they
-  // stop at T = min(t_a, t_b) and each keeps its best iterate up to T (the
-  // one a single run holds after iteration T: its checkpoint there), so the
-  // ensemble is the registered mean of those; the same bits whether the
-  // members take turns on one thread or run side by side.
+  // stop at T = min(t_a, t_b): the other ends at e, the first iteration from
+  // T on that has gone a quarter of the patience without improving (found
+  // here from its own run's trace), each keeping its best iterate up to its
+  // end (the one a single run holds after that iteration: its checkpoint
+  // there), so the ensemble is the registered mean of those; the same bits
+  // whether the members take turns on one thread or run side by side.
   const cv::Mat noisy = test::with_noise_of_peak(autocorrelation(render_glyph("latin-F", 16)), 0.03, 5);
   DipOptions one;
-  one.iterations = 300, one.threads = 1, one.polish_iterations = 0, one.holdout = 0, one.seed = 3;
-  one.patience = 8, one.tolerance = 0.01;  // the loss watched; stops early
+  one.iterations = 300, one.threads = 1, one.polish_iterations = 0, one.holdout = 0, one.seed = 6;
+  one.patience = 16, one.tolerance = 0.01;  // the loss watched; stops early
   one.band_limit = -1, one.ensemble = 1;
+  const long stall = one.patience / 4;
   const auto best_after = [&](uint64_t seed, long at) {
     DipOptions o = one;
     o.seed = seed, o.checkpoint_every = 1;
@@ -796,16 +799,34 @@ TEST(Dip, AnEnsembleStopsWhenItsFirstMemberStopsItself) {
       if (it == at) kept = best.clone();
     };
     const DipSummary s = solve_dip(noisy, o);
-    return std::make_tuple(kept, long(s.records.size()) - 1, s.best);
+    return std::make_pair(kept, s);
   };
-  const auto [unused_a, t_a, alone_a] = best_after(3, -1);
-  const auto [unused_b, t_b, alone_b] = best_after(4, -1);
+  // The first iteration from T on at least `stall` after the last
+  // improvement of the watched loss by the tolerance.
+  const auto end_from = [&](const DipSummary& s, long T) {
+    double last = 1e300;
+    long last_it = 0;
+    for (const auto& r : s.records) {
+      if (r.loss < last * (1 - one.tolerance)) last = r.loss, last_it = r.iter;
+      if (r.iter >= T && r.iter - last_it >= stall) return r.iter;
+    }
+    return long(s.records.size()) - 1;
+  };
+  const DipSummary alone_a = best_after(6, -1).second, alone_b = best_after(7, -1).second;
+  const long t_a = long(alone_a.records.size()) - 1, t_b = long(alone_b.records.size()) - 1;
   ASSERT_NE(t_a, t_b) << "the two seeds should stop at different iterations for this test";
   ASSERT_LT(std::max(t_a, t_b), one.iterations - 1) << "both should stop by their own rule";
-  const long T = std::min(t_a, t_b);
-  const cv::Mat a = std::get<0>(best_after(3, T)), b = std::get<0>(best_after(4, T));
-  // The later member improved after T: stopping it there changes its result.
-  ASSERT_GT(cv::norm((t_a > t_b ? alone_a : alone_b) - (t_a > t_b ? a : b), cv::NORM_INF), 0.0);
+  const long T = std::min(t_a, t_b), e_a = end_from(alone_a, T), e_b = end_from(alone_b, T);
+  EXPECT_EQ(std::min(e_a, e_b), T);  // the first member ends where it stopped itself
+  const long e_later = std::max(e_a, e_b);
+  ASSERT_GT(e_later, T) << "the later member should still improve at T for this test";
+  ASSERT_LT(e_later, std::max(t_a, t_b)) << "and stall before its own stop";
+  const cv::Mat a = best_after(6, e_a).first, b = best_after(7, e_b).first;
+  // The later member improved after T: stopping it there (or at its own
+  // stop) changes its result.
+  const cv::Mat later = t_a > t_b ? a : b;
+  ASSERT_GT(cv::norm(best_after(t_a > t_b ? 6 : 7, T).first - later, cv::NORM_INF), 0.0);
+  ASSERT_GT(cv::norm((t_a > t_b ? alone_a : alone_b).best - later, cv::NORM_INF), 0.0);
   auto mean_onto = [&](const cv::Mat& ref) {
     return (register_to_truth(a, ref).aligned + register_to_truth(b, ref).aligned) / 2.0;
   };
@@ -817,15 +838,17 @@ TEST(Dip, AnEnsembleStopsWhenItsFirstMemberStopsItself) {
   const int limiting = t_a < t_b ? 1 : 2;
   EXPECT_EQ(in_turn.ensemble_stop_iteration, T);
   EXPECT_EQ(in_turn.ensemble_stop_member, limiting);
+  EXPECT_EQ(in_turn.ensemble_member_ends, (std::vector<long>{e_a, e_b}));
   EXPECT_NE(in_turn.termination.find("member " + std::to_string(limiting) + ", at its iteration " + std::to_string(T)),
             std::string::npos)
       << in_turn.termination;
-  // On one thread the members take turns, an iteration each: both end at T.
-  EXPECT_EQ(in_turn.records.size(), size_t(2 * (T + 1)));
+  // On one thread the members take turns, an iteration each: each ends at its end.
+  EXPECT_EQ(in_turn.records.size(), size_t(e_a + 1 + e_b + 1));
   two.threads = 2;
   const DipSummary side = solve_dip(noisy, two);
   EXPECT_EQ(side.ensemble_side_by_side, 2);
   EXPECT_EQ(cv::norm(side.best - in_turn.best, cv::NORM_INF), 0.0);
+  EXPECT_EQ(side.ensemble_member_ends, in_turn.ensemble_member_ends);
 }
 
 TEST(Dip, TheBandLimitFiltersTheResultByTheMeasuredSpectrum) {
