@@ -11,6 +11,9 @@ cd "$(dirname "$0")/.."
 OUT=${1:?usage: bench/real_consistency.sh OUT_DIR [iic batch options]}
 shift
 IIC=${IIC:-build/bin/iic}
+# FFTW estimate plans: HIO's figures the same on every machine (measured
+# plans differ from machine to machine, and HIO lands elsewhere with them).
+export IIC_FFTW_PLANNER=estimate
 [ -d ../shared/data/metzler ] || { echo "real_consistency: ../shared/data/metzler is absent" >&2; exit 1; }
 args=("$@")
 [[ " ${args[*]-} " == *" --method "* ]] || args+=(--method both)

@@ -14,6 +14,9 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:?usage: real_data_table.sh OUT_DIR}
 IIC=${IIC:-build/bin/iic}
+# FFTW estimate plans: HIO's figures the same on every machine (measured
+# plans differ from machine to machine, and HIO lands elsewhere with them).
+export IIC_FFTW_PLANNER=estimate
 [ -d ../shared/data/metzler ] || { echo "real_data_table: ../shared/data/metzler is absent" >&2; exit 1; }
 for tag in cond raw; do
   extra=()

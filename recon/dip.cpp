@@ -819,6 +819,12 @@ cv::Mat registered_mean(const std::vector<cv::Mat>& members, const cv::Mat& refe
 // two-thread run (docs/reconstruction.md). With one thread: they take turns on it.
 int members_side_by_side(const DipOptions& opt) { return std::max(1, std::min(opt.ensemble, torch_threads())); }
 
+// From the ensemble's stop, a member ends once it has gone patience /
+// kStallDivisor iterations without improving (a quarter: chosen by replaying rules on
+// the pick set's traces, docs/quality.md "The ensemble stops with its first
+// member"; the whole patience would be each member to its own stop).
+constexpr int kStallDivisor = 4;
+
 // At most this many members take turns on one thread (each holds its
 // network, Adam's moments and activations in memory at once).
 constexpr int kMembersTakingTurns = 4;
@@ -908,7 +914,8 @@ DipSummary solve_ensemble(const DipProblem& p, const DipOptions& opt, const cv::
   const int threads = torch_threads(), side = members_side_by_side(opt);
   DipSummary sum;
   sum.ensemble_side_by_side = side;
-  EnsembleStop together(opt.ensemble, opt.patience > 0 ? opt.patience : LONG_MAX, opt.patience / 4);
+  EnsembleStop together(opt.ensemble, opt.patience > 0 ? opt.patience : LONG_MAX,
+                        opt.patience / kStallDivisor);
   std::vector<MemberRun> runs;
   const int batch_size = side * kMembersTakingTurns;
   for (int first = 0; first < opt.ensemble; first += batch_size) {
