@@ -12,8 +12,11 @@ wall time side by side) against the run's. Rules: each member's patience P
 (no relative improvement of the held-out error by 1e-4 in P iterations), and
 both members ending at the first one's own stop plus M iterations, and from
 the first one's stop each other member ending once it has gone S iterations
-without improving (a member still improving goes on). Run on
-traces made with the rule "each member to its own stop" (patience 200).
+without improving (a member still improving goes on; the current
+build's rule, with S = 50). Run on traces made with the rule "each member
+to its own stop" (patience 200; a build before the shared stop): the
+current build's traces end at each member's end, so a rule that would run
+a member longer cannot be replayed on them.
 Bench-only: needs python3-numpy.
 """
 import csv
@@ -23,6 +26,7 @@ import sys
 import numpy as np
 
 TOLERANCE = 1e-4
+ITERATIONS = 1500  # dip.iterations' default: a member that ran them all ended by itself
 PATIENCES = (200, 150, 100, 50)
 MARGINS = (0, 50, 100)
 STALLS = (50, 100)
@@ -86,10 +90,26 @@ def together(patience, margin):
     return stops
 
 
+def to_own_stop(m, patience=200):
+    """Each member's trace runs to its own stop or the iteration budget
+    (else a shared stop cut it short, and no rule can be replayed on it)."""
+    def ended_itself(held):
+        best, last = np.inf, 0
+        for t, v in enumerate(held):
+            if v < best * (1 - TOLERANCE):
+                best, last = v, t
+        return len(held) - 1 - last >= patience or len(held) >= ITERATIONS
+    return all(ended_itself(h) for h, _ in m)
+
+
 for folder in sys.argv[1:]:
     runs = [m for f in sorted(glob.glob(folder + "/*/trace_dip.csv")) for m in [members(f)] if len(m) == 2]
+    cut = [m for m in runs if not to_own_stop(m)]
+    runs = [m for m in runs if to_own_stop(m)]
+    if cut:
+        print(f"{folder}: {len(cut)} runs left out: a member's trace ends before its own stop (a shared stop's run)")
     if not runs:
-        print(f"{folder}: no two-member DIP traces with a truth")
+        print(f"{folder}: no two-member DIP traces with a truth that run to each member's own stop")
         continue
     base, base_its = replay(runs, each_alone(200))
     print(f"{folder}: {len(runs)} runs; each member to its own stop (patience 200): {np.median(base):.3f}")
