@@ -787,7 +787,7 @@ TEST(Dip, AnEnsembleStopsWhenItsFirstMemberStopsItself) {
   // whether the members take turns on one thread or run side by side.
   const cv::Mat noisy = test::with_noise_of_peak(autocorrelation(render_glyph("latin-F", 16)), 0.03, 5);
   DipOptions one;
-  one.iterations = 300, one.threads = 1, one.polish_iterations = 0, one.holdout = 0, one.seed = 6;
+  one.iterations = 300, one.threads = 1, one.polish_iterations = 0, one.holdout = 0;
   one.patience = 16, one.tolerance = 0.01;  // the loss watched; stops early
   one.band_limit = -1, one.ensemble = 1;
   const long stall = one.patience / 4;
@@ -812,27 +812,38 @@ TEST(Dip, AnEnsembleStopsWhenItsFirstMemberStopsItself) {
     }
     return long(s.records.size()) - 1;
   };
-  const DipSummary alone_a = best_after(6, -1).second, alone_b = best_after(7, -1).second;
-  const long t_a = long(alone_a.records.size()) - 1, t_b = long(alone_b.records.size()) - 1;
-  ASSERT_NE(t_a, t_b) << "the two seeds should stop at different iterations for this test";
-  ASSERT_LT(std::max(t_a, t_b), one.iterations - 1) << "both should stop by their own rule";
-  const long T = std::min(t_a, t_b), e_a = end_from(alone_a, T), e_b = end_from(alone_b, T);
+  // Members seed and seed + 1 (an ensemble's), for the first seed whose
+  // pair tells the rule from its neighbours: both stop themselves, at
+  // different iterations, and the later member, still improving at T,
+  // finds a better iterate before its end and another after it. Several
+  // candidates, so that another CPU's rounding does not leave the test
+  // without a case (on AVX-512 the first already serves).
+  uint64_t seed = 0;
+  long t_a = 0, t_b = 0, T = 0, e_a = 0, e_b = 0;
+  cv::Mat a, b;
+  for (uint64_t s : {6, 3, 7, 9, 12}) {
+    const DipSummary alone_a = best_after(s, -1).second, alone_b = best_after(s + 1, -1).second;
+    t_a = long(alone_a.records.size()) - 1, t_b = long(alone_b.records.size()) - 1;
+    if (t_a == t_b || std::max(t_a, t_b) >= one.iterations - 1) continue;
+    T = std::min(t_a, t_b), e_a = end_from(alone_a, T), e_b = end_from(alone_b, T);
+    const long e_later = std::max(e_a, e_b);
+    if (e_later <= T || e_later >= std::max(t_a, t_b)) continue;
+    a = best_after(s, e_a).first, b = best_after(s + 1, e_b).first;
+    const cv::Mat later = t_a > t_b ? a : b;
+    if (cv::norm(best_after(t_a > t_b ? s : s + 1, T).first - later, cv::NORM_INF) == 0.0 ||
+        cv::norm((t_a > t_b ? alone_a : alone_b).best - later, cv::NORM_INF) == 0.0)
+      continue;
+    seed = s;
+    break;
+  }
+  ASSERT_NE(seed, 0u) << "no candidate seed pair tells the rule from stopping at T or at the own stops";
   EXPECT_EQ(std::min(e_a, e_b), T);  // the first member ends where it stopped itself
-  const long e_later = std::max(e_a, e_b);
-  ASSERT_GT(e_later, T) << "the later member should still improve at T for this test";
-  ASSERT_LT(e_later, std::max(t_a, t_b)) << "and stall before its own stop";
-  const cv::Mat a = best_after(6, e_a).first, b = best_after(7, e_b).first;
-  // The later member improved after T: stopping it there (or at its own
-  // stop) changes its result.
-  const cv::Mat later = t_a > t_b ? a : b;
-  ASSERT_GT(cv::norm(best_after(t_a > t_b ? 6 : 7, T).first - later, cv::NORM_INF), 0.0);
-  ASSERT_GT(cv::norm((t_a > t_b ? alone_a : alone_b).best - later, cv::NORM_INF), 0.0);
   auto mean_onto = [&](const cv::Mat& ref) {
     return (register_to_truth(a, ref).aligned + register_to_truth(b, ref).aligned) / 2.0;
   };
   const cv::Mat expected = mean_onto(mean_onto(a));
   DipOptions two = one;
-  two.ensemble = 2;
+  two.ensemble = 2, two.seed = seed;
   const DipSummary in_turn = solve_dip(noisy, two);
   EXPECT_LT(cv::norm(in_turn.best - expected, cv::NORM_INF), 1e-12 * cv::norm(expected, cv::NORM_INF));
   const int limiting = t_a < t_b ? 1 : 2;
