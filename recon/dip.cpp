@@ -693,7 +693,7 @@ class DipRun {
 
   // Past its end under the ensemble's stop, `now` the last iteration run
   // (it may have run ahead before the stop was known: its result is then
-  // its best up to the end, MemberRun::stop_at).
+  // its best up to the end, MemberRun::stop).
   bool ended_with_the_ensemble(long now) {
     const long end = improvements_.end(*together_, now);
     if (end > now) return false;
@@ -765,11 +765,11 @@ class DipRun {
   bool converged(double score, long it) {
     if (opt_.patience <= 0) return false;
     if (score < last_improve_ * (1 - opt_.tolerance)) {
-      last_improve_ = score, last_improve_it_ = it;
+      last_improve_ = score;
       improvements_.add(it);
       return false;
     }
-    if (it - last_improve_it_ < opt_.patience) return false;
+    if (it - improvements_.last() < opt_.patience) return false;
     sum_.termination = std::string("converged: no relative improvement of the ") +
                        (validating() ? "held-out error" : "loss") + " by " + std::to_string(opt_.tolerance) + " in " +
                        std::to_string(opt_.patience) + " iterations";
@@ -796,13 +796,12 @@ class DipRun {
   const int member_;
   std::unique_ptr<Progress> progress_;
   KeptIterates kept_;  // with `together_`: the improvements it may fall back on
-  Improvements improvements_;  // the stopping rule's, for the ensemble's stop
+  Improvements improvements_;  // the stopping rule's (and the ensemble's stop's)
   DipSummary sum_;
   std::unique_ptr<Trial> trial_;
   torch::Tensor averaged_;  // dip.average's moving average of the outputs
   TruthRegistrar registrar_{truth_};  // the trace's image errors
   double best_loss_ = 1e300, min_loss_ = 1e300, first_loss_ = 0, last_improve_ = 1e300, best_score_ = 1e300;
-  long last_improve_it_ = 0;
   int above_ = 0;
 };
 
@@ -836,18 +835,18 @@ struct MemberRun {
   Improvements improvements;
   double started = 0;  // its start in the ensemble's time (its records' seconds are since then)
 
-  // Its end under the ensemble's stop (LONG_MAX: it ran out of iterations,
-  // or was interrupted or diverged, first) and its best iterate up to there.
+  // Its end under the ensemble's stop (its last iteration where it ran out
+  // of iterations, or was interrupted or diverged, first); its result
+  // becomes its best iterate up to there.
   long stop(const EnsembleStop& together) {
-    const long end = improvements.end(together, long(summary.records.size()) - 1);
-    stop_at(end);
-    return end;
-  }
-  void stop_at(long end) {
+    const long last = long(summary.records.size()) - 1;
+    const long end = std::min(improvements.end(together, last), last);
     const KeptIterate* k = kept.at(end);
-    if (!k || k->iter == summary.best_iter) return;
-    k->image.convertTo(summary.best, CV_64F);
-    summary.best_iter = k->iter, summary.best_loss = k->loss, summary.best_holdout_error = k->holdout_error;
+    if (k && k->iter != summary.best_iter) {
+      k->image.convertTo(summary.best, CV_64F);
+      summary.best_iter = k->iter, summary.best_loss = k->loss, summary.best_holdout_error = k->holdout_error;
+    }
+    return end;
   }
 };
 
@@ -936,8 +935,7 @@ DipSummary solve_ensemble(const DipProblem& p, const DipOptions& opt, const cv::
   std::vector<cv::Mat> members;
   long iter_offset = 0;
   for (size_t k = 0; k < runs.size(); ++k) {
-    const long end = runs[k].stop(together);
-    sum.ensemble_member_ends.push_back(end == LONG_MAX ? long(runs[k].summary.records.size()) - 1 : end);
+    sum.ensemble_member_ends.push_back(runs[k].stop(together));
     const DipSummary& s = runs[k].summary;
     for (auto r : s.records) {
       r.iter += iter_offset, r.seconds += runs[k].started, r.start = int(k);

@@ -59,6 +59,7 @@ class EnsembleStop {
 class Improvements {
  public:
   void add(long it) { its_.push_back(it); }  // in increasing order
+  long last() const { return its_.empty() ? 0 : its_.back(); }  // 0 before any
   // The first iteration t >= from whose last improvement is at least
   // `stall` iterations before it, if that is at most `now`, the last
   // iteration run (later improvements could still move it): else LONG_MAX.
