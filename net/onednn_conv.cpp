@@ -64,6 +64,14 @@ struct ConvPlan : torch::CustomClassHolder {
   Reorder data_diff_dst, data_weights, data_diff_src;  // dy -> diff_dst, w -> weights, diff_src -> dx
   Reorder wts_src, wts_diff_dst, wts_diff_weights;     // x -> src, dy -> diff_dst, diff_weights -> dw
   bool optimised = true;  // false: some pass has only oneDNN's reference kernel here
+  // The up-sampling's forward as a 1x1 convolution to 4 Cout channels (one
+  // per kernel tap) on the input's grid, then each tap's channels put in
+  // place: oneDNN's deconvolution forward runs at a fifth of its backward
+  // passes' rate at these shapes.
+  bool up_as_1x1 = false;
+  dnnl::convolution_forward up_fwd;
+  memory::desc up_scratch;
+  Reorder up_src, up_weights, up_dst;  // x -> src; [4 Cout, Cin, 1, 1] plain -> weights; dst -> the caller's layout
   // Profiler names of its three passes (iic_bench dip --profile).
   const char *fwd_name = "", *data_name = "", *weights_name = "";
 };
@@ -158,15 +166,37 @@ c10::intrusive_ptr<ConvPlan> plan_from(dnnl::algorithm alg, const memory::dims& 
   return plan;
 }
 
+// The up-sampling's forward as a 1x1 convolution (ConvPlan::up_as_1x1), in
+// the layouts it asks for whatever the caller's, so that plain and blocked
+// callers get the same arithmetic (and bits) on every CPU.
+void add_up_as_1x1(ConvPlan& plan, int64_t B, int64_t cin, int64_t cout, int64_t H, int64_t W, int64_t block) {
+  const auto f32 = memory::data_type::f32;
+  const memory::dims src_d = {B, cin, H, W}, dst_d = {B, 4 * cout, H, W};
+  const dnnl::convolution_forward::primitive_desc pd(
+      dnnl::convolution_forward::desc(dnnl::prop_kind::forward_training, dnnl::algorithm::convolution_direct,
+                                      memory::desc(src_d, f32, Tag::any), memory::desc({4 * cout, cin, 1, 1}, f32, Tag::any),
+                                      memory::desc(dst_d, f32, Tag::any), {1, 1}, {0, 0}, {0, 0}),
+      user_scratchpad(), cpu_engine());
+  if (is_reference(pd.impl_info_str())) return;
+  plan.up_fwd = dnnl::convolution_forward(pd);
+  plan.up_scratch = pd.scratchpad_desc();
+  plan.up_src = Reorder(activation_desc(src_d, block), pd.src_desc());
+  plan.up_weights = Reorder(memory::desc({4 * cout, cin, 1, 1}, f32, Tag::oihw), pd.weights_desc());
+  plan.up_dst = Reorder(pd.dst_desc(), activation_desc(dst_d, block));
+  plan.up_as_1x1 = true;
+}
+
 c10::intrusive_ptr<ConvPlan> make_plan(const Key& k) {
   const auto [op, B, cin, cout, H, W, stored, block] = k;
   if (op == Op::up2x2) {
     // LibTorch's transposed-convolution weights are [Cin, Cout, 2, 2]:
     // oneDNN's (Cout, Cin, kh, kw) stored input-channel first.
     const memory::dims w_d = {cout, cin, 2, 2};
-    return plan_from<dnnl::deconvolution_forward, dnnl::deconvolution_backward_data, dnnl::deconvolution_backward_weights>(
+    auto plan = plan_from<dnnl::deconvolution_forward, dnnl::deconvolution_backward_data, dnnl::deconvolution_backward_weights>(
         dnnl::algorithm::deconvolution_direct, {B, cin, H, W}, w_d, {B, cout, 2 * H, 2 * W}, {2, 2}, {0, 0},
         memory::desc(w_d, memory::data_type::f32, Tag::iohw), block);
+    add_up_as_1x1(*plan, B, cin, cout, H, W, block);
+    return plan;
   }
   // The caller's weight layout: plain OIHW, or the stored one.
   return plan_from<dnnl::convolution_forward, dnnl::convolution_backward_data, dnnl::convolution_backward_weights>(
@@ -223,10 +253,52 @@ torch::Tensor from_layout(const Reorder& r, const torch::Tensor& blocked, torch:
 }
 
 // A plain tensor in a primitive's layout, reusing `done` (the same plain
-// tensor already in layout `done_layout`) where the layouts agree.
+// tensor already in layout `done_layout`; undefined: none) where the layouts agree.
 torch::Tensor in_layout(const Reorder& r, const torch::Tensor& plain, const torch::Tensor& done,
                         const memory::desc& done_layout, dnnl::stream& s) {
-  return r.to == done_layout ? done : to_layout(r, plain, s);
+  return done.defined() && r.to == done_layout ? done : to_layout(r, plain, s);
+}
+
+// tmp [B, 4 Cout / b, H, W, b] (tap k = 2 dy + dx first; b = 1: plain
+// NCHW) -> y [B, Cout / b, 2H, 2W, b], each value plus its channel's bias:
+// the sum over the input channels, then the bias, as oneDNN's
+// deconvolution adds it.
+template <int64_t b>
+void place_taps(const float* tmp, const float* bias, float* y, int64_t B, int64_t cb, int64_t H, int64_t W) {
+  at::parallel_for(0, B * cb * H, 1, [&](int64_t lo, int64_t hi) {
+    for (int64_t row = lo; row < hi; ++row) {
+      const int64_t i = row % H, c = (row / H) % cb, n = row / (H * cb);
+      const float* bb = bias + c * b;
+      for (int64_t k = 0; k < 4; ++k) {
+        const float* src = tmp + (((n * 4 + k) * cb + c) * H + i) * W * b;
+        float* dst = y + (((n * cb + c) * 2 * H + 2 * i + k / 2) * 2 * W + k % 2) * b;
+        for (int64_t j = 0; j < W; ++j, src += b, dst += 2 * b)
+          for (int64_t l = 0; l < b; ++l) dst[l] = src[l] + bb[l];
+      }
+    }
+  });
+}
+
+torch::Tensor up_forward_as_1x1(const ConvPlan& plan, const torch::Tensor& x, const torch::Tensor& w, const torch::Tensor& b,
+                                dnnl::stream& s) {
+  // [Cin, Cout, 2, 2] -> [2, 2, Cout, Cin]: output channel k Cout + o is tap k of channel o.
+  const int64_t cin = w.size(0), cout = w.size(1);
+  const torch::Tensor w1 = w.permute({2, 3, 1, 0}).contiguous().view({4 * cout, cin, 1, 1});
+  const torch::Tensor src = to_layout(plan.up_src, x, s), wts = to_layout(plan.up_weights, w1, s);
+  torch::Tensor dst = buffer_for(plan.up_dst.from);
+  execute(plan.fwd_name, plan.up_fwd, plan.up_scratch, s,
+          {{DNNL_ARG_SRC, wrap(plan.up_src.to, src)}, {DNNL_ARG_WEIGHTS, wrap(plan.up_weights.to, wts)},
+           {DNNL_ARG_DST, wrap(plan.up_dst.from, dst)}});
+  const torch::Tensor tmp = to_layout(plan.up_dst, dst, s);
+  const auto& o = plan.out_sizes;  // [B, Cout, 2H, 2W] or blocked [B, Cout / b, 2H, 2W, b]
+  torch::Tensor y = torch::empty(o);
+  const int64_t blk = o.size() == 5 ? o[4] : 1, B = o[0], cb = o[1], H = o[2] / 2, W = o[3] / 2;
+  const float *t = tmp.data_ptr<float>(), *bias = b.data_ptr<float>();
+  float* out = y.data_ptr<float>();
+  if (blk == 16) place_taps<16>(t, bias, out, B, cb, H, W);
+  else if (blk == 8) place_taps<8>(t, bias, out, B, cb, H, W);
+  else place_taps<1>(t, bias, out, B, cb, H, W);
+  return y;
 }
 
 struct OneDnnConvFunction : public torch::autograd::Function<OneDnnConvFunction> {
@@ -235,6 +307,12 @@ struct OneDnnConvFunction : public torch::autograd::Function<OneDnnConvFunction>
     const torch::Tensor x = x_in.contiguous(), w = w_in.contiguous();
     const torch::Tensor b = b_in.contiguous();
     dnnl::stream s(cpu_engine());
+    if (plan->up_as_1x1) {
+      torch::Tensor y = up_forward_as_1x1(*plan, x, w, b, s);
+      ctx->save_for_backward({x, w, torch::Tensor(), torch::Tensor()});  // no forward layouts to share
+      ctx->saved_data["plan"] = c10::IValue::make_capsule(plan);
+      return y;
+    }
     const torch::Tensor src = to_layout(plan->fwd_src, x, s);
     const torch::Tensor wts = to_layout(plan->fwd_weights, w, s);
     torch::Tensor dst = buffer_for(plan->fwd_dst.from);

@@ -2,6 +2,7 @@ add_library(iic_recon
   dip.cpp
   ensemble_stop.cpp
   fused_adam.cpp
+  gaussian_noise.cpp
   hio.cpp
   metrics.cpp
   pipeline.cpp
@@ -15,6 +16,7 @@ target_link_libraries(iic_recon
 # runtime); no errno from sqrt and no trapping compares, either of which
 # keeps those loops scalar (nothing here reads errno or FP exceptions).
 target_compile_options(iic_recon PRIVATE $<$<CXX_COMPILER_ID:GNU,Clang>:-fopenmp-simd -fno-math-errno -fno-trapping-math>)
-# The fused Adam's clones for wider vectors must round as the plain build
-# does (recon/fused_adam.cpp): no contraction into fused multiply-adds.
-set_source_files_properties(fused_adam.cpp PROPERTIES COMPILE_OPTIONS $<$<CXX_COMPILER_ID:GNU,Clang>:-ffp-contract=off>)
+# The fused Adam's and the input noise's clones for wider vectors must round
+# as the plain build does (recon/fused_adam.cpp, recon/gaussian_noise.cpp):
+# no contraction into fused multiply-adds.
+set_source_files_properties(fused_adam.cpp gaussian_noise.cpp PROPERTIES COMPILE_OPTIONS $<$<CXX_COMPILER_ID:GNU,Clang>:-ffp-contract=off>)

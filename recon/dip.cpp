@@ -24,6 +24,7 @@
 #include "recon/dip_model.h"
 #include "recon/ensemble_stop.h"
 #include "recon/fused_adam.h"
+#include "recon/gaussian_noise.h"
 #include "recon/metrics.h"
 
 namespace iic {
@@ -40,34 +41,16 @@ torch::Tensor autocorr_torch(const torch::Tensor& l) {
   return torch::cat({rows.narrow(-1, m + 1, m - 1), rows.narrow(-1, 0, m)}, -1);
 }
 
-namespace {
-
-uint64_t splitmix64(uint64_t x) {
-  x += 0x9E3779B97F4A7C15ULL;
-  x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ULL;
-  x = (x ^ (x >> 27)) * 0x94D049BB133111EBULL;
-  return x ^ (x >> 31);
-}
-
-}  // namespace
-
 torch::Tensor noisy_input(const torch::Tensor& z, double sigma, uint64_t seed, int64_t draw) {
-  // A fixed number of chunks, whatever the thread count, so the values do
-  // not depend on it; each drawn by LibTorch's own Gaussian sampler.
-  constexpr int64_t kChunks = 8;
+  // Each value a function of (seed, draw, index) alone (recon/gaussian_noise.h):
+  // the same whatever the thread count.
+  TORCH_CHECK(z.scalar_type() == torch::kFloat32, "noisy_input: float32 z");
   const torch::Tensor zc = z.contiguous().view(-1);
   torch::Tensor out = torch::empty_like(zc);
-  const int64_t n = zc.numel(), per = (n + kChunks - 1) / kChunks;
-  at::parallel_for(0, kChunks, 1, [&](int64_t b, int64_t e) {
-    for (int64_t c = b; c < e; ++c) {
-      const int64_t lo = c * per, len = std::min(per, n - lo);
-      if (len <= 0) continue;
-      auto gen = at::make_generator<at::CPUGeneratorImpl>(splitmix64(splitmix64(seed ^ splitmix64(uint64_t(draw))) + uint64_t(c)));
-      torch::Tensor part = out.narrow(0, lo, len);
-      part.normal_(0.0, sigma, gen);
-      part.add_(zc.narrow(0, lo, len));
-    }
-  });
+  const uint64_t key = noise_key(seed, uint64_t(draw));
+  const float* in = zc.data_ptr<float>();
+  float* o = out.data_ptr<float>();
+  at::parallel_for(0, zc.numel(), 1 << 15, [&](int64_t b, int64_t e) { add_gaussian_noise(in, o, b, e, float(sigma), key); });
   return out.view(z.sizes());
 }
 

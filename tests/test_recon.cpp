@@ -11,6 +11,7 @@
 #include "physics/autocorr.h"
 #include "physics/glyphs.h"
 #include "recon/ensemble_stop.h"
+#include "recon/gaussian_noise.h"
 #include "recon/hio.h"
 #include "recon/metrics.h"
 #include "recon/pipeline.h"
@@ -489,4 +490,88 @@ TEST(Auto, RunsBothMethodsFirstAndRejectsUnknownOnes) {
   EXPECT_EQ(methods_to_run({"hio"}), (std::vector<std::string>{"hio"}));
   EXPECT_THROW(methods_to_run({"magic"}), InputError);
   EXPECT_THROW(methods_to_run({}), InputError);
+}
+
+namespace {
+
+std::vector<float> noise_values(int64_t n, uint64_t key, float sigma = 1.0f) {
+  const std::vector<float> zero(size_t(n), 0.0f);
+  std::vector<float> g(static_cast<size_t>(n));
+  add_gaussian_noise(zero.data(), g.data(), 0, n, sigma, key);
+  return g;
+}
+
+}  // namespace
+
+TEST(GaussianNoise, IsStandardNormalByItsMomentsAndItsDistribution) {
+  // 2^21 values: the standard errors of the mean, the variance, the
+  // skewness and the excess kurtosis are 0.0007, 0.001, 0.0017 and 0.0034.
+  const int64_t n = int64_t(1) << 21;
+  std::vector<float> g = noise_values(n, noise_key(3, 1));
+  double m1 = 0, m2 = 0, m3 = 0, m4 = 0;
+  for (float v : g) m1 += v, m2 += double(v) * v, m3 += double(v) * v * v, m4 += double(v) * v * v * v;
+  m1 /= n, m2 /= n, m3 /= n, m4 /= n;
+  EXPECT_NEAR(m1, 0.0, 0.004);
+  EXPECT_NEAR(m2, 1.0, 0.006);
+  EXPECT_NEAR(m3, 0.0, 0.01);
+  EXPECT_NEAR(m4 - 3.0, 0.0, 0.02);
+  // Kolmogorov-Smirnov against Phi: at 2^21 values, D above 0.0011 (1.63 /
+  // sqrt(n), 1 %) would reject; an error of the polynomials' size (1e-6)
+  // or a wrong quadrant would push it far above.
+  std::sort(g.begin(), g.end());
+  double d = 0;
+  for (int64_t i = 0; i < n; i += 7) {
+    const double phi = 0.5 * std::erfc(-double(g[size_t(i)]) / std::sqrt(2.0));
+    d = std::max({d, std::abs(phi - double(i) / n), std::abs(phi - double(i + 1) / n)});
+  }
+  EXPECT_LT(d, 0.0011);
+  // Tails: P(|g| > 3) = 0.0027; the largest |g| is bounded by the 24-bit
+  // radius, sqrt(2 ln 2^24) = 5.77.
+  const double beyond3 = double(std::lower_bound(g.begin(), g.end(), -3.0f) - g.begin() + (g.end() - std::upper_bound(g.begin(), g.end(), 3.0f))) / n;
+  EXPECT_NEAR(beyond3, 0.0027, 0.0003);
+  EXPECT_LE(std::max(-g.front(), g.back()), 5.78f);
+}
+
+TEST(GaussianNoise, NeighboursKeysAndPairsAreUncorrelated) {
+  const int64_t n = int64_t(1) << 20;
+  const std::vector<float> a = noise_values(n, noise_key(3, 1)), b = noise_values(n, noise_key(3, 2)),
+                           c = noise_values(n, noise_key(4, 1));
+  auto corr = [&](const std::vector<float>& x, const std::vector<float>& y, int64_t lag, bool squares) {
+    double s = 0;
+    for (int64_t i = 0; i + lag < n; ++i) {
+      const double u = x[size_t(i)], v = y[size_t(i + lag)];
+      s += squares ? (u * u - 1) * (v * v - 1) / 2 : u * v;  // each term's variance 1
+    }
+    return s / double(n - lag);
+  };
+  // Standard error 1 / sqrt(n) = 0.001: bounds at 5 of them.
+  for (int64_t lag : {1, 2, 3, 16})
+    for (bool squares : {false, true}) EXPECT_NEAR(corr(a, a, lag, squares), 0.0, 0.005) << "lag " << lag << (squares ? " squares" : "");
+  EXPECT_NEAR(corr(a, b, 0, false), 0.0, 0.005);  // another draw
+  EXPECT_NEAR(corr(a, c, 0, false), 0.0, 0.005);  // another seed
+  EXPECT_NEAR(corr(a, b, 0, true), 0.0, 0.005);
+}
+
+TEST(GaussianNoise, AnySplitOfTheRangeAndTheVectorLoopGiveTheSameBits) {
+  // A range cut anywhere (odd ends split a pair) gives the same values; an
+  // index computed alone runs the plain build's scalar code, the bulk of a
+  // range the CPU's widest vector clone, so they also agree bit for bit
+  // (the file is built without contraction into fused multiply-adds).
+  const int64_t n = 1001;
+  std::vector<float> z(static_cast<size_t>(n));
+  for (int64_t i = 0; i < n; ++i) z[size_t(i)] = 0.001f * float(i);
+  std::vector<float> whole(static_cast<size_t>(n)), split(whole), single(whole);
+  const uint64_t key = noise_key(11, 7);
+  add_gaussian_noise(z.data(), whole.data(), 0, n, 0.03f, key);
+  const std::vector<int64_t> cuts = {0, 3, 4, 333, 334, 700, n};  // ranges of 3, 1, 329, 1, 366 and 301
+  for (size_t c = 0; c + 1 < cuts.size(); ++c) add_gaussian_noise(z.data(), split.data(), cuts[c], cuts[c + 1], 0.03f, key);
+  for (int64_t i = 0; i < n; ++i) add_gaussian_noise(z.data(), single.data(), i, i + 1, 0.03f, key);
+  int64_t differ_split = 0, differ_single = 0;
+  for (int64_t i = 0; i < n; ++i) {
+    differ_split += split[size_t(i)] != whole[size_t(i)];
+    differ_single += single[size_t(i)] != whole[size_t(i)];
+  }
+  EXPECT_EQ(differ_split, 0);
+  EXPECT_EQ(differ_single, 0);
+  EXPECT_THROW(add_gaussian_noise(z.data(), whole.data(), 5, 4, 1.0f, key), std::invalid_argument);
 }
