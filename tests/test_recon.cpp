@@ -494,10 +494,11 @@ TEST(Auto, RunsBothMethodsFirstAndRejectsUnknownOnes) {
 
 namespace {
 
-std::vector<float> noise_values(int64_t n, uint64_t key, float sigma = 1.0f) {
+// n standard normal values of one key (sigma 1 on a zero input).
+std::vector<float> noise_values(int64_t n, uint64_t key) {
   const std::vector<float> zero(size_t(n), 0.0f);
   std::vector<float> g(static_cast<size_t>(n));
-  add_gaussian_noise(zero.data(), g.data(), 0, n, sigma, key);
+  add_gaussian_noise(zero.data(), g.data(), 0, n, 1.0f, key);
   return g;
 }
 
