@@ -10,10 +10,6 @@ namespace iic {
 
 namespace F = torch::nn::functional;
 
-// PROTOTYPE (reverted): SSIM's structure constant C2 raised by the target's own noise,
-// set by recon/dip.cpp from IIC_C2K.
-double g_ssim_extra_c2 = 0;
-
 void SsimOptions::validate() const {
   if (window < 1 || window % 2 == 0) throw InputError("ssim window: must be an odd integer >= 1, got " + std::to_string(window));
   if (!(sigma > 0)) throw InputError("ssim sigma: must be > 0");
@@ -55,7 +51,7 @@ torch::Tensor ssim_map(const torch::Tensor& x, const torch::Tensor& y, const Ssi
   opt_in.validate();
   TORCH_CHECK(x.dim() == 4 && x.sizes() == y.sizes(), "ssim: x and y must be [1,1,H,W] of one size");
   const SsimOptions o = fitted(opt_in, x.size(2), x.size(3));
-  const double C1 = std::pow(o.k1 * o.data_range, 2), C2 = std::pow(o.k2 * o.data_range, 2) + g_ssim_extra_c2;
+  const double C1 = std::pow(o.k1 * o.data_range, 2), C2 = std::pow(o.k2 * o.data_range, 2);
   torch::Tensor mx, my, exx, eyy, exy;
   // One separable Gaussian blur per group of moment maps. When only x needs
   // a gradient (the measured target y does not), the maps of y and of the

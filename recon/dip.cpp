@@ -398,7 +398,6 @@ void polish(const cv::Mat& ac, const cv::Mat& w, const DipOptions& opt, int N, c
 
 }  // namespace
 
-extern double g_ssim_extra_c2;  // PROTOTYPE (reverted)
 namespace {
 
 // The measurement as the loss sees it, on the latent's 2N-1 grid.
@@ -450,23 +449,6 @@ DipProblem make_dip_problem(const cv::Mat& ac_in, const DipOptions& opt, const c
     p.box = to_tensor(p.box_mask) / 255;
   }
   p.target = normalized_target(p.ac, p.w, acmax, opt);
-  if (const char* k = std::getenv("IIC_C2K")) {
-    // PROTOTYPE (reverted): C2 += (k sigma)^2, sigma the robust (MAD) noise
-    // of the normalised target on its outer frame (beyond 0.8 of the half-size).
-    cv::Mat t;
-    to_mat(p.target).convertTo(t, CV_32F);
-    std::vector<float> v;
-    const int M = t.rows, h = M / 2, in = int(0.8 * h);
-    for (int r = 0; r < M; ++r)
-      for (int c = 0; c < M; ++c)
-        if ((std::abs(r - h) > in || std::abs(c - h) > in) && (p.w.empty() || p.w.at<double>(r, c) > 0)) v.push_back(t.at<float>(r, c));
-    std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
-    const float med = v[v.size() / 2];
-    for (auto& x : v) x = std::abs(x - med);
-    std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
-    const double sig = 1.4826 * v[v.size() / 2];
-    g_ssim_extra_c2 = std::pow(std::atof(k) * sig, 2);
-  }
   // The loss sees the measured lags less the held-out ones.
   const cv::Mat measured = p.w.empty() ? cv::Mat::ones(p.ac.size(), CV_64F) : p.w;
   const cv::Mat held = holdout_lags(measured, opt.holdout, opt.seed);
