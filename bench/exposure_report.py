@@ -19,6 +19,7 @@ import os
 import re
 import statistics
 import subprocess
+import sys
 
 from PIL import Image, ImageDraw
 
@@ -75,6 +76,8 @@ for name in sorted(os.listdir(items)):
         series.setdefault(e[1], []).append((e[2], os.path.join(items, name)))
 for s in series.values():
     s.sort(reverse=True)
+if not series:
+    sys.exit(f"exposure_report: no finished item in {items} (a failed item's reason is in its folder's failed.json and log.txt)")
 
 wanted = []
 for label, runs in series.items():
