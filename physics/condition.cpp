@@ -1,8 +1,6 @@
 #include "physics/condition.h"
 
 #include <algorithm>
-#include <cstdio>
-#include <cstdlib>
 #include <array>
 #include <cmath>
 #include <functional>
@@ -209,14 +207,6 @@ void zero_lag_step(Conditioned& out, const ConditionOptions& opt) {
   // a lower bound that stays consistent with the neighbourhood.
   a.at<double>(c, c) = nmax;
   out.mask.at<double>(c, c) = 0;
-  if (const char* h = std::getenv("IIC_HALO")) {
-    // PROTOTYPE (reverted): the lags |dx| <= rx, |dy| <= ry around a filled
-    // zero lag masked too (IIC_HALO=rx,ry): the real estimates' excess there.
-    int rx = 0, ry = 0;
-    if (std::sscanf(h, "%d,%d", &rx, &ry) == 2)
-      for (int dy = -ry; dy <= ry; ++dy)
-        for (int dx = -rx; dx <= rx; ++dx) out.mask.at<double>(c + dy, c + dx) = 0;
-  }
   rep.zero_lag = kind;
   rep.zero_lag_filled = nmax;
   rep.steps.push_back("zero lag was " + std::string(kind == "spike" ? "a spike" : "zeroed") + " (" + fmt(v0) +
