@@ -12,7 +12,7 @@
 # labelled montage.
 # Each glyph at two sizes: 32 px, and 56 px, an object that fills most of
 # the 127-lag window as the real character does (53 x 15 px).
-# usage: [SERIES=both|real|sim] [GLYPHS="latin-5 latin-R"] [GLYPH_SIZES="32 56"] [PHOTON_RATE=0.14]
+# usage: [SERIES=both|real|sim] [GLYPHS="latin-5 latin-R"] [GLYPH_SIZES="32 56"] [SHAPES=bar7] [PHOTON_RATE=0.14]
 #        bench/exposure_series.sh OUT_DIR [--set KEY=VALUE]...
 # (about 25 min on 2 cores for both series)
 set -euo pipefail
@@ -48,6 +48,19 @@ here=$(pwd)
         echo "    name: sim_${glyph}-${size}px_${ms}ms"
         echo "    set: [simulate.object=$glyph, simulate.size=$size, simulate.photons=$photons]"
       done
+    done
+  done
+  # A shape like the one the real estimates hold (a thin tilted bar with a
+  # blob at one end, bench/series/bar7.png: docs/real-data.md), as bright
+  # as a 32 px glyph (its mass, 194, between theirs, 173 and 202), so at
+  # the glyphs' rate.
+  [ "${SERIES:-both}" = real ] && SHAPES=""
+  for shape in ${SHAPES-bar7}; do
+    for ms in 1500 1000 500 250 125 62.5 31.25 15.625 7.8125; do
+      photons=$(python3 -c "print(round($ms / 1000 * ${PHOTON_RATE:-0.14}, 6))")
+      echo "  - config: $here/bench/series/sim_series.yaml"
+      echo "    name: sim_${shape}-64px_${ms}ms"
+      echo "    set: [simulate.object=$here/bench/series/$shape.png, simulate.size=64, simulate.photons=$photons]"
     done
   done
 } > "$manifest"
