@@ -14,7 +14,7 @@
 # the 127-lag window as the real character does (53 x 15 px).
 # usage: [SERIES=both|real|sim] [GLYPHS="latin-5 latin-R"] [GLYPH_SIZES="32 56"] [SHAPES=bar7] [PHOTON_RATE=0.14]
 #        bench/exposure_series.sh OUT_DIR [--set KEY=VALUE]...
-# (about 25 min on 2 cores for both series)
+# (about 27 min on 2 cores for both series)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:?usage: bench/exposure_series.sh OUT_DIR [--set KEY=VALUE]...}
