@@ -458,6 +458,14 @@ std::string not_an_autocorrelation(const cv::Mat& input, const ConditionOptions&
   check_condition_input(input);
   const cv::Mat a = centered_odd_square(input);
   const cv::Mat b = a - background_stats(a, opt.background_radius).median;
+  // An autocorrelation's zero lag stands above its far lags: an input
+  // with nothing above its corners' median (a constant or all-zero image)
+  // holds nothing to retrieve.
+  double top_above_background;
+  cv::minMaxLoc(b, nullptr, &top_above_background);
+  if (!(top_above_background > 0))
+    return "nothing in it stands above its background (the median beyond " + fmt(opt.background_radius) +
+           " of the half-size): a constant image holds no object";
   const cv::Mat flipped = rotate180(b);
   const double sym = cv::norm(b + flipped), anti = cv::norm(b - flipped);
   // An estimate holds as many lags each way (the front end's are square); a

@@ -451,10 +451,18 @@ TEST(StiffInputs, AllZeroAndConstantAutocorrelationsAreClearErrorsOrFinite) {
   TempDir d;
   write_tiff_f32(d / "zero.tiff", cv::Mat::zeros(31, 31, CV_64F));
   write_tiff_f32(d / "const.tiff", cv::Mat(31, 31, CV_64F, cv::Scalar(3.0)));
-  // All zero: nothing to retrieve -> exit 2 naming the reason.
-  const Result z = iic_cmd("reconstruct --autocorr " + (d / "zero.tiff") + " --out " + (d / "oz"));
-  EXPECT_EQ(z.code, 2) << z.out;
-  EXPECT_NE(z.out.find("no positive value"), std::string::npos) << z.out;
+  // All zero or constant: nothing to retrieve -> exit 2 naming the file and
+  // the reason; unconditioned, the solvers' own check says so.
+  for (const std::string f : {"zero.tiff", "const.tiff"}) {
+    const Result z = iic_cmd("reconstruct --autocorr " + (d / f) + " --out " + (d / "oz"));
+    EXPECT_EQ(z.code, 2) << z.out;
+    EXPECT_NE(z.out.find((d / f) + ": not an autocorrelation: nothing in it stands above its background"), std::string::npos)
+        << z.out;
+    EXPECT_FALSE(fs::exists(d / "oz"));
+  }
+  const Result zu = iic_cmd("reconstruct --autocorr " + (d / "zero.tiff") + " --no-condition --out " + (d / "oz"));
+  EXPECT_EQ(zu.code, 2) << zu.out;
+  EXPECT_NE(zu.out.find("no positive value"), std::string::npos) << zu.out;
   // Constant, unconditioned: a finite (meaningless) result.
   const Result c = iic_cmd("reconstruct --autocorr " + (d / "const.tiff") + " --no-condition --iters 5 --set hio.starts=1 --out " + (d / "oc"));
   EXPECT_EQ(c.code, 0) << c.out;
