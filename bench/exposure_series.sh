@@ -26,6 +26,16 @@ export IIC_FFTW_PLANNER=estimate
 mkdir -p "$OUT"
 manifest=$OUT/manifest.yaml
 here=$(pwd)
+EXPOSURES="1500 1000 500 250 125 62.5 31.25 15.625 7.8125"
+# One simulated exposure: OBJECT (a glyph name or an image file) on a SIZE
+# px grid at RATE photons per pixel per second.
+sim_item() {  # LABEL OBJECT SIZE RATE MS
+  local photons
+  photons=$(python3 -c "print(round($5 / 1000 * $4, 6))")
+  echo "  - config: $here/bench/series/sim_series.yaml"
+  echo "    name: sim_$1-$3px_$5ms"
+  echo "    set: [simulate.object=$2, simulate.size=$3, simulate.photons=$photons]"
+}
 {
   echo "items:"
   if [ "${SERIES:-both}" = sim ]; then
@@ -36,32 +46,21 @@ here=$(pwd)
   else
     echo "exposure_series: ../shared/data/metzler/ShortExposureData is absent: simulated series only" >&2
   fi
-  [ "${SERIES:-both}" = real ] && GLYPHS=""
+  [ "${SERIES:-both}" = real ] && GLYPHS="" && SHAPES=""
   for size in ${GLYPH_SIZES-32 56}; do
+    # the rate is a 32 px glyph's; a larger glyph of the same albedo under
+    # the same laser sends more light, in proportion to its area
+    rate=$(python3 -c "print(${PHOTON_RATE:-0.14} * ($size / 32) ** 2)")
     for glyph in ${GLYPHS-latin-5 latin-R}; do
-      for ms in 1500 1000 500 250 125 62.5 31.25 15.625 7.8125; do
-        # photons / px at this exposure: the rate is a 32 px glyph's; a larger
-        # glyph of the same albedo under the same laser sends more light, in
-        # proportion to its area
-        photons=$(python3 -c "print(round($ms / 1000 * ${PHOTON_RATE:-0.14} * ($size / 32) ** 2, 6))")
-        echo "  - config: $here/bench/series/sim_series.yaml"
-        echo "    name: sim_${glyph}-${size}px_${ms}ms"
-        echo "    set: [simulate.object=$glyph, simulate.size=$size, simulate.photons=$photons]"
-      done
+      for ms in $EXPOSURES; do sim_item "$glyph" "$glyph" "$size" "$rate" "$ms"; done
     done
   done
   # A shape like the one the real estimates hold (a thin tilted bar with a
   # blob at one end, bench/series/bar7.png: docs/real-data.md), as bright
   # as a 32 px glyph (its mass, 194, between theirs, 173 and 202), so at
   # the glyphs' rate.
-  [ "${SERIES:-both}" = real ] && SHAPES=""
   for shape in ${SHAPES-bar7}; do
-    for ms in 1500 1000 500 250 125 62.5 31.25 15.625 7.8125; do
-      photons=$(python3 -c "print(round($ms / 1000 * ${PHOTON_RATE:-0.14}, 6))")
-      echo "  - config: $here/bench/series/sim_series.yaml"
-      echo "    name: sim_${shape}-64px_${ms}ms"
-      echo "    set: [simulate.object=$here/bench/series/$shape.png, simulate.size=64, simulate.photons=$photons]"
-    done
+    for ms in $EXPOSURES; do sim_item "$shape" "$here/bench/series/$shape.png" 64 "${PHOTON_RATE:-0.14}" "$ms"; done
   done
 } > "$manifest"
 for shard in 0/2 1/2; do
