@@ -30,11 +30,10 @@ def autocorrelation(x):
 
 
 def centred_crop(a, rows, cols):
+    """a's centred rows x cols, padded with zeros where a is smaller."""
+    pr, pc = max(0, rows - a.shape[0]), max(0, cols - a.shape[1])
+    a = np.pad(a, ((pr // 2, pr - pr // 2), (pc // 2, pc - pc // 2)))
     r0, c0 = a.shape[0] // 2 - rows // 2, a.shape[1] // 2 - cols // 2
-    if r0 < 0 or c0 < 0:
-        out = np.zeros((rows, cols))
-        out[-r0 if r0 < 0 else 0:, -c0 if c0 < 0 else 0:][:a.shape[0], :a.shape[1]] = a
-        return out
     return a[r0:r0 + rows, c0:c0 + cols]
 
 
