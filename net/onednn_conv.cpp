@@ -1,5 +1,6 @@
 #include "net/onednn_conv.h"
 
+#include <algorithm>
 #include <map>
 #include <mutex>
 #include <tuple>
@@ -279,11 +280,31 @@ void place_taps(const float* tmp, const float* bias, float* y, int64_t B, int64_
   });
 }
 
+// [Cin, Cout, 2, 2] -> [4 Cout, Cin, 1, 1], row k Cout + o holding tap k of
+// output channel o: the values of permute({2, 3, 1, 0}), copied 16 input
+// channels at a time so that the 16 rows read stay in the cache (LibTorch's
+// strided copy of the largest, 131 K values, took 0.2 ms a step).
+torch::Tensor taps_first(const torch::Tensor& w) {
+  const int64_t cin = w.size(0), cout = w.size(1);
+  torch::Tensor out = torch::empty({4 * cout, cin, 1, 1});
+  const float* src = w.data_ptr<float>();
+  float* dst = out.data_ptr<float>();
+  constexpr int64_t tile = 16;
+  for (int64_t i0 = 0; i0 < cin; i0 += tile) {
+    const int64_t i1 = std::min(cin, i0 + tile);
+    for (int64_t o = 0; o < cout; ++o)
+      for (int64_t k = 0; k < 4; ++k) {
+        float* row = dst + (k * cout + o) * cin;
+        for (int64_t i = i0; i < i1; ++i) row[i] = src[(i * cout + o) * 4 + k];
+      }
+  }
+  return out;
+}
+
 torch::Tensor up_forward_as_1x1(const ConvPlan& plan, const torch::Tensor& x, const torch::Tensor& w, const torch::Tensor& b,
                                 dnnl::stream& s) {
-  // [Cin, Cout, 2, 2] -> [2, 2, Cout, Cin]: output channel k Cout + o is tap k of channel o.
-  const int64_t cin = w.size(0), cout = w.size(1);
-  const torch::Tensor w1 = w.permute({2, 3, 1, 0}).contiguous().view({4 * cout, cin, 1, 1});
+  // Output channel k Cout + o of the 1x1 convolution is tap k of channel o.
+  const torch::Tensor w1 = taps_first(w);
   const torch::Tensor src = to_layout(plan.up_src, x, s), wts = to_layout(plan.up_weights, w1, s);
   torch::Tensor dst = buffer_for(plan.up_dst.from);
   execute(plan.fwd_name, plan.up_fwd, plan.up_scratch, s,
@@ -416,7 +437,30 @@ torch::Tensor to_blocked(const torch::Tensor& x, int64_t block) {
   if (x.dim() != 4 || (block != 8 && block != 16) || x.size(1) % block)
     throw InputError("to_blocked: expected x [B, C, H, W] with C a multiple of the block (8 or 16)");
   const int64_t B = x.size(0), C = x.size(1), H = x.size(2), W = x.size(3);
-  return x.reshape({B, C / block, block, H, W}).permute({0, 1, 3, 4, 2}).contiguous();
+  if (x.requires_grad() && torch::GradMode::is_enabled())
+    return x.reshape({B, C / block, block, H, W}).permute({0, 1, 3, 4, 2}).contiguous();
+  // Outside autograd (the network's input, every step): the same copy,
+  // a tile of positions at a time (LibTorch's strided copy of it took
+  // 0.1 ms a step at 64 x 64, 0.4-0.8 ms at 128 x 128).
+  const torch::Tensor xc = x.contiguous();
+  torch::Tensor out = torch::empty({B, C / block, H, W, block});
+  const float* src = xc.data_ptr<float>();
+  float* dst = out.data_ptr<float>();
+  const int64_t hw = H * W;
+  with_lanes(block, [&](auto lanes) {
+    constexpr int64_t b = decltype(lanes)::value;
+    for (int64_t g = 0; g < B * (C / b); ++g) {
+      const float* in = src + g * b * hw;  // channel block g's b planes
+      float* o = dst + g * b * hw;
+      constexpr int64_t tile = 64;
+      for (int64_t s0 = 0; s0 < hw; s0 += tile) {
+        const int64_t s1 = std::min(hw, s0 + tile);
+        for (int64_t l = 0; l < b; ++l)
+          for (int64_t p = s0; p < s1; ++p) o[p * b + l] = in[l * hw + p];
+      }
+    }
+  });
+  return out;
 }
 
 torch::Tensor to_plain(const torch::Tensor& x) {

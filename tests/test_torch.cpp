@@ -340,6 +340,12 @@ TEST(BlockedLayout, EveryKernelGivesThePlainBitsInTheBlockedLayout) {
   const auto x = torch::randn({2, 32, 9, 6});
   EXPECT_TRUE(torch::equal(to_plain(to_blocked(x, 16)), x));
   EXPECT_EQ(to_blocked(x, 8)[1][2][4][3][5].item<float>(), x[1][21][4][3].item<float>());  // channel 2 * 8 + 5
+  // Outside autograd the copy is iic's own loop, inside it LibTorch's permute: the same values.
+  for (int64_t b : {8, 16}) {
+    const auto tracked = to_blocked(x.clone().requires_grad_(true), b);
+    EXPECT_TRUE(tracked.requires_grad());
+    EXPECT_TRUE(torch::equal(to_blocked(x, b), tracked.detach())) << "block " << b;
+  }
   const BlockedOp conv = [](const torch::Tensor& v, const std::vector<torch::Tensor>& p) { return onednn_conv3x3(v, p[0], p[1]); };
   const BlockedOp up = [](const torch::Tensor& v, const std::vector<torch::Tensor>& p) { return onednn_up2x2(v, p[0], p[1]); };
   const BlockedOp norm = [](const torch::Tensor& v, const std::vector<torch::Tensor>&) { return instance_norm_leaky_relu(v, 0.2); };
