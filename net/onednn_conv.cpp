@@ -437,7 +437,7 @@ torch::Tensor to_blocked(const torch::Tensor& x, int64_t block) {
   if (x.dim() != 4 || (block != 8 && block != 16) || x.size(1) % block)
     throw InputError("to_blocked: expected x [B, C, H, W] with C a multiple of the block (8 or 16)");
   const int64_t B = x.size(0), C = x.size(1), H = x.size(2), W = x.size(3);
-  if (x.requires_grad() && torch::GradMode::is_enabled())
+  if ((x.requires_grad() && torch::GradMode::is_enabled()) || x.scalar_type() != torch::kFloat32)
     return x.reshape({B, C / block, block, H, W}).permute({0, 1, 3, 4, 2}).contiguous();
   // Outside autograd (the network's input, every step): the same copy,
   // a tile of positions at a time (LibTorch's strided copy of it took
