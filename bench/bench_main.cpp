@@ -8,7 +8,7 @@
 //     BigTIFF past 4 GB, or a folder of single-page TIFFs; bench/frontend_disk.py)
 //   iic_bench read-frames PATH   (decoding alone: every frame into a reused buffer)
 //   iic_bench hio [--size 64] [--iters 300]
-//   iic_bench dip [--size 64] [--iters 200] [--kernels both|iic|torch] [--pairs 2] [--profile TRACE.json]
+//   iic_bench dip [--size 64] [--iters 200] [--kernels both|iic|torch] [--pairs 2] [--profile TRACE.json] [--torus 1]
 //     (both: the two U-Net kernel sets alternately, side by side)
 //   iic_bench fma-peak   (one core's float32 peak: independent fused multiply-adds,
 //     AVX-512 where the CPU has it, else AVX2; against bench/dnnl_flops.py's rates)
@@ -191,11 +191,13 @@ int dip(int argc, char** argv) {
   // profiler (a Chrome trace; bench/profile_report.py FILE ITERS sums it
   // by part); its step time is the profiler's, the run without it follows.
   const std::string profile = arg_string(argc, argv, "--profile", "");
+  const bool torus = arg(argc, argv, "--torus", 0) != 0;  // --torus 1: dip.torus
   const cv::Mat ac = autocorrelation(render_glyph("latin-F", N));
   if (!profile.empty()) {
     DipOptions o;
     o.iterations = iters, o.threads = threads, o.kernels = kernel_sets.front(), o.ensemble = 1;
     o.polish_iterations = 0, o.patience = 0;  // the steps only
+    o.torus = torus;
     solve_dip(ac, o);  // warm-up: plans, allocator
     const auto scope = bench::start_profile(profile);
     solve_dip(ac, o);
@@ -207,6 +209,7 @@ int dip(int argc, char** argv) {
       o.threads = threads;
       o.kernels = kernels;
       o.ensemble = 1;  // one run's steps (an ensemble repeats them)
+      o.torus = torus;
       o.validate(ac.rows);
       const DipSummary s = solve_dip(ac, o);
       std::vector<double> dt;

@@ -5,6 +5,7 @@ add_library(iic_recon
   gaussian_noise.cpp
   hio.cpp
   metrics.cpp
+  torus.cpp
   pipeline.cpp
   trace.cpp
 )

@@ -22,6 +22,7 @@
 #include "net/unet.h"
 #include "physics/autocorr.h"
 #include "recon/dip_model.h"
+#include "recon/torus.h"
 #include "recon/ensemble_stop.h"
 #include "recon/fused_adam.h"
 #include "recon/gaussian_noise.h"
@@ -113,6 +114,7 @@ std::vector<KeyDoc> DipOptions::describe(const DipOptions& d) {
       {"checkpoint_every", "int", default_text(d.checkpoint_every), "> 0: write the best image so far every so many iterations"},
       {"support_rows", "int", default_text(d.support_rows), "> 0: zero the latent outside a centred box of this many rows (0: all N)"},
       {"support_cols", "int", default_text(d.support_cols), "the same for columns"},
+      {"torus", "bool", default_text(d.torus), "read the network's output as a torus, shifted after each step to centre the image's mass, so an object as wide as the latent is not cut by its edge (a setting to try on short exposures; not with a support box)"},
       {"polish_iterations", "int", default_text(d.polish_iterations), "HIO iterations of each polish attempt (from the result, then each ensemble member; 0: no polish)"},
       {"polish_tolerance", "number", default_text(d.polish_tolerance), "the polish is kept only below this relative Fourier error (skipped where the data's noise alone is above it)"},
       {"kernels", "string", default_text(d.kernels), "iic (oneDNN called directly) or torch (LibTorch's modules): the same network"},
@@ -157,6 +159,7 @@ DipOptions dip_options_from_config(const ConfigSection& s) {
   o.threads = s.get_int32("threads", o.threads);
   o.support_rows = s.get_int32("support_rows", o.support_rows);
   o.support_cols = s.get_int32("support_cols", o.support_cols);
+  o.torus = s.get_bool("torus", o.torus);
   o.holdout = s.get_double("holdout", o.holdout);
   o.average = s.get_double("average", o.average);
   o.tv = s.get_double("tv", o.tv);
@@ -180,6 +183,8 @@ void DipOptions::validate(int M) const {
                     " autocorrelation; this one is " + std::to_string(M) + " x " + std::to_string(M));
   if (support_rows < 0 || support_rows > N) bad("support_rows", "must be in [0, " + std::to_string(N) + "] (0 = N)");
   if (support_cols < 0 || support_cols > N) bad("support_cols", "must be in [0, " + std::to_string(N) + "] (0 = N)");
+  const bool boxed = (support_rows > 0 && support_rows < N) || (support_cols > 0 && support_cols < N);
+  if (torus && boxed) bad("torus", "a torus has no centred box: not with dip.support_rows or dip.support_cols below N");
   if (iterations < 0) bad("iterations", "must be >= 0");
   require_trace_fits(double(iterations) * std::max(ensemble, 1), "dip.iterations");
   if (!(lr > 0) || !std::isfinite(lr)) bad("lr", "must be > 0");
@@ -281,6 +286,7 @@ struct Trial {
   std::unique_ptr<FusedAdam> adam;
   uint64_t seed = 0;  // of this trial: its network, z and input noise
   int64_t draws = 0;  // input-noise draws so far
+  int64_t roll_r = 0, roll_c = 0;  // the latent's circular shift (recentre_on_torus)
 };
 
 // Under a lock: the network's initial weights and z come from LibTorch's
@@ -551,7 +557,8 @@ class DipRun {
 
   torch::Tensor latent(Trial& t, const torch::Tensor& zin) {
     torch::Tensor l = t.net->forward(zin);
-    return p_.box.defined() ? l * p_.box : l;
+    if (p_.box.defined()) return l * p_.box;  // a box: no shift (the box stays centred)
+    return (t.roll_r || t.roll_c) ? torch::roll(l, {t.roll_r, t.roll_c}, {-2, -1}) : l;
   }
 
   // The latent's autocorrelation, scaled onto the target as the loss sees it.
@@ -592,8 +599,19 @@ class DipRun {
       }
       t.adam->step();
     }
+    if (opt_.torus && !p_.box.defined()) recentre_on_torus(t, l.detach());
     if (latent_out) *latent_out = l.detach();
     return std::make_pair(v, pred.detach());
+  }
+
+  // The latent read as a torus (recon/torus.h): after each step its shift
+  // follows the image's circular centre of mass.
+  void recentre_on_torus(Trial& t, const torch::Tensor& l) const {
+    const int N = p_.N;
+    const torch::Tensor img = l.reshape({N, N}).to(torch::kFloat64).contiguous();
+    const auto [dr, dc] = recentring_shifts(img.data_ptr<double>(), N);
+    t.roll_r = (t.roll_r + dr + N) % N;
+    t.roll_c = (t.roll_c + dc + N) % N;
   }
 
   // Restarts: short trials from different seeds; the one that best

@@ -25,6 +25,16 @@ struct DipOptions {
   // box (0: all N). Off by default: measured worse on noisy simulated
   // glyphs (README), where the object's freedom to move seems to help.
   int support_rows = 0, support_cols = 0;
+  // The network's output read as a torus (recon/torus.h): the latent is its
+  // circular shift that centres the image's mass, followed after each step,
+  // so an object the network draws across the edge is whole. On the real
+  // short-exposure series, whose bar fills 54 of the latent's 64 columns,
+  // DIP then beats HIO at 125 and 62.5 ms and agrees with itself across the
+  // exposures about as HIO does; on objects drawn by seed that fill the
+  // estimate it loses up to 0.07 a level (docs/real-data.md), so it is a
+  // setting to try on short exposures, not the default. Not with a support
+  // box (refused: the box is centred in the network's own output).
+  bool torus = false;
   int iterations = 1500;
   // Measured defaults (README, "What made the self-supervised reconstruction
   // work"): the paper's lr 1e-3 without noise stalls in a filled blob.

@@ -15,6 +15,7 @@
 #include "recon/hio.h"
 #include "recon/metrics.h"
 #include "recon/pipeline.h"
+#include "recon/torus.h"
 #include "test_util.h"
 
 using namespace iic;
@@ -175,6 +176,62 @@ TEST(Improvements, AMembersEndIsItsFirstStallFromTheStopAsAScanFindsIt) {
   stop.stopped_itself(1, 10);
   EXPECT_EQ(imp.end(stop, 13), LONG_MAX);  // 11 improved: 14 is the first stall, not yet run
   EXPECT_EQ(imp.end(stop, 20), 14);
+}
+
+// The torus's shift against an independent reading: the circular shift of
+// a block that puts it whole and centred, found by trying every shift.
+TEST(Torus, TheShiftPutsABlockAcrossTheEdgeWholeInTheMiddle) {
+  const int n = 64;
+  for (int width : {5, 20, 54}) {
+    for (int start = 0; start < n; start += 7) {
+      std::vector<double> p(n, 0.01);  // a background the shift must ignore
+      for (int k = 0; k < width; ++k) p[(start + k) % n] = 1.0;
+      const int64_t s = recentring_shift(p);
+      // Where the block's first element lands after the shift, and its centre.
+      const int64_t first = ((start + s) % n + n) % n;
+      EXPECT_LE(first + width, n) << "width " << width << " from " << start << ": cut by the edge after shift " << s;
+      const double centre = first + (width - 1) / 2.0;
+      EXPECT_LE(std::abs(centre - (n - 1) / 2.0), 1.5) << "width " << width << " from " << start;
+    }
+  }
+}
+
+// A sigma's two heavy bars 40 apart on a latent of 52: their circular mean
+// lies in the 12-px gap between them the other way round, which would put
+// the edge through the object's middle; the shift must keep it whole.
+TEST(Torus, AnObjectWithTwoHeavyEndsStaysWhole) {
+  const int n = 52;
+  for (int start = 0; start < n; start += 5) {
+    std::vector<double> p(n, 0.0);
+    for (int k = 0; k <= 40; ++k) p[(start + k) % n] = (k < 3 || k > 37) ? 10.0 : 0.5;
+    const int64_t s = recentring_shift(p);
+    const int64_t first = ((start + s) % n + n) % n;
+    EXPECT_LE(first + 41, n) << "from " << start << ": cut by the edge after shift " << s;
+  }
+}
+
+TEST(Torus, NoShiftForACentredOrUniformOrEmptyProfile) {
+  const int n = 33;
+  std::vector<double> centred(n, 0.0), uniform(n, 2.0), empty(n, 0.0), off_by_half(n, 0.0);
+  for (int k = 10; k <= 22; ++k) centred[k] = 1;    // centre 16 = (n - 1) / 2
+  for (int k = 10; k <= 23; ++k) off_by_half[k] = 1;  // centre 16.5: within a pixel
+  EXPECT_EQ(recentring_shift(centred), 0);
+  EXPECT_EQ(recentring_shift(off_by_half), 0);
+  EXPECT_EQ(recentring_shift(uniform), 0);
+  EXPECT_EQ(recentring_shift(empty), 0);
+  std::vector<double> nan(n, 0.0);
+  nan[3] = std::nan("");
+  EXPECT_EQ(recentring_shift(nan), 0);
+}
+
+TEST(Torus, RowsAndColumnsAreShiftedApart) {
+  const int n = 16;
+  cv::Mat img = cv::Mat::zeros(n, n, CV_64F);
+  img(cv::Rect(14, 1, 2, 3)).setTo(1.0);  // columns 14-15 and 0-1 (below), rows 1-3
+  img(cv::Rect(0, 1, 2, 3)).setTo(1.0);
+  const auto [dr, dc] = recentring_shifts(img.ptr<double>(), n);
+  EXPECT_EQ(dr, 6);             // rows 1-3, centre 2 -> 8 (within a pixel of 7.5)
+  EXPECT_EQ((dc + n) % n, 8);   // columns 14..17 (mod 16), centre 15.5 -> 7.5
 }
 
 TEST(Hio, RecoversACleanObject) {

@@ -20,6 +20,7 @@
 #include "recon/dip_model.h"
 #include "recon/fused_adam.h"
 #include "recon/metrics.h"
+#include "recon/torus.h"
 #include "test_util.h"
 
 using namespace iic;
@@ -903,6 +904,30 @@ TEST(Dip, SupportBoxKeepsTheLatentInsideIt) {
   EXPECT_GT(cv::norm(s.best(box)), 0.0);
   o.support_cols = 17;
   EXPECT_THROW(solve_dip(autocorrelation(t), o), InputError);
+}
+
+// The latent is the network's output read as a torus (recon/torus.h): a
+// small object, which the network may draw anywhere, ends centred (each
+// step's shift follows the image it gave, so the kept iterate is within a
+// pixel or two of the middle), whatever the seed (without dip.torus two of
+// these three seeds end 3 px or more off); a support box is refused.
+TEST(Dip, TheLatentIsReadAsATorusSoItsObjectEndsCentred) {
+  cv::Mat obj = cv::Mat::zeros(24, 24, CV_64F);
+  render_glyph("latin-F", 10).copyTo(obj(cv::Rect(0, 0, 10, 10)));
+  DipOptions o;
+  o.iterations = 150, o.threads = 1, o.ensemble = 1, o.polish_iterations = 0, o.patience = 0, o.torus = true;
+  for (uint64_t seed : {0, 1, 2}) {
+    o.seed = seed;
+    const DipSummary s = solve_dip(autocorrelation(obj), o);
+    ASSERT_EQ(s.best.rows, 24);
+    cv::Mat img;
+    s.best.convertTo(img, CV_64F);
+    const auto [dr, dc] = recentring_shifts(img.ptr<double>(), 24);
+    EXPECT_LE(std::abs(dr), 2) << "seed " << seed;
+    EXPECT_LE(std::abs(dc), 2) << "seed " << seed;
+  }
+  o.support_rows = 12;
+  EXPECT_THROW(solve_dip(autocorrelation(obj), o), InputError);
 }
 
 TEST(Model, MaskedPeakNormalisationIgnoresTheMaskedZeroLag) {
