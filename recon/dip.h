@@ -29,8 +29,8 @@ struct DipOptions {
   // circular shift that centres the image's mass, followed after each step,
   // so an object the network draws across the edge is whole. On the real
   // short-exposure series, whose bar fills 54 of the latent's 64 columns,
-  // DIP then beats HIO at 125 and 62.5 ms and agrees with itself across the
-  // exposures about as HIO does; on objects drawn by seed that fill the
+  // DIP is then level with HIO or ahead of it at 125 and 62.5 ms and agrees
+  // with itself across the exposures about as HIO does; on objects drawn by seed that fill the
   // estimate it loses up to 0.07 a level (docs/real-data.md), so it is a
   // setting to try on short exposures, not the default. Not with a support
   // box (refused: the box is centred in the network's own output).
