@@ -22,11 +22,11 @@
 #include "net/unet.h"
 #include "physics/autocorr.h"
 #include "recon/dip_model.h"
-#include "recon/torus.h"
 #include "recon/ensemble_stop.h"
 #include "recon/fused_adam.h"
 #include "recon/gaussian_noise.h"
 #include "recon/metrics.h"
+#include "recon/torus.h"
 
 namespace iic {
 
