@@ -599,7 +599,7 @@ class DipRun {
       }
       t.adam->step();
     }
-    if (opt_.torus && !p_.box.defined()) recentre_on_torus(t, l.detach());
+    if (opt_.torus) recentre_on_torus(t, l.detach());  // validate() refuses a box with it
     if (latent_out) *latent_out = l.detach();
     return std::make_pair(v, pred.detach());
   }
