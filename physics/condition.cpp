@@ -179,6 +179,25 @@ double off_centre_peak_sharpness(const cv::Mat& a, double noise_sigma) {
   return median_of(sharp);
 }
 
+// The largest lag but the zero lag.
+double largest_other_lag(const cv::Mat& a) {
+  const int c = a.rows / 2;
+  double top = -std::numeric_limits<double>::infinity();
+  for (int r = 0; r < a.rows; ++r)
+    for (int q = 0; q < a.cols; ++q)
+      if (r != c || q != c) top = std::max(top, a.at<double>(r, q));
+  return top;
+}
+
+// An object's zero lag, its sum of squares, is its autocorrelation's
+// largest value (Cauchy-Schwarz), so one below another lag by the spike
+// factor, where that lag stands out of the noise as a point cloud's peaks
+// do, was removed. The neighbours' test misses such a zero lag where they
+// are near zero too: a sparse object has few pairs of adjacent pixels.
+bool removed_zero_lag(double v0, double top, double noise_sigma, const ConditionOptions& opt) {
+  return top > opt.support_peak_sigma * noise_sigma && v0 < top / opt.spike_factor;
+}
+
 void zero_lag_step(Conditioned& out, const ConditionOptions& opt) {
   cv::Mat& a = out.autocorr;
   ConditionReport& rep = out.report;
@@ -188,9 +207,19 @@ void zero_lag_step(Conditioned& out, const ConditionOptions& opt) {
   const double nmax = *std::max_element(nb.begin(), nb.end());
   const double nmin = *std::min_element(nb.begin(), nb.end());
   rep.zero_lag_original = v0;
-  std::string kind = "none";
-  if (nmax > 0 && v0 > opt.spike_factor * nmax) kind = "spike";
-  else if (nmin > 0 && v0 < nmin / opt.spike_factor) kind = "zeroed";
+  // Removed (below the largest other lag) before spiked: a removed zero
+  // lag can still stand above neighbours near zero.
+  const double top = largest_other_lag(a);
+  const bool below_neighbours = nmin > 0 && v0 < nmin / opt.spike_factor;
+  std::string kind = "none", why;
+  if (below_neighbours || removed_zero_lag(v0, top, rep.noise_sigma, opt)) kind = "zeroed";
+  else if (nmax > 0 && v0 > opt.spike_factor * nmax) kind = "spike";
+  // The fill: a lower bound of the zero lag, the autocorrelation's maximum.
+  // The largest neighbour where they tell (a spike; a hole in a smooth
+  // object), the largest lag where only it does.
+  double fill = nmax;
+  if (kind == "zeroed" && !below_neighbours)
+    fill = top, why = ", below the largest other lag, " + fmt(top) + ", which no object's zero lag is";
   if (kind == "spike") {
     rep.peak_sharpness = off_centre_peak_sharpness(a, rep.noise_sigma);
     if (rep.peak_sharpness > opt.spike_factor) {
@@ -203,14 +232,12 @@ void zero_lag_step(Conditioned& out, const ConditionOptions& opt) {
     }
   }
   if (kind == "none") return;
-  // The zero lag is the autocorrelation's maximum: the largest neighbour is
-  // a lower bound that stays consistent with the neighbourhood.
-  a.at<double>(c, c) = nmax;
+  a.at<double>(c, c) = fill;
   out.mask.at<double>(c, c) = 0;
   rep.zero_lag = kind;
-  rep.zero_lag_filled = nmax;
-  rep.steps.push_back("zero lag was " + std::string(kind == "spike" ? "a spike" : "zeroed") + " (" + fmt(v0) +
-                      "); filled with " + fmt(nmax) + " and masked");
+  rep.zero_lag_filled = fill;
+  rep.steps.push_back("zero lag was " + std::string(kind == "spike" ? "a spike" : "zeroed") + " (" + fmt(v0) + why +
+                      "); filled with " + fmt(fill) + " and masked");
 }
 
 // Masks the band of rows c - w .. c + w (columns when `rows` is false),
@@ -400,7 +427,7 @@ std::vector<KeyDoc> ConditionOptions::describe(const ConditionOptions& d) {
       {"background", "bool", default_text(d.background), "subtract the corners' median offset when it is significant"},
       {"background_radius", "number", default_text(d.background_radius), "lags beyond this fraction of the half-size are background"},
       {"zero_lag", "bool", default_text(d.zero_lag), "fill and mask a spiked or zeroed centre (kept when the object is sparse)"},
-      {"spike_factor", "number", default_text(d.spike_factor), "centre above factor x its neighbours (or below 1/factor): a spike (a hole)"},
+      {"spike_factor", "number", default_text(d.spike_factor), "centre above factor x its neighbours (or below 1/factor of them, or of the largest lag where that stands out of the noise): a spike (a hole)"},
       {"lines", "bool", default_text(d.lines), "mask a fixed-pattern bright centre row or column"},
       {"line_sigma", "number", default_text(d.line_sigma), "robust z-score above which a centre line is an artifact"},
       {"line_halfwidth", "int", default_text(d.line_halfwidth), "lags masked on each side of a detected centre line, besides it"},

@@ -28,7 +28,7 @@ struct ConditionOptions {
   // Detect a spike or zeroed centre, fill and mask it; a spike is kept when
   // the off-centre peaks are as sharp (a sparse object's own zero lag).
   bool zero_lag = true;
-  double spike_factor = 1.5;     // centre > factor * max(neighbours): spike; < neighbours' min / factor: hole
+  double spike_factor = 1.5;     // centre > factor * max(neighbours): spike; < neighbours' min / factor, or < the largest lag / factor: hole
   bool lines = true;             // detect a bright centre row/column and mask it
   double line_sigma = 5.0;       // robust z-score above which a centre line is an artifact
   // Lags masked on each side of a detected centre line, besides the line

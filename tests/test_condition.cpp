@@ -238,6 +238,60 @@ TEST(Condition, SupportKeepsAStrokesLengthAsTheSnrFalls) {
 
 // The report says when not even the zero lag stands three noise sigmas
 // out of the noise, and only then.
+// A point cloud's estimate with its zero lag removed (as a front end that
+// zeroes it leaves it, near 0 after the background): the zero lag's
+// neighbours are near 0 too (few pairs of adjacent points), so it does not
+// stand below them; it stands below the cloud's cross terms, which no
+// object's zero lag (its sum of squares) does. Found, filled with a lower
+// bound and masked, at every seed; with the zero lag intact the cloud's
+// zero lag is kept, and a smooth object's zeroed one is still found by its
+// neighbours (filled with the largest of them).
+TEST(Condition, FindsASparseObjectsRemovedZeroLagThoughItsNeighboursAreNearZero) {
+  int below_neighbours = 0;
+  for (uint64_t seed = 0; seed < 20; ++seed) {
+    const cv::Mat a = autocorrelation(draw_object("points", seed, 32));
+    const int c = a.rows / 2;
+    const double peak = a.at<double>(c, c), sigma = 1e-3 * peak;
+    const cv::Mat noisy = a + 0.05 * peak + test::centrosymmetric_noise(a.rows, sigma, 100 + seed);
+    cv::Mat removed = noisy.clone();
+    removed.at<double>(c, c) = 0.05 * peak + 2 * sigma;  // zeroed, then the background on it
+    const std::string what = "points seed " + std::to_string(seed);
+    double nmin = 1e300;
+    for (int dr = -1; dr <= 1; ++dr)
+      for (int dq = -1; dq <= 1; ++dq)
+        if (dr || dq) nmin = std::min(nmin, removed.at<double>(c + dr, c + dq) - 0.05 * peak);
+    const bool local = removed.at<double>(c, c) - 0.05 * peak < nmin / ConditionOptions{}.spike_factor;
+    below_neighbours += local;
+    const Conditioned out = condition_autocorr(removed);
+    ASSERT_FALSE(out.report.exact) << what;
+    EXPECT_EQ(out.report.zero_lag, "zeroed") << what << ": " << out.report.steps[2];
+    const int h = out.autocorr.rows / 2;
+    EXPECT_EQ(out.mask.at<double>(h, h), 0.0) << what;
+    double top = 0;
+    cv::Mat off = a.clone();
+    off.at<double>(c, c) = 0;
+    cv::minMaxLoc(off, nullptr, &top);
+    // Where only the largest lag tells, the fill is at least it (the
+    // largest cross term, less the noise); else the largest neighbour.
+    if (!local) EXPECT_GT(out.autocorr.at<double>(h, h), 0.9 * top) << what;
+    EXPECT_GT(out.report.snr, kLowSnr) << what;
+    const Conditioned intact = condition_autocorr(noisy);
+    EXPECT_NE(intact.report.zero_lag, "zeroed") << what;
+    EXPECT_EQ(intact.mask.at<double>(intact.mask.rows / 2, intact.mask.cols / 2), 1.0) << what;
+  }
+  EXPECT_LT(below_neighbours, 10);  // what the neighbours' test alone would have found
+  cv::Mat smooth = clean_autocorr("cjk-wang", 24) + test::centrosymmetric_noise(47, 1e-3, 3);
+  const int c = smooth.rows / 2;
+  cv::Mat nb = smooth(cv::Rect(c - 1, c - 1, 3, 3)).clone();
+  nb.at<double>(1, 1) = 0;
+  double nmax = 0;
+  cv::minMaxLoc(nb, nullptr, &nmax);
+  smooth.at<double>(c, c) = 0;
+  const Conditioned out = condition_autocorr(smooth);
+  EXPECT_EQ(out.report.zero_lag, "zeroed");
+  EXPECT_NEAR(out.report.zero_lag_filled, nmax, 1e-3);
+}
+
 TEST(Condition, SaysWhenNothingStandsOutOfTheNoise) {
   auto warned = [](const ConditionReport& r) {
     for (const auto& step : r.steps)
