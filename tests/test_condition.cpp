@@ -279,7 +279,7 @@ TEST(Condition, FindsASparseObjectsRemovedZeroLagThoughItsNeighboursAreNearZero)
     EXPECT_NE(intact.report.zero_lag, "zeroed") << what;
     EXPECT_EQ(intact.mask.at<double>(intact.mask.rows / 2, intact.mask.cols / 2), 1.0) << what;
   }
-  EXPECT_LT(below_neighbours, 10);  // what the neighbours' test alone would have found
+  EXPECT_LT(below_neighbours, 10) << below_neighbours;  // what the neighbours' test alone would have found
   cv::Mat smooth = clean_autocorr("cjk-wang", 24) + test::centrosymmetric_noise(47, 1e-3, 3);
   const int c = smooth.rows / 2;
   cv::Mat nb = smooth(cv::Rect(c - 1, c - 1, 3, 3)).clone();
