@@ -4,7 +4,6 @@
 #include <array>
 #include <cmath>
 #include <functional>
-#include <cstdlib>
 #include <limits>
 #include <sstream>
 #include <tuple>
@@ -334,48 +333,6 @@ std::pair<int, int> widened_half_extent(const SupportRegions& s, double r, int c
   return {std::max(hr, wr), std::max(hc, wc)};
 }
 
-// The estimate smoothed by a Gaussian of `sigma` lags, its thresholds
-// (support_sigma and support_peak_sigma of its own noise, at least 1e-3 of
-// its centre) and its regions above them.
-struct Smoothed {
-  cv::Mat map;
-  double peak = 0, thr = 0, peak_thr = 0;
-  SupportRegions regions;
-};
-Smoothed smoothed_regions(const cv::Mat& a, double sigma, const ConditionOptions& opt) {
-  Smoothed s;
-  const int k = 2 * int(std::ceil(2 * sigma)) + 1;  // 5 x 5 at sigma 1
-  cv::GaussianBlur(a, s.map, cv::Size(k, k), sigma, sigma, cv::BORDER_REFLECT);
-  const double sig = background_stats(s.map, opt.background_radius).sigma;
-  const int c = a.rows / 2;
-  s.peak = s.map.at<double>(c, c);
-  s.thr = std::max(opt.support_sigma * sig, 1e-3 * std::abs(s.peak));
-  s.peak_thr = std::max(opt.support_peak_sigma * sig, 1e-3 * std::abs(s.peak));
-  s.regions = support_regions(s.map, s.thr, s.peak_thr);
-  return s;
-}
-
-// Where the threshold is above a tenth of the smoothed peak, the region
-// above it is a fraction of the object's (its far cross terms are below the
-// noise, and the widening for the tail is a lower bound): a wider blur,
-// whose noise is lower, sees further. The larger of the extents is kept.
-void coarser_support(const cv::Mat& a, double r, int cap, const ConditionOptions& opt, int& hr, int& hc,
-                     ConditionReport& rep) {
-  if (!(r > 0.1) || !std::getenv("IIC_COARSE_SUPPORT")) return;
-  for (const double sigma : {2.0, 4.0}) {
-    const Smoothed s = smoothed_regions(a, sigma, opt);
-    if (s.regions.centre_rows < 0 || !(s.peak > 0)) continue;
-    ConditionReport scratch;
-    const auto [wr, wc] = widened_half_extent(s.regions, s.thr / s.peak, cap, scratch);
-    if (wr <= hr && wc <= hc) continue;
-    rep.steps.push_back("support: the threshold is " + fmt(r) + " of the peak; smoothed over " + fmt(sigma) +
-                        " lags the region spans " + std::to_string(std::max(wc, hc)) + " x " +
-                        std::to_string(std::max(wr, hr)) + " lags (widened for its threshold, " +
-                        fmt(s.thr / s.peak) + " of its peak)");
-    hr = std::max(hr, wr), hc = std::max(hc, wc);
-  }
-}
-
 void support_step(Conditioned& out, const ConditionOptions& opt) {
   cv::Mat& a = out.autocorr;
   ConditionReport& rep = out.report;
@@ -400,7 +357,6 @@ void support_step(Conditioned& out, const ConditionOptions& opt) {
     hr = std::max(regions.centre_rows, regions.peaks_rows), hc = std::max(regions.centre_cols, regions.peaks_cols);
   } else {
     std::tie(hr, hc) = widened_half_extent(regions, thr / peak, c, rep);
-    coarser_support(a, thr / peak, c, opt, hr, hc, rep);
   }
   hr += opt.support_margin, hc += opt.support_margin;
   rep.support_half_rows = std::min(hr, c);
