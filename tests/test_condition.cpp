@@ -236,8 +236,6 @@ TEST(Condition, SupportKeepsAStrokesLengthAsTheSnrFalls) {
   EXPECT_EQ(noise.autocorr.rows, 127);
 }
 
-// The report says when not even the zero lag stands three noise sigmas
-// out of the noise, and only then.
 // A point cloud's estimate with its zero lag removed (as a front end that
 // zeroes it leaves it, near 0 after the background): the zero lag's
 // neighbours are near 0 too (few pairs of adjacent points), so it does not
@@ -264,7 +262,7 @@ TEST(Condition, FindsASparseObjectsRemovedZeroLagThoughItsNeighboursAreNearZero)
     below_neighbours += local;
     const Conditioned out = condition_autocorr(removed);
     ASSERT_FALSE(out.report.exact) << what;
-    EXPECT_EQ(out.report.zero_lag, "zeroed") << what << ": " << out.report.steps[2];
+    EXPECT_EQ(out.report.zero_lag, "zeroed") << what << ": " << ::testing::PrintToString(out.report.steps);
     const int h = out.autocorr.rows / 2;
     EXPECT_EQ(out.mask.at<double>(h, h), 0.0) << what;
     double top = 0;
@@ -292,6 +290,8 @@ TEST(Condition, FindsASparseObjectsRemovedZeroLagThoughItsNeighboursAreNearZero)
   EXPECT_NEAR(out.report.zero_lag_filled, nmax, 1e-3);
 }
 
+// The report says when not even the zero lag stands three noise sigmas
+// out of the noise, and only then.
 TEST(Condition, SaysWhenNothingStandsOutOfTheNoise) {
   auto warned = [](const ConditionReport& r) {
     for (const auto& step : r.steps)
