@@ -192,7 +192,7 @@ int cmd_compare_losses(int argc, char** argv) {
     ensure_directory(sub);
     const ReconstructOutcome out = run_reconstruction(s, sub);
     const MethodOutcome& m = out.methods.at(0);
-    // The iterate the DIP kept (its first member's, with an ensemble), as
+    // The iterate the DIP kept (its first averaged member's, with an ensemble), as
     // the console's report says it, not the lowest loss over all records.
     const long kept_it = m.details["kept_iterate"]["iteration"].get<long>();
     const double kept_loss = m.details["kept_iterate"]["loss"].get<double>();

@@ -1,5 +1,6 @@
 add_library(iic_recon
   dip.cpp
+  ensemble_members.cpp
   ensemble_stop.cpp
   fused_adam.cpp
   gaussian_noise.cpp

@@ -22,6 +22,7 @@
 #include "net/unet.h"
 #include "physics/autocorr.h"
 #include "recon/dip_model.h"
+#include "recon/ensemble_members.h"
 #include "recon/ensemble_stop.h"
 #include "recon/fused_adam.h"
 #include "recon/gaussian_noise.h"
@@ -104,7 +105,7 @@ std::vector<KeyDoc> DipOptions::describe(const DipOptions& d) {
       {"normalize", "string", default_text(d.normalize), "how the prediction is scaled onto the measurement: peak, peak_unmasked, sum or fit"},
       {"restarts", "int", default_text(d.restarts), "> 1: that many short trials from different seeds; the best at the held-out lags (else the lowest loss) continues"},
       {"restart_iterations", "int", default_text(d.restart_iterations), "length of each restart trial"},
-      {"ensemble", "int", default_text(d.ensemble), "> 1: that many independent runs (seeds seed, seed + 1, ...), registered and averaged, stopping when the first stops itself (the others once a quarter of the patience without improving); side by side, one per thread, where there are threads"},
+      {"ensemble", "int", default_text(d.ensemble), "> 1: that many independent runs (seeds seed, seed + 1, ...), registered and averaged (a member whose held-out error is more than twice the lowest left out), stopping when the first stops itself (the others once a quarter of the patience without improving); side by side, one per thread, where there are threads"},
       {"init", "string", default_text(d.init), "random, or hio: first fit the output to an HIO reconstruction"},
       {"warm_iterations", "int", default_text(d.warm_iterations), "iterations of that fit (init: hio)"},
       {"threads", "int", default_text(d.threads), "LibTorch threads (0: as the process set them; `--threads`)"},
@@ -223,13 +224,18 @@ std::string DipSummary::brief_report() const {
   std::ostringstream s;
   s << "DIP: " << records.size() << " iterations";
   if (ensemble_members > 1) s << " (all " << ensemble_members << " members)";
-  s << ", kept iterate" << (ensemble_members > 1 ? " of member 1" : "") << ": loss " << best_loss << " at its iteration "
-    << best_iter << ", " << seconds << " s";
+  s << ", kept iterate" << (ensemble_members > 1 ? " of member " + std::to_string(figures_member) : "") << ": loss "
+    << best_loss << " at its iteration " << best_iter << ", " << seconds << " s";
   if (holdout_lags > 0) s << " (chosen by " << holdout_lags << " held-out lags: error " << best_holdout_error << ")";
   if (warm_seconds > 0) s << " (" << warm_seconds << " s warm start)";
   if (ensemble_members > 1)
     s << " over an ensemble of " << ensemble_members << " runs" << (ensemble_side_by_side > 1 ? " side by side" : "")
       << " (spread " << ensemble_spread << ")";
+  if (!ensemble_left_out.empty()) {
+    s << "; left out of the average, for a held-out error more than " << kFailedMemberRatio << " x the lowest ("
+      << *std::min_element(ensemble_holdout_errors.begin(), ensemble_holdout_errors.end()) << "): member";
+    for (int m : ensemble_left_out) s << " " << m;
+  }
   if (tv_weight > 0) s << "; total-variation weight " << tv_weight << " (for a noise Fourier error of " << noise_error << ")";
   if (band_limited) s << "; band limit removed " << 100 * band_removed_fraction << " % of its energy";
   if (!polish_ran && polish_noise_error > 0)
@@ -817,13 +823,6 @@ class DipRun {
   int above_ = 0;
 };
 
-// The members' images registered onto `reference` (shift, twin, scale) and averaged.
-cv::Mat registered_mean(const std::vector<cv::Mat>& members, const cv::Mat& reference) {
-  cv::Mat sum = cv::Mat::zeros(reference.size(), CV_64F);
-  for (const auto& m : members) sum += register_to_truth(m, reference).aligned;
-  return sum / double(members.size());
-}
-
 // How many ensemble members run side by side: one per thread, at most all
 // of them. A member's steps are small (64 x 64) and parallelise poorly, so
 // two one-thread members side by side take about the wall time of one
@@ -945,6 +944,7 @@ DipSummary solve_ensemble(const DipProblem& p, const DipOptions& opt, const cv::
   if (side > 1) at::set_num_threads(threads);  // the members set it for their own threads
   const long limit = together.limit();
   std::vector<cv::Mat> members;
+  std::vector<size_t> member_run;  // each member's run
   long iter_offset = 0;
   for (size_t k = 0; k < runs.size(); ++k) {
     sum.ensemble_member_ends.push_back(runs[k].stop(together));
@@ -954,16 +954,18 @@ DipSummary solve_ensemble(const DipProblem& p, const DipOptions& opt, const cv::
       sum.records.push_back(r);
     }
     iter_offset += long(s.records.size());
-    if (k == 0) {  // the first member's figures stand for the loss and the held-out error
-      sum.best = s.best, sum.best_iter = s.best_iter, sum.best_loss = s.best_loss;
-      sum.best_holdout_error = s.best_holdout_error, sum.holdout_lags = s.holdout_lags;
+    if (k == 0) {  // the first member's image stands for the result until the members are averaged
+      sum.best = s.best, sum.holdout_lags = s.holdout_lags;
       sum.noise_error = s.noise_error, sum.tv_weight = s.tv_weight;
     }
     sum.termination = s.termination, sum.interrupted = sum.interrupted || s.interrupted;
     sum.diverged = sum.diverged || s.diverged;
     double peak = 0;
     cv::minMaxLoc(s.best, nullptr, &peak);
-    if (peak > 0) members.push_back(s.best);
+    if (peak > 0) {
+      members.push_back(s.best), member_run.push_back(k);
+      sum.ensemble_holdout_errors.push_back(s.best_holdout_error);
+    }
   }
   if (limit != LONG_MAX) {
     sum.ensemble_stop_iteration = limit, sum.ensemble_stop_member = together.limiting_member() + 1;
@@ -972,19 +974,22 @@ DipSummary solve_ensemble(const DipProblem& p, const DipOptions& opt, const cv::
                       "; the others ended once " + std::to_string(together.stall()) +
                       " iterations without improving from there)";
   }
+  std::vector<cv::Mat> averaged;
+  size_t quoted = 0;  // the run whose kept iterate the loss and the held-out error quote: the first averaged
   if (members.size() > 1) {
-    // Twice: onto the first member, then onto that average, so no member's
-    // own position and twin decide.
-    cv::Mat mean = registered_mean(members, members.front());
-    mean = registered_mean(members, mean);
-    std::vector<double> spread;
-    for (const auto& m : members) spread.push_back(register_to_truth(m, mean).error);
-    std::nth_element(spread.begin(), spread.begin() + spread.size() / 2, spread.end());
-    sum.ensemble_spread = spread[spread.size() / 2];
-    sum.best = mean;
+    const EnsembleAverage a = average_members(members, sum.ensemble_holdout_errors);
+    sum.best = a.mean, sum.ensemble_spread = a.spread;
+    for (size_t k : a.averaged) averaged.push_back(members[k]);
+    for (size_t k : a.left_out) sum.ensemble_left_out.push_back(int(member_run[k]) + 1);
+    quoted = member_run[a.averaged.front()];
+  }
+  if (!runs.empty()) {
+    const DipSummary& s = runs[quoted].summary;
+    sum.best_iter = s.best_iter, sum.best_loss = s.best_loss, sum.best_holdout_error = s.best_holdout_error;
+    sum.figures_member = int(quoted) + 1;
   }
   sum.ensemble_members = int(members.size());
-  finish_result(p, opt, sum, members.size() > 1 ? members : std::vector<cv::Mat>{});
+  finish_result(p, opt, sum, averaged.size() > 1 ? averaged : std::vector<cv::Mat>{});
   sum.seconds = since_start();
   return sum;
 }

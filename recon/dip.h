@@ -191,9 +191,15 @@ struct DipSummary {
   bool band_limited = false;
   double band_removed_fraction = 0;
   // The ensemble (DipOptions::ensemble): members run, and the median
-  // registered error of each member against their average (0: they agree).
+  // registered error of each member against the average (0: they agree).
+  // A member that fitted the held-out lags far worse than the best one is
+  // left out of the average (recon/ensemble_members.h): the members
+  // (1-based) left out, and each member's held-out error at its kept iterate.
   int ensemble_members = 1;
   double ensemble_spread = 0;
+  std::vector<int> ensemble_left_out;
+  std::vector<double> ensemble_holdout_errors;
+  int figures_member = 1;  // the member whose kept iterate best_iter, best_loss and best_holdout_error are
   int ensemble_side_by_side = 1;  // members run at once (one per thread)
   // Where the members stopped together: the iteration and the member (1-based)
   // whose own rule stopped there (-1, 0: no member stopped itself).

@@ -329,14 +329,16 @@ MethodOutcome run_dip_method(const ReconstructOutcome& out, const DipOptions& di
   if (s.holdout_lags > 0)
     m.details["holdout"] = {{"lags", s.holdout_lags}, {"best_error", s.best_holdout_error}, {"best_iteration", s.best_iter}};
   m.details["termination"] = s.termination;
-  // The iterate kept (of the first member, with an ensemble): what the
+  // The iterate kept (of the first member averaged, with an ensemble): what the
   // brief report and iic compare-losses quote.
-  m.details["kept_iterate"] = {{"member", 1}, {"iteration", s.best_iter}, {"loss", s.best_loss}};
+  m.details["kept_iterate"] = {{"member", s.figures_member}, {"iteration", s.best_iter}, {"loss", s.best_loss}};
   if (d.ensemble > 1)
     m.details["ensemble"] = {{"members", s.ensemble_members}, {"seeds", {d.seed, d.seed + uint64_t(d.ensemble) - 1}},
                              {"spread", s.ensemble_spread}, {"side_by_side", s.ensemble_side_by_side},
                              {"stopped_at", {{"iteration", s.ensemble_stop_iteration}, {"member", s.ensemble_stop_member}}},
-                             {"member_ends", s.ensemble_member_ends}};
+                             {"member_ends", s.ensemble_member_ends},
+                             {"holdout_errors", s.ensemble_holdout_errors},
+                             {"left_out", s.ensemble_left_out}};
   m.details["total_variation"] = {{"weight", s.tv_weight}, {"noise_fourier_error", s.noise_error}};
   m.details["band_limit"] = {{"sigmas", d.band_limit}, {"applied", s.band_limited}, {"removed_energy_fraction", s.band_removed_fraction}};
   if (d.polish_iterations > 0) {

@@ -271,7 +271,9 @@ TEST(Condition, FindsASparseObjectsRemovedZeroLagThoughItsNeighboursAreNearZero)
     cv::minMaxLoc(off, nullptr, &top);
     // Where only the largest lag tells, the fill is at least it (the
     // largest cross term, less the noise); else the largest neighbour.
-    if (!local) EXPECT_GT(out.autocorr.at<double>(h, h), 0.9 * top) << what;
+    if (!local) {
+      EXPECT_GT(out.autocorr.at<double>(h, h), 0.9 * top) << what;
+    }
     EXPECT_GT(out.report.snr, kLowSnr) << what;
     const Conditioned intact = condition_autocorr(noisy);
     EXPECT_NE(intact.report.zero_lag, "zeroed") << what;

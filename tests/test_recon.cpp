@@ -10,6 +10,7 @@
 #include "io/error.h"
 #include "physics/autocorr.h"
 #include "physics/glyphs.h"
+#include "recon/ensemble_members.h"
 #include "recon/ensemble_stop.h"
 #include "recon/gaussian_noise.h"
 #include "recon/hio.h"
@@ -82,6 +83,52 @@ TEST(Metrics, DataErrorIsZeroForTheTrueAutocorrelationAndRespectsTheMask) {
   mask.at<double>(19, 19) = 0;
   EXPECT_GT(data_error(t, corrupt), 0.5);
   EXPECT_LT(data_error(t, corrupt, mask), 1e-12);
+}
+
+TEST(EnsembleMembers, AMemberThatFitsTheHeldOutLagsFarWorseIsLeftOut) {
+  using V = std::vector<size_t>;
+  EXPECT_EQ(members_to_average({0.02, 0.05}), (V{0}));
+  EXPECT_EQ(members_to_average({0.05, 0.02, 0.021}), (V{1, 2}));
+  EXPECT_EQ(members_to_average({0.02, 0.02 * kFailedMemberRatio}), (V{0, 1}));  // at the ratio: kept
+  EXPECT_EQ(members_to_average({0.02, 0.03, 0.0399}), (V{0, 1, 2}));
+  // Without held-out lags (error -1) nothing is compared: every member.
+  EXPECT_EQ(members_to_average({-1, -1}), (V{0, 1}));
+  EXPECT_EQ(members_to_average({0.02, -1, 0.5}), (V{0, 1, 2}));
+  EXPECT_EQ(members_to_average({0.3}), (V{0}));
+}
+
+TEST(EnsembleMembers, TheAverageIsOfTheMembersKeptAndTheSpreadOfAll) {
+  // Two copies of a glyph at other positions, one of them its 180-degree
+  // twin, and a member that found a blob instead.
+  const cv::Mat g = render_glyph("latin-R", 16);
+  cv::Mat a = cv::Mat::zeros(24, 24, CV_64F), b = a.clone(), blob = a.clone();
+  g.copyTo(a(cv::Rect(2, 3, 16, 16)));
+  cv::Mat twin = rotate180(g) * 2.0;  // registration fits the scale too
+  twin.copyTo(b(cv::Rect(6, 5, 16, 16)));
+  cv::GaussianBlur(a, blob, cv::Size(0, 0), 4.0);
+
+  const EnsembleAverage alike = average_members({a, b}, {0.10, 0.15});
+  EXPECT_EQ(alike.averaged, (std::vector<size_t>{0, 1}));
+  EXPECT_TRUE(alike.left_out.empty());
+  EXPECT_LT(register_to_truth(alike.mean, g).error, 1e-6);  // the glyph, whole
+  EXPECT_LT(alike.spread, 1e-6);
+
+  const EnsembleAverage failed = average_members({a, blob, b}, {0.10, 0.25, 0.12});
+  EXPECT_EQ(failed.averaged, (std::vector<size_t>{0, 2}));
+  EXPECT_EQ(failed.left_out, (std::vector<size_t>{1}));
+  EXPECT_LT(register_to_truth(failed.mean, g).error, 1e-6);  // the blob is not in it
+  // The spread is every member's against the mean: the blob's is the upper median of 0, 0 and its own.
+  EXPECT_LT(failed.spread, 1e-6);
+
+  const EnsembleAverage one = average_members({blob, a}, {0.30, 0.10});
+  EXPECT_EQ(one.left_out, (std::vector<size_t>{0}));
+  EXPECT_EQ(cv::norm(one.mean - a, cv::NORM_INF), 0.0);  // the member itself, where it stands
+  const double blob_error = register_to_truth(blob, a).error;
+  EXPECT_GT(blob_error, 0.2);
+  EXPECT_DOUBLE_EQ(one.spread, blob_error);  // the upper median of two: the disagreement is reported
+
+  EXPECT_THROW(average_members({a, b}, {0.1}), std::invalid_argument);
+  EXPECT_THROW(average_members({}, {}), std::invalid_argument);
 }
 
 TEST(EnsembleStop, TheLimitIsTheLeastOwnStopInWhateverOrderTheMembersReport) {

@@ -18,6 +18,7 @@
 #include "physics/glyphs.h"
 #include "recon/dip.h"
 #include "recon/dip_model.h"
+#include "recon/ensemble_members.h"
 #include "recon/fused_adam.h"
 #include "recon/metrics.h"
 #include "recon/torus.h"
@@ -757,6 +758,35 @@ TEST(Dip, AnEnsembleIsTheRegisteredMeanOfItsMembers) {
   EXPECT_NE(e.brief_report().find("ensemble of 2 runs"), std::string::npos) << e.brief_report();
   two.ensemble = 0;
   EXPECT_THROW(solve_dip(noisy, two), InputError);
+}
+
+TEST(Dip, AnEnsembleReportsEachMembersHeldOutErrorAndAveragesTheMembersThatFitAlike) {
+  // With held-out lags each member's figure is its kept iterate's error on
+  // them (the least in its records: no stopping rule here), and the members
+  // averaged are those recon/ensemble_members.h keeps; the figures quoted
+  // are the first averaged member's.
+  const cv::Mat noisy = test::with_noise_of_peak(autocorrelation(render_glyph("latin-F", 16)), 0.03, 5);
+  DipOptions o;
+  o.iterations = 25, o.threads = 1, o.polish_iterations = 0, o.patience = 0, o.seed = 3, o.band_limit = -1;
+  const DipSummary e = solve_dip(noisy, o);
+  ASSERT_EQ(e.ensemble_holdout_errors.size(), 2u);
+  for (int m = 0; m < 2; ++m) {
+    double least = 1e300;
+    for (const auto& r : e.records)
+      if (r.start == m) least = std::min(least, r.holdout_error);
+    EXPECT_EQ(e.ensemble_holdout_errors[size_t(m)], least) << "member " << m + 1;
+  }
+  const std::vector<size_t> kept = members_to_average(e.ensemble_holdout_errors);
+  std::vector<int> left_out;
+  for (size_t k = 0; k < 2; ++k)
+    if (std::find(kept.begin(), kept.end(), k) == kept.end()) left_out.push_back(int(k) + 1);
+  EXPECT_EQ(e.ensemble_left_out, left_out);
+  EXPECT_EQ(e.figures_member, int(kept.front()) + 1);
+  EXPECT_EQ(e.best_holdout_error, e.ensemble_holdout_errors[kept.front()]);
+  o.holdout = 0;  // nothing to rank them by: both averaged
+  const DipSummary all = solve_dip(noisy, o);
+  EXPECT_TRUE(all.ensemble_left_out.empty());
+  EXPECT_EQ(all.figures_member, 1);
 }
 
 TEST(Dip, EnsembleMembersSideBySideGiveTheOneThreadResult) {
