@@ -5,7 +5,6 @@
 
 #include <algorithm>
 #include <chrono>
-#include <cstdlib>
 #include <cmath>
 #include <exception>
 #include <mutex>
@@ -737,12 +736,6 @@ class DipRun {
     torch::Tensor candidate = latent;
     {
       torch::NoGradGuard ng;
-      // Prototype: the output for z itself (no input noise) as the candidate.
-      if (const char* e = std::getenv("IIC_CLEAN_OUT"); e && std::string(e) == "1") {
-        candidate = this->latent(*trial_, trial_->z);
-        pred = predicted(candidate);
-        candidate_loss = loss_fn_(pred, p_.target, p_.weight).item<double>();
-      }
       if (opt_.average > 0) {
         averaged_ = averaged_.defined() ? averaged_ * opt_.average + latent * (1 - opt_.average) : latent.clone();
         candidate = averaged_;
