@@ -5,7 +5,6 @@
 
 #include <algorithm>
 #include <chrono>
-#include <cstdlib>
 #include <cmath>
 #include <exception>
 #include <mutex>
@@ -667,10 +666,6 @@ class DipRun {
 
   // The rate at iteration it: cosine decay from lr to lr_final.
   double rate(long it) const {
-    if (tail_from_ >= 0) {  // prototype: the tail's cosine from its start rate to lr_final
-      const double f = double(it - tail_from_) / double(tail_length());
-      return opt_.lr_final + 0.5 * (tail_lr0_ - opt_.lr_final) * (1 + std::cos(M_PI * std::min(1.0, f)));
-    }
     if (opt_.lr_final > 0 && opt_.iterations > 1)
       return opt_.lr_final +
              0.5 * (opt_.lr - opt_.lr_final) * (1 + std::cos(M_PI * double(it) / (opt_.iterations - 1)));
@@ -785,16 +780,8 @@ class DipRun {
   }
 
   // The stopping rule: no relative improvement of the score by `tolerance` in `patience` iterations.
-  // Prototype: IIC_TAIL=K more iterations after the rule fires, at a rate
-  // falling from its value there to lr_final.
-  static long tail_length() {
-    const char* e = std::getenv("IIC_TAIL");
-    return e ? std::atol(e) : 0;
-  }
-
   bool converged(double score, long it) {
     if (opt_.patience <= 0) return false;
-    if (tail_from_ >= 0) return it - tail_from_ >= tail_length();
     if (score < last_improve_ * (1 - opt_.tolerance)) {
       last_improve_ = score;
       improvements_.add(it);
@@ -804,12 +791,6 @@ class DipRun {
     sum_.termination = std::string("converged: no relative improvement of the ") +
                        (validating() ? "held-out error" : "loss") + " by " + std::to_string(opt_.tolerance) + " in " +
                        std::to_string(opt_.patience) + " iterations";
-    if (tail_length() > 0) {
-      tail_lr0_ = rate(it);
-      tail_from_ = it;
-      sum_.termination += " and a tail of " + std::to_string(tail_length());
-      return false;
-    }
     return true;
   }
 
@@ -840,8 +821,6 @@ class DipRun {
   TruthRegistrar registrar_{truth_};  // the trace's image errors
   double best_loss_ = 1e300, min_loss_ = 1e300, first_loss_ = 0, last_improve_ = 1e300, best_score_ = 1e300;
   int above_ = 0;
-  long tail_from_ = -1;  // prototype: where the tail began
-  double tail_lr0_ = 0;
 };
 
 // How many ensemble members run side by side: one per thread, at most all
