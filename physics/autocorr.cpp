@@ -1,7 +1,6 @@
 #include "physics/autocorr.h"
 
 #include <algorithm>
-#include <cstdlib>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
@@ -209,28 +208,16 @@ BandLimited band_limit_to_spectrum(const cv::Mat& image, const cv::Mat& a, doubl
   for (size_t i = 0; i < buf.size(); ++i) buf[i] = 0.0;
   for (int r = 0; r < image.rows; ++r)
     for (int q = 0; q < image.cols; ++q) buf[size_t(r) * P + size_t(q)] = image.at<double>(r, q);
-  // Prototype: IIC_BAND_POCS=K alternates the filter and the extent with
-  // nonnegativity K times (1: the one-shot filter and clip).
-  const char* pocs = std::getenv("IIC_BAND_POCS");
-  const int rounds = pocs ? std::max(1, std::atoi(pocs)) : 1;
+  m.fwd.r2c(buf.data(), spec.data());
+  for (size_t i = 0; i < S.size(); ++i) {
+    const double w = S[i] > 0 ? std::sqrt(std::max(0.0, S[i] - floor) / S[i]) : 0.0;
+    spec[i][0] *= w, spec[i][1] *= w;
+  }
+  m.inv.c2r(spec.data(), buf.data());
   const double norm = 1.0 / (double(P) * P);
   out.image.create(image.size(), CV_64F);
-  for (int round = 0; round < rounds; ++round) {
-    if (round > 0) {
-      for (size_t i = 0; i < buf.size(); ++i) buf[i] = 0.0;
-      for (int r = 0; r < image.rows; ++r)
-        for (int q = 0; q < image.cols; ++q) buf[size_t(r) * P + size_t(q)] = out.image.at<double>(r, q);
-    }
-    m.fwd.r2c(buf.data(), spec.data());
-    for (size_t i = 0; i < S.size(); ++i) {
-      const double w = S[i] > 0 ? std::sqrt(std::max(0.0, S[i] - floor) / S[i]) : 0.0;
-      spec[i][0] *= w, spec[i][1] *= w;
-    }
-    m.inv.c2r(spec.data(), buf.data());
-    for (int r = 0; r < image.rows; ++r)
-      for (int q = 0; q < image.cols; ++q)
-        out.image.at<double>(r, q) = std::max(0.0, buf[size_t(r) * P + size_t(q)] * norm);
-  }
+  for (int r = 0; r < image.rows; ++r)
+    for (int q = 0; q < image.cols; ++q) out.image.at<double>(r, q) = std::max(0.0, buf[size_t(r) * P + size_t(q)] * norm);
   const double before = image.dot(image);
   out.removed_fraction = before > 0 ? std::max(0.0, 1.0 - out.image.dot(out.image) / before) : 0.0;
   return out;
