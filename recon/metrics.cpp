@@ -1,8 +1,6 @@
 #include "recon/metrics.h"
 
 #include <cmath>
-#include <cstdlib>
-#include <vector>
 
 #include "io/error.h"
 #include "losses/ssim_options.h"
@@ -88,21 +86,12 @@ cv::Mat holdout_lags(const cv::Mat& weight, double fraction, uint64_t seed) {
   cv::Mat held = cv::Mat::zeros(M, M, CV_64F);
   if (fraction <= 0) return held;
   cv::RNG rng(seed ^ 0x486f6c644f7574ULL);
-  // Prototype: IIC_HOLDOUT_BLOCK=B draws B x B tiles of lags (each pair's
-  // first member's tile; its mirror goes with it) instead of single pairs.
-  const char* blk = std::getenv("IIC_HOLDOUT_BLOCK");
-  const int B = blk ? std::max(1, std::atoi(blk)) : 1;
-  const int tiles = (M + B - 1) / B;
-  std::vector<double> draw;
-  if (B > 1)
-    for (int k = 0; k < tiles * tiles; ++k) draw.push_back(rng.uniform(0.0, 1.0));
   for (int r = 0; r < M; ++r)
     for (int q = 0; q < M; ++q) {
       const int r2 = 2 * c - r, q2 = 2 * c - q;
       if (r * M + q >= r2 * M + q2) continue;  // each pair once, from its first member; the centre never
       if (weight.at<double>(r, q) == 0 || weight.at<double>(r2, q2) == 0) continue;
-      const double u = B > 1 ? draw[size_t(r / B) * tiles + size_t(q / B)] : rng.uniform(0.0, 1.0);
-      if (u < fraction) held.at<double>(r, q) = held.at<double>(r2, q2) = 1;
+      if (rng.uniform(0.0, 1.0) < fraction) held.at<double>(r, q) = held.at<double>(r2, q2) = 1;
     }
   return held;
 }
