@@ -5,7 +5,6 @@
 
 #include <algorithm>
 #include <chrono>
-#include <cstdlib>
 #include <cmath>
 #include <exception>
 #include <mutex>
@@ -436,10 +435,6 @@ struct DipProblem {
   torch::Tensor weight;   // the lags the loss sees: measured less held out (undefined: all)
   torch::Tensor target64, weight64, held64;  // for the errors, in double precision
   int n_held = 0;
-  // Prototype (IIC_FREQ_HOLDOUT=1): frequencies held out instead of lags.
-  bool freq = false;
-  torch::Tensor freq_held;     // (2N-1)^2, 1 at a held-out frequency (zero lag at [0, 0])
-  torch::Tensor lag_masked64;  // 1 where the lag is unmeasured (its value taken from the prediction)
   double noise_error = 0;  // noise_fourier_error of ac_measured
   double tv = 0;           // the total-variation weight for this data
 };
@@ -478,48 +473,13 @@ DipProblem make_dip_problem(const cv::Mat& ac_in, const DipOptions& opt, const c
   p.target = normalized_target(p.ac, p.w, acmax, opt);
   // The loss sees the measured lags less the held-out ones.
   const cv::Mat measured = p.w.empty() ? cv::Mat::ones(p.ac.size(), CV_64F) : p.w;
-  const char* fe = std::getenv("IIC_FREQ_HOLDOUT");
-  p.freq = fe && std::string(fe) == "1" && opt.holdout > 0;
-  const cv::Mat held = p.freq ? cv::Mat::zeros(measured.size(), CV_64F) : holdout_lags(measured, opt.holdout, opt.seed);
+  const cv::Mat held = holdout_lags(measured, opt.holdout, opt.seed);
   p.n_held = cv::countNonZero(held);
-  if (p.freq) {
-    // Each frequency with its mirror, the zero frequency never: the lag
-    // sampler on the spectrum's grid, with the zero frequency at the centre.
-    const cv::Mat fh = holdout_lags(cv::Mat::ones(measured.size(), CV_64F), opt.holdout, opt.seed);
-    p.freq_held = torch::fft::ifftshift(to_tensor(fh).to(torch::kFloat64));
-    p.n_held = cv::countNonZero(fh);
-    p.lag_masked64 = to_tensor(1.0 - measured).to(torch::kFloat64);
-  }
   p.weight = p.n_held > 0 ? to_tensor(measured - held) : (p.w.empty() ? torch::Tensor() : to_tensor(p.w));
   if (p.n_held > 0) p.held64 = to_tensor(held).to(torch::kFloat64);
   p.target64 = p.target.to(torch::kFloat64);
   p.weight64 = to_tensor(measured).to(torch::kFloat64);
   return p;
-}
-
-// Prototype (IIC_FREQ_HOLDOUT=1): the target's and the prediction's spectra
-// (the unmeasured lags taken from the prediction, the zero lag at [0, 0]).
-std::pair<torch::Tensor, torch::Tensor> lag_spectra(const DipProblem& p, const torch::Tensor& pred) {
-  const torch::Tensor pd = pred.to(torch::kFloat64).reshape({pred.size(-2), pred.size(-1)});
-  const torch::Tensor t = p.target64.reshape(pd.sizes()) * (1 - p.lag_masked64) + pd * p.lag_masked64;
-  return {torch::fft::fft2(torch::fft::ifftshift(t)), torch::fft::fft2(torch::fft::ifftshift(pd))};
-}
-
-// The target the loss sees: the held-out frequencies are the prediction's.
-torch::Tensor freq_target(const DipProblem& p, const torch::Tensor& pred) {
-  const auto [St, Sp] = lag_spectra(p, pred);
-  const torch::Tensor mix = St + (Sp - St) * p.freq_held;
-  return torch::real(torch::fft::fftshift(torch::fft::ifft2(mix))).to(torch::kFloat32).reshape(pred.sizes());
-}
-
-// min_s ||s Sp - St|| / ||St|| over the held-out frequencies.
-double freq_holdout_error(const DipProblem& p, const torch::Tensor& pred) {
-  const auto [St, Sp] = lag_spectra(p, pred);
-  const torch::Tensor h = p.freq_held;
-  const double pm = (h * torch::real(Sp * torch::conj(St))).sum().item<double>();
-  const double pp = (h * Sp.abs().square()).sum().item<double>(), mm = (h * St.abs().square()).sum().item<double>();
-  const double sc = pp > 0 ? std::max(0.0, pm / pp) : 0.0;
-  return mm > 0 ? std::sqrt(std::max(0.0, (sc * sc * pp - 2 * sc * pm + mm) / mm)) : 0.0;
 }
 
 // The band limit (DipOptions::band_limit), kept only if something of the
@@ -600,9 +560,6 @@ class DipRun {
  private:
   double elapsed() const { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0_).count(); }
   bool validating() const { return p_.n_held > 0; }
-  double held_out_error(const torch::Tensor& pred) const {
-    return p_.freq ? freq_holdout_error(p_, pred) : relative_error(pred, p_.target64, p_.held64);
-  }
 
   torch::Tensor latent(Trial& t, const torch::Tensor& zin) {
     torch::Tensor l = t.net->forward(zin);
@@ -637,7 +594,7 @@ class DipRun {
     }
     {
       RECORD_FUNCTION("iic::loss forward", std::vector<c10::IValue>());
-      loss = loss_fn_(pred, p_.freq ? freq_target(p_, pred.detach()) : p_.target, p_.weight);
+      loss = loss_fn_(pred, p_.target, p_.weight);
       if (p_.tv > 0) loss = loss + p_.tv * relative_total_variation(l);
     }
     const double v = loss.item<double>();
@@ -675,7 +632,7 @@ class DipRun {
         for (int k = 0; k < opt_.restart_iterations && !interrupted(); ++k) {
           auto [v, pred] = step(*t, opt_.lr, nullptr);
           if (k + 1 == opt_.restart_iterations)
-            score = validating() ? held_out_error(pred) : v;
+            score = validating() ? relative_error(pred, p_.target64, p_.held64) : v;
         }
         if (std::isfinite(score) && score < best) best = score, trial_ = std::move(t);
       }
@@ -788,7 +745,7 @@ class DipRun {
       // data error: min_s ||s p - m|| / ||m|| on the normalised arrays, every measured lag.
       const torch::Tensor pred64 = pred.to(torch::kFloat64);  // once for both errors
       rec.data_error = relative_error(pred64, p_.target64, p_.weight64);
-      if (validating()) rec.holdout_error = held_error = held_out_error(pred64);
+      if (validating()) rec.holdout_error = held_error = relative_error(pred64, p_.target64, p_.held64);
     }
     const double score = validating() ? held_error : candidate_loss;
     min_loss_ = std::min(min_loss_, v);
