@@ -5,7 +5,6 @@
 
 #include <algorithm>
 #include <chrono>
-#include <cstdlib>
 #include <cmath>
 #include <exception>
 #include <mutex>
@@ -436,7 +435,6 @@ struct DipProblem {
   torch::Tensor weight;   // the lags the loss sees: measured less held out (undefined: all)
   torch::Tensor target64, weight64, held64;  // for the errors, in double precision
   int n_held = 0;
-  cv::Mat held;            // the held-out lags (1), on the 2N-1 grid
   double noise_error = 0;  // noise_fourier_error of ac_measured
   double tv = 0;           // the total-variation weight for this data
 };
@@ -477,7 +475,6 @@ DipProblem make_dip_problem(const cv::Mat& ac_in, const DipOptions& opt, const c
   const cv::Mat measured = p.w.empty() ? cv::Mat::ones(p.ac.size(), CV_64F) : p.w;
   const cv::Mat held = holdout_lags(measured, opt.holdout, opt.seed);
   p.n_held = cv::countNonZero(held);
-  p.held = held;
   p.weight = p.n_held > 0 ? to_tensor(measured - held) : (p.w.empty() ? torch::Tensor() : to_tensor(p.w));
   if (p.n_held > 0) p.held64 = to_tensor(held).to(torch::kFloat64);
   p.target64 = p.target.to(torch::kFloat64);
@@ -490,12 +487,6 @@ DipProblem make_dip_problem(const cv::Mat& ac_in, const DipOptions& opt, const c
 void restrict_to_measured_band(const DipProblem& p, const DipOptions& opt, DipSummary& sum) {
   const BandLimited b = band_limit_to_spectrum(sum.best, p.ac_measured, opt.band_limit);
   if (b.sigma == 0 || !(cv::norm(b.image, cv::NORM_INF) > 0)) return;
-  // Prototype (IIC_BAND_CV=1): kept only where it predicts the held-out lags no worse.
-  if (const char* e = std::getenv("IIC_BAND_CV"); e && std::string(e) == "1" && p.n_held > 0) {
-    const double before = autocorr_distance(autocorrelation(sum.best), p.ac, p.held);
-    const double after = autocorr_distance(autocorrelation(b.image), p.ac, p.held);
-    if (!(after <= before)) return;
-  }
   sum.best = b.image;
   sum.band_limited = true;
   sum.band_removed_fraction = b.removed_fraction;
