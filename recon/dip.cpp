@@ -5,7 +5,6 @@
 
 #include <algorithm>
 #include <chrono>
-#include <cstdlib>
 #include <cmath>
 #include <exception>
 #include <mutex>
@@ -436,7 +435,6 @@ struct DipProblem {
   torch::Tensor weight;   // the lags the loss sees: measured less held out (undefined: all)
   torch::Tensor target64, weight64, held64;  // for the errors, in double precision
   int n_held = 0;
-  cv::Mat held;            // the held-out lags (1), on the 2N-1 grid
   double noise_error = 0;  // noise_fourier_error of ac_measured
   double tv = 0;           // the total-variation weight for this data
 };
@@ -477,7 +475,6 @@ DipProblem make_dip_problem(const cv::Mat& ac_in, const DipOptions& opt, const c
   const cv::Mat measured = p.w.empty() ? cv::Mat::ones(p.ac.size(), CV_64F) : p.w;
   const cv::Mat held = holdout_lags(measured, opt.holdout, opt.seed);
   p.n_held = cv::countNonZero(held);
-  p.held = held;
   p.weight = p.n_held > 0 ? to_tensor(measured - held) : (p.w.empty() ? torch::Tensor() : to_tensor(p.w));
   if (p.n_held > 0) p.held64 = to_tensor(held).to(torch::kFloat64);
   p.target64 = p.target.to(torch::kFloat64);
@@ -495,38 +492,11 @@ void restrict_to_measured_band(const DipProblem& p, const DipOptions& opt, DipSu
   sum.band_removed_fraction = b.removed_fraction;
 }
 
-// Prototype (IIC_ER_CV=K): K error-reduction iterations from the result on
-// its bright pixels, the held-out lags masked, kept where they predict the
-// held-out lags better.
-void refine_by_er(const DipProblem& p, const DipOptions& opt, DipSummary& sum) {
-  const char* e = std::getenv("IIC_ER_CV");
-  const int K = e ? std::atoi(e) : 0;
-  if (K <= 0 || p.n_held == 0) return;
-  double peak = 0;
-  cv::minMaxLoc(sum.best, nullptr, &peak);
-  if (!(peak > 0)) return;
-  HioOptions ho = opt.hio;
-  ho.size = p.N, ho.iterations = 0, ho.er_iterations = K, ho.starts = 1, ho.threads = 1, ho.seed = opt.seed;
-  ho.support = "box", ho.support_rows = 0, ho.support_cols = 0, ho.shrinkwrap = false;
-  ho.trace_every = K;
-  const cv::Mat measured = p.w.empty() ? cv::Mat::ones(p.ac.size(), CV_64F) : p.w;
-  const cv::Mat fitted = measured - p.held;
-  const HioSummary hs = solve_hio(p.ac, ho, fitted, cv::Mat(), sum.best, bright_support(sum.best, p.box_mask));
-  double hmax = 0;
-  cv::minMaxLoc(hs.best, nullptr, &hmax);
-  if (hs.interrupted || !(hmax > 0)) return;
-  const double before = autocorr_distance(autocorrelation(sum.best), p.ac, p.held);
-  const double after = autocorr_distance(autocorrelation(hs.best), p.ac, p.held);
-  std::fprintf(stderr, "er_cv: held-out %.4f -> %.4f\n", before, after);
-  if (after < before) sum.best = hs.best * (peak / hmax);
-}
-
 // After the iterations: the band limit, then the polish (not after an
 // interrupt) from the result and then from `members` (an ensemble's).
 void finish_result(const DipProblem& p, const DipOptions& opt, DipSummary& sum,
                    const std::vector<cv::Mat>& members = {}) {
   if (opt.band_limit >= 0) restrict_to_measured_band(p, opt, sum);
-  refine_by_er(p, opt, sum);
   if (opt.polish_iterations > 0 && !sum.interrupted && sum.best_iter >= 0 && !interrupted()) {
     // Data whose own noise is above the tolerance cannot keep a polish
     // without fitting that noise: skipped (its seconds are saved).
