@@ -55,7 +55,9 @@ def main():
             per_level.setdefault(case.split(".")[1], []).append(row)
     print("| level | runs | truth | DIP | HIO | truth better than DIP |")
     print("|---|---|---|---|---|---|")
-    for level, rows in per_level.items():
+    order = ["clean", "r256", "r32", "r8", "photon", "short"]  # bench/quality.sh's levels, as its tables
+    for level in sorted(per_level, key=lambda l: (order.index(l) if l in order else len(order), l)):
+        rows = per_level[level]
         med = [statistics.median(r[i] for r in rows) for i in range(3)]
         better = sum(r[0] < r[1] for r in rows)
         print(f"| {level} | {len(rows)} | {med[0]:.3f} | {med[1]:.3f} | {med[2]:.3f} | {better} of {len(rows)} |")
