@@ -34,6 +34,8 @@ KERNELS = {
     "iic::max-pool backward": "max-pool, backward",
     "iic::SSIM blur forward": "SSIM's Gaussian blur, forward",
     "iic::SSIM blur backward": "SSIM's Gaussian blur, backward",
+    "iic::fitted SSIM forward": "the loss (scale fit and SSIM, one node), forward",
+    "iic::fitted SSIM backward": "the loss (scale fit and SSIM, one node), backward",
     "iic::Adam step": "Adam",
     "iic::input noise": "input noise",
 }

@@ -1,4 +1,4 @@
-add_library(iic_losses losses.cpp gaussian_blur.cpp)
+add_library(iic_losses losses.cpp gaussian_blur.cpp fitted_ssim.cpp)
 target_include_directories(iic_losses PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(iic_losses PUBLIC iic_io opencv_core ${TORCH_LIBRARIES} PRIVATE iic_options)
 # `#pragma omp simd` in the blur's loops (vectorisation hints only; no OpenMP runtime).

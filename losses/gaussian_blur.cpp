@@ -124,6 +124,14 @@ struct SeparableBlurFunction : public torch::autograd::Function<SeparableBlurFun
 
 }  // namespace
 
+void blur_plane(const float* x, float* tmp, float* out, int64_t H, int64_t W, const std::vector<float>& g) {
+  blur_plane<float>(x, tmp, out, H, W, g);
+}
+
+void blur_plane_adjoint(const float* dout, float* tmp, float* dx, int64_t H, int64_t W, const std::vector<float>& g) {
+  blur_plane_adjoint<float>(dout, tmp, dx, H, W, g);
+}
+
 torch::Tensor separable_blur(const torch::Tensor& x, const std::vector<double>& g) {
   if (x.dim() != 4 || g.empty() || x.size(2) < int64_t(g.size()) || x.size(3) < int64_t(g.size()))
     throw InputError("separable_blur: expected x [B, C, H, W] with H, W >= the window (" + std::to_string(g.size()) + ")");

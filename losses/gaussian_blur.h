@@ -18,4 +18,10 @@ namespace iic {
 // up to rounding. Differentiable in x.
 torch::Tensor separable_blur(const torch::Tensor& x, const std::vector<double>& g);
 
+// The same on one float32 H x W plane, for kernels that fuse it with their
+// own arithmetic: out is (H - k + 1) x (W - k + 1), tmp (H - k + 1) x W.
+void blur_plane(const float* x, float* tmp, float* out, int64_t H, int64_t W, const std::vector<float>& g);
+// Its adjoint: dout (H - k + 1) x (W - k + 1) -> dx (H x W), overwritten.
+void blur_plane_adjoint(const float* dout, float* tmp, float* dx, int64_t H, int64_t W, const std::vector<float>& g);
+
 }  // namespace iic

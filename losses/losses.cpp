@@ -46,6 +46,10 @@ std::vector<double> gaussian_taps(const SsimOptions& o) {
 
 }  // namespace
 
+std::vector<double> ssim_window_taps(const SsimOptions& opt, int64_t h, int64_t w) {
+  return gaussian_taps(fitted(opt, h, w));
+}
+
 torch::Tensor ssim_map(const torch::Tensor& x, const torch::Tensor& y, const SsimOptions& opt_in,
                        const torch::Tensor& weight) {
   opt_in.validate();

@@ -23,6 +23,10 @@ torch::Tensor ssim_map(const torch::Tensor& x, const torch::Tensor& y, const Ssi
 torch::Tensor ssim(const torch::Tensor& x, const torch::Tensor& y, const SsimOptions& opt,
                    const torch::Tensor& weight = {});
 
+// The 1-D Gaussian whose outer product is the SSIM window used for an
+// h x w image (the window shrunk, sigma with it, where the image is smaller).
+std::vector<double> ssim_window_taps(const SsimOptions& opt, int64_t h, int64_t w);
+
 // A loss: (prediction, target, weight-or-undefined) -> scalar to minimise.
 using LossFn = std::function<torch::Tensor(const torch::Tensor&, const torch::Tensor&, const torch::Tensor&)>;
 

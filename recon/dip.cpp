@@ -18,6 +18,7 @@
 #include "io/heap_reuse.h"
 #include "io/interrupt.h"
 #include "io/progress.h"
+#include "losses/fitted_ssim.h"
 #include "losses/losses.h"
 #include "net/unet.h"
 #include "physics/autocorr.h"
@@ -434,6 +435,8 @@ struct DipProblem {
   torch::Tensor target;   // the measurement at unit peak (or sum), float32
   torch::Tensor weight;   // the lags the loss sees: measured less held out (undefined: all)
   torch::Tensor target64, weight64, held64;  // for the errors, in double precision
+  // The default data term ("ssim" after the "fit" scale) as one node; null for any other.
+  std::shared_ptr<const FittedSsimLoss> fitted_ssim;
   int n_held = 0;
   double noise_error = 0;  // noise_fourier_error of ac_measured
   double tv = 0;           // the total-variation weight for this data
@@ -478,6 +481,7 @@ DipProblem make_dip_problem(const cv::Mat& ac_in, const DipOptions& opt, const c
   p.weight = p.n_held > 0 ? to_tensor(measured - held) : (p.w.empty() ? torch::Tensor() : to_tensor(p.w));
   if (p.n_held > 0) p.held64 = to_tensor(held).to(torch::kFloat64);
   p.target64 = p.target.to(torch::kFloat64);
+  if (opt.loss == "ssim" && opt.normalize == "fit") p.fitted_ssim = std::make_shared<FittedSsimLoss>(p.target, p.weight);
   p.weight64 = to_tensor(measured).to(torch::kFloat64);
   return p;
 }
@@ -573,6 +577,20 @@ class DipRun {
                                    : normalize_autocorr(autocorr_torch(l), opt_.normalize, p_.weight);
   }
 
+  // The loss's data term for the latent l and the prediction it compares
+  // (the fused kernel for the default loss, else the registry's loss).
+  std::pair<torch::Tensor, torch::Tensor> data_term(const torch::Tensor& l) const {
+    torch::Tensor a, pred;
+    {
+      RECORD_FUNCTION("iic::autocorrelation forward", std::vector<c10::IValue>());
+      a = p_.fitted_ssim ? autocorr_torch(l) : predicted(l);
+    }
+    RECORD_FUNCTION("iic::loss forward", std::vector<c10::IValue>());
+    if (!p_.fitted_ssim) return {loss_fn_(a, p_.target, p_.weight), a};
+    FittedSsimValue v = (*p_.fitted_ssim)(a);
+    return {v.loss, v.scaled};
+  }
+
   // One Adam step at rate lr: the loss and the prediction (and the latent).
   std::pair<double, torch::Tensor> step(Trial& t, double lr, torch::Tensor* latent_out) {
     t.adam->set_lr(lr);
@@ -583,18 +601,14 @@ class DipRun {
       RECORD_FUNCTION("iic::input noise", std::vector<c10::IValue>());
       zin = noisy_input(t.z, opt_.input_noise, t.seed, t.draws++);
     }
-    torch::Tensor l, pred, loss;
+    torch::Tensor l;
     {
       RECORD_FUNCTION("iic::U-Net forward", std::vector<c10::IValue>());
       l = latent(t, zin);
     }
-    {
-      RECORD_FUNCTION("iic::autocorrelation forward", std::vector<c10::IValue>());
-      pred = predicted(l);
-    }
+    auto [loss, pred] = data_term(l);
     {
       RECORD_FUNCTION("iic::loss forward", std::vector<c10::IValue>());
-      loss = loss_fn_(pred, p_.target, p_.weight);
       if (p_.tv > 0) loss = loss + p_.tv * relative_total_variation(l);
     }
     const double v = loss.item<double>();

@@ -8,6 +8,7 @@
 #include <functional>
 
 #include "io/error.h"
+#include "losses/fitted_ssim.h"
 #include "losses/gaussian_blur.h"
 #include "losses/losses.h"
 #include "net/instance_norm_act.h"
@@ -200,6 +201,9 @@ TEST(Model, TorchAutocorrelationEqualsTheFftwOne) {
     return (autocorr_torch(l) - m).square().sum();
   };
   EXPECT_LT(fd_check(fn, to_t(a), to_t(iic::test::random_image(25, 25, 5)), torch::Tensor(), 10, 3), 1e-5);
+  // A non-square latent, so rows and columns mixed up in the backward pass show.
+  EXPECT_LT(fd_check(fn, to_t(iic::test::random_image(9, 14, 22)), to_t(iic::test::random_image(17, 27, 6)),
+                     torch::Tensor(), 10, 4), 1e-5);
 }
 
 TEST(OneDnnConv, MatchesTorchConv2dAndItsGradients) {
@@ -369,6 +373,60 @@ TEST(BlockedLayout, EveryKernelGivesThePlainBitsInTheBlockedLayout) {
   EXPECT_THROW(to_blocked(torch::randn({1, 12, 4, 4}), 8), InputError);
   EXPECT_THROW(onednn_conv3x3(to_blocked(torch::randn({1, 16, 4, 4}), 16), torch::randn({12, 16, 3, 3}), torch::zeros({12})),
                InputError);
+}
+
+// The fused default data term against its definition composed from
+// LibTorch operators in double precision (autograd's gradient, which
+// Losses.GradientsMatchCentralDifferences checks against differences):
+// loss, scaled prediction and gradient, with and without masked lags, and
+// on an image smaller than the window.
+TEST(FittedSsim, EqualsTheComposedLossAndItsGradient) {
+  for (const int n : {41, 7}) {
+    const auto a = to_t(iic::test::random_image(n, n, 21, 0.0, 1.0)).to(torch::kFloat32);
+    const auto t = to_t(iic::test::random_image(n, n, 22, 0.0, 1.0)).to(torch::kFloat32);
+    cv::Mat wm = cv::Mat::ones(n, n, CV_64F);
+    cv::Mat held = iic::test::random_image(n, n, 23, 0.0, 1.0) < 0.1;
+    wm.setTo(0.0, held);
+    wm.at<double>(n / 2, n / 2) = 1;  // 7 px: the window's one centre must count
+    wm.at<double>(n / 2, n / 2 + 1) = 0;
+    for (const torch::Tensor& w : {to_t(wm).to(torch::kFloat32), torch::Tensor()}) {
+      const std::string what = std::to_string(n) + (w.defined() ? " px, masked" : " px, all lags");
+      auto af = a.clone().requires_grad_(true);
+      const FittedSsimValue v = FittedSsimLoss(t, w)(af);
+      v.loss.backward();
+      auto ad = a.to(torch::kFloat64).requires_grad_(true);
+      const auto w64 = w.defined() ? w.to(torch::kFloat64) : torch::ones_like(ad);
+      const auto scaled = fit_scale(ad, t.to(torch::kFloat64), w64);
+      const auto loss = 1 - ssim(scaled, t.to(torch::kFloat64), SsimOptions{}, w64);
+      loss.backward();
+      EXPECT_NEAR(v.loss.item<double>(), loss.item<double>(), 1e-5) << what;
+      EXPECT_LT((v.scaled.to(torch::kFloat64) - scaled).abs().max().item<double>(), 1e-5 * scaled.abs().max().item<double>())
+          << what;
+      const double gmax = ad.grad().abs().max().item<double>();
+      ASSERT_GT(gmax, 0) << what;
+      EXPECT_LT((af.grad().to(torch::kFloat64) - ad.grad()).abs().max().item<double>(), 1e-4 * gmax) << what;
+      EXPECT_FALSE(v.scaled.requires_grad());
+    }
+  }
+}
+
+TEST(FittedSsim, StableOnStiffInputsAndRefusesOtherSizes) {
+  const int n = 31;
+  const auto t = to_t(iic::test::random_image(n, n, 5, 0.0, 1.0)).to(torch::kFloat32);
+  auto spike = torch::rand({1, 1, n, n}) * 1e-6;
+  spike[0][0][n / 2][n / 2] = 1.0;
+  const std::vector<std::pair<std::string, torch::Tensor>> cases = {
+      {"zeros", torch::zeros({1, 1, n, n})}, {"negative", torch::rand({1, 1, n, n}) - 2.0}, {"zero-lag spike 1e6", spike}};
+  const FittedSsimLoss loss(t, torch::Tensor());
+  for (const auto& [name, x] : cases) {
+    auto p = x.clone().requires_grad_(true);
+    const FittedSsimValue v = loss(p);
+    v.loss.backward();
+    EXPECT_TRUE(std::isfinite(v.loss.item<double>())) << name;
+    EXPECT_TRUE(torch::isfinite(p.grad()).all().item<bool>()) << name;
+  }
+  EXPECT_THROW(loss(torch::zeros({1, 1, n - 2, n - 2})), InputError);
+  EXPECT_THROW(FittedSsimLoss(t, torch::ones({1, 1, n, n - 1})), InputError);
 }
 
 TEST(SeparableBlur, EqualsTheDepthwiseConvolutionWithTheOuterWindow) {
