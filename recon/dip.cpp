@@ -32,46 +32,17 @@
 
 namespace iic {
 
-namespace {
-
-// PROTOTYPE (to be reverted): the autocorrelation as one autograd node.
-torch::Tensor centred_lags(const torch::Tensor& circular, int64_t n, int64_t m) {
-  const auto rows = torch::cat({circular.narrow(-2, n + 1, n - 1), circular.narrow(-2, 0, n)}, -2);
+torch::Tensor autocorr_torch(const torch::Tensor& l) {
+  const int64_t n = l.size(-2), m = l.size(-1);
+  const auto F = torch::fft::rfft2(l, std::vector<int64_t>{2 * n, 2 * m});
+  const auto power = torch::view_as_real(F).square().sum(-1);
+  const auto ac = torch::fft::irfft2(power, std::vector<int64_t>{2 * n, 2 * m});
+  // The centred (2n-1) x (2m-1) window of the circular result (zero lag at
+  // [0, 0]): lags n+1..2n-1 (the negative ones) then 0..n-1, per axis. The
+  // same values as fftshift + crop, without torch::roll's copies (0.5 ms a step).
+  const auto rows = torch::cat({ac.narrow(-2, n + 1, n - 1), ac.narrow(-2, 0, n)}, -2);
   return torch::cat({rows.narrow(-1, m + 1, m - 1), rows.narrow(-1, 0, m)}, -1);
 }
-
-torch::Tensor circular_lags(const torch::Tensor& centred, int64_t n, int64_t m) {
-  const auto zr = torch::zeros_like(centred.narrow(-2, 0, 1));
-  const auto rows = torch::cat({centred.narrow(-2, n - 1, n), zr, centred.narrow(-2, 0, n - 1)}, -2);
-  const auto zc = torch::zeros_like(rows.narrow(-1, 0, 1));
-  return torch::cat({rows.narrow(-1, m - 1, m), zc, rows.narrow(-1, 0, m - 1)}, -1);
-}
-
-// dl[y] = sum_tau (G[tau] + G[-tau]) l[y + tau]: irfft2(F conj(rfft2(.))).
-struct AutocorrFunction : public torch::autograd::Function<AutocorrFunction> {
-  static torch::Tensor forward(torch::autograd::AutogradContext* ctx, const torch::Tensor& l) {
-    const int64_t n = l.size(-2), m = l.size(-1);
-    const auto F = torch::fft::rfft2(l, std::vector<int64_t>{2 * n, 2 * m});
-    const auto power = torch::view_as_real(F).square().sum(-1);
-    ctx->save_for_backward({F});
-    ctx->saved_data["n"] = n, ctx->saved_data["m"] = m;
-    return centred_lags(torch::fft::irfft2(power, std::vector<int64_t>{2 * n, 2 * m}), n, m);
-  }
-
-  static torch::autograd::tensor_list backward(torch::autograd::AutogradContext* ctx,
-                                                torch::autograd::tensor_list grads) {
-    const torch::Tensor F = ctx->get_saved_variables()[0];
-    const int64_t n = ctx->saved_data["n"].toInt(), m = ctx->saved_data["m"].toInt();
-    const auto& G = grads[0];
-    const auto Gc = torch::fft::rfft2(circular_lags(G + G.flip({-2, -1}), n, m));
-    const auto dl = torch::fft::irfft2(F * Gc.conj(), std::vector<int64_t>{2 * n, 2 * m});
-    return {dl.narrow(-2, 0, n).narrow(-1, 0, m)};
-  }
-};
-
-}  // namespace
-
-torch::Tensor autocorr_torch(const torch::Tensor& l) { return AutocorrFunction::apply(l); }
 
 torch::Tensor noisy_input(const torch::Tensor& z, double sigma, uint64_t seed, int64_t draw) {
   // Each value a function of (seed, draw, index) alone (recon/gaussian_noise.h):
