@@ -27,13 +27,6 @@ dnnl::engine& cpu_engine() {
   return e;
 }
 
-// This thread's stream on the engine: made once, not at every call (a
-// stream's creation costs more than a small primitive's run).
-dnnl::stream& thread_stream() {
-  thread_local dnnl::stream s(cpu_engine());
-  return s;
-}
-
 // Every primitive gets its scratchpad from the caller: one plan (and its
 // primitives) per shape serves every thread, and oneDNN's own scratchpad
 // is one per process unless it was built for concurrent execution, so
@@ -334,7 +327,7 @@ struct OneDnnConvFunction : public torch::autograd::Function<OneDnnConvFunction>
                                const torch::Tensor& b_in, const c10::intrusive_ptr<ConvPlan>& plan) {
     const torch::Tensor x = x_in.contiguous(), w = w_in.contiguous();
     const torch::Tensor b = b_in.contiguous();
-    dnnl::stream& s = thread_stream();
+    dnnl::stream s(cpu_engine());
     if (plan->up_as_1x1) {
       torch::Tensor y = up_forward_as_1x1(*plan, x, w, b, s);
       ctx->save_for_backward({x, w, torch::Tensor(), torch::Tensor()});  // no forward layouts to share
@@ -362,7 +355,7 @@ struct OneDnnConvFunction : public torch::autograd::Function<OneDnnConvFunction>
     const torch::Tensor &x = saved[0], &w = saved[1], &src = saved[2], &wts = saved[3];
     const auto plan = c10::static_intrusive_pointer_cast<ConvPlan>(ctx->saved_data["plan"].toCapsule());
     const torch::Tensor dy = grads[0].contiguous();
-    dnnl::stream& s = thread_stream();
+    dnnl::stream s(cpu_engine());
     torch::Tensor dx, dw, db;
     torch::Tensor diff_dst = to_layout(plan->data_diff_dst, dy, s);
     if (ctx->needs_input_grad(0)) {
@@ -404,7 +397,7 @@ torch::Tensor onednn_weights(const torch::Tensor& oihw) {
   const int64_t cout = oihw.size(0), cin = oihw.size(1);
   const memory::desc to = stored_weights_desc(cin, cout);
   if (to == plain_weights_desc(cin, cout)) return oihw;
-  dnnl::stream& s = thread_stream();
+  dnnl::stream s(cpu_engine());
   const torch::Tensor out = to_layout(Reorder(plain_weights_desc(cin, cout), to), oihw.contiguous(), s);
   s.wait();
   return out;
@@ -413,7 +406,7 @@ torch::Tensor onednn_weights(const torch::Tensor& oihw) {
 torch::Tensor plain_weights(const torch::Tensor& w, int64_t cout, int64_t cin) {
   if (w.dim() == 4) return w;
   if (w.dim() != 1 || w.numel() != cout * cin * 9) throw InputError("plain_weights: not the stored weights of this shape");
-  dnnl::stream& s = thread_stream();
+  dnnl::stream s(cpu_engine());
   const torch::Tensor out =
       from_layout(Reorder(stored_weights_desc(cin, cout), plain_weights_desc(cin, cout)), w.contiguous(), {cout, cin, 3, 3}, s);
   s.wait();
