@@ -496,6 +496,40 @@ void restrict_to_measured_band(const DipProblem& p, const DipOptions& opt, DipSu
   sum.band_removed_fraction = b.removed_fraction;
 }
 
+// The last polish attempt, where none from the network's result came
+// within 1 % of the tolerance: HIO from its own random starts, as `--method
+// hio` runs it (opt.hio, its box within the DIP's; the pipeline gives it
+// the conditioned support's box), no noise floor as in every attempt. On
+// data this exact the lower Fourier error is the better reconstruction,
+// and where the network's result and its members all lie in a basin the
+// polish cannot leave (a clean bar target whose members stopped at 0.14
+// and 0.17 of the truth), HIO's multi-start may still find the object.
+void polish_from_hios_own_starts(const DipProblem& p, const DipOptions& opt, DipSummary& sum) {
+  const auto t0 = std::chrono::steady_clock::now();
+  HioOptions ho = opt.hio;
+  ho.size = p.N, ho.seed = opt.seed, ho.noise_floor = 0;
+  ho.support = "box";
+  ho.support_rows = ho.support_rows > 0 ? std::min(ho.support_rows, p.box_r) : p.box_r;
+  ho.support_cols = ho.support_cols > 0 ? std::min(ho.support_cols, p.box_c) : p.box_c;
+  ho.trace_every = std::max(1, ho.iterations + ho.er_iterations);  // only the Fourier error is needed
+  const HioSummary hs = solve_hio(p.ac, ho, p.w);
+  ++sum.polish_attempts;
+  sum.polish_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  double peak = 0, hmax = 0;
+  cv::minMaxLoc(sum.best, nullptr, &peak);
+  cv::minMaxLoc(hs.best, nullptr, &hmax);
+  if (hs.interrupted || !(hmax > 0) || !(peak > 0) || !(hs.fourier_error < sum.polish_fourier_after)) return;
+  sum.polish_fourier_after = hs.fourier_error;
+  if (!(hs.fourier_error < opt.polish_tolerance)) return;
+  // HIO's box sits at the grid's origin; the DIP's results are centred.
+  cv::Mat centred = cv::Mat::zeros(p.N, p.N, CV_64F);
+  const cv::Rect box(0, 0, ho.support_cols, ho.support_rows);
+  hs.best(box).copyTo(centred(box + cv::Point((p.N - box.width) / 2, (p.N - box.height) / 2)));
+  sum.best = centred * (peak / hmax);
+  sum.polished = true;
+  sum.polish_start = "HIO's own starts";
+}
+
 // After the iterations: the band limit, then the polish (not after an
 // interrupt) from the result and then from `members` (an ensemble's).
 void finish_result(const DipProblem& p, const DipOptions& opt, DipSummary& sum,
@@ -510,6 +544,8 @@ void finish_result(const DipProblem& p, const DipOptions& opt, DipSummary& sum,
     std::vector<cv::Mat> starts = {sum.best};
     starts.insert(starts.end(), members.begin(), members.end());
     polish(p.ac, p.w, opt, p.N, p.box_mask, starts, sum);
+    if (sum.polish_ran && sum.polish_fourier_after >= 0.01 * opt.polish_tolerance && !interrupted())
+      polish_from_hios_own_starts(p, opt, sum);
   }
 }
 

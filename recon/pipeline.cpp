@@ -372,8 +372,9 @@ ReconstructOutcome run_reconstruction(const ReconstructSetup& setup, const std::
   ReconstructOutcome out = prepare_input(setup);
   const int M = out.input.rows;
   HioOptions hio = setup.hio;
-  const DipOptions& dip = setup.dip;
-  if (std::find(methods.begin(), methods.end(), "hio") != methods.end()) hio_box_from_support(setup, M, hio, out);
+  hio_box_from_support(setup, M, hio, out);
+  DipOptions dip = setup.dip;
+  dip.hio = hio;  // its last polish attempt runs HIO as the hio method does, in the same box
   validate_methods(methods, M, hio, dip);
   const bool write = !dir.empty();
   if (out.conditioned && write) write_conditioning(dir, setup.autocorr, out);

@@ -7,6 +7,8 @@
 #include <cstdio>
 #include <functional>
 
+#include <opencv2/imgproc.hpp>
+
 #include "io/error.h"
 #include "losses/fitted_ssim.h"
 #include "losses/gaussian_blur.h"
@@ -635,8 +637,9 @@ TEST(Dip, PolishRecoversACleanGlyphAndIsKeptOnlyWhenItExplainsTheData) {
   // right basin changes with the last bits of the arithmetic (another
   // machine, another default): twelve seeds, judged by how many recover the
   // glyph. Seeds 0-11 measured with the defaults: kept on all 12; error
-  // after the polish below 0.001 on 9, 0.17-0.20 on three (the letter
-  // without its exact shape); DIP alone 0.21-0.32.
+  // after the polish below 0.001 on all 12 (on 9 before the last attempt,
+  // HIO's own starts, was added: the other three 0.17-0.20, the letter
+  // without its exact shape); DIP alone 0.20-0.33.
   // Under the sanitizers (a debug build, 20x slower) twelve seeds would
   // outlast the test's timeout: two seeds check the memory and the
   // keeping rule there, the count is judged in the optimised build.
@@ -663,7 +666,7 @@ TEST(Dip, PolishRecoversACleanGlyphAndIsKeptOnlyWhenItExplainsTheData) {
   }
   if (seeds == 12) {
     EXPECT_GE(kept, 8);
-    EXPECT_GE(std::count_if(errors.begin(), errors.end(), [](double e) { return e < 0.01; }), 6)
+    EXPECT_GE(std::count_if(errors.begin(), errors.end(), [](double e) { return e < 0.01; }), 9)
         << "seeds whose polished result is the glyph (of 12)";
   }
   o.seed = 0;
@@ -727,6 +730,34 @@ TEST(Dip, PolishOnTheLocatorSetFindsGlintsTheNetworkMissed) {
   EXPECT_GE(on_locator, 2);
   EXPECT_LT(test::median(errors), 0.01);
   EXPECT_GT(test::median(dip_alone), 0.1) << "the network alone found the glints: the test no longer tests the polish";
+}
+
+TEST(Dip, OnExactDataHiosOwnStartsAreTheLastPolishAttempt) {
+  // After one step the network's output is a blob over the whole latent: no
+  // polish from it comes near the object. HIO's own starts in the object's
+  // box (as the pipeline gives it the conditioned support's) find it, and
+  // the result is centred in the latent as the network's results are.
+  cv::Mat t = cv::Mat::zeros(24, 24, CV_64F);
+  iic::test::random_image(9, 7, 3, 0.2, 1.0).copyTo(t(cv::Rect(8, 7, 7, 9)));
+  const cv::Mat ac = autocorrelation(t);
+  DipOptions o;
+  o.iterations = 1, o.threads = 1, o.ensemble = 1;
+  o.hio.support_rows = 9, o.hio.support_cols = 7, o.hio.threads = 1;
+  const DipSummary s = solve_dip(ac, o, cv::Mat(), t);
+  ASSERT_TRUE(s.polished) << s.brief_report();
+  EXPECT_EQ(s.polish_start, "HIO's own starts");
+  EXPECT_LT(s.polish_fourier_after, 0.01 * o.polish_tolerance);
+  EXPECT_LT(register_to_truth(s.best, t).error, 1e-3);
+  const cv::Moments m = cv::moments(s.best);
+  EXPECT_NEAR(m.m10 / m.m00, 11.5, 1.5);
+  EXPECT_NEAR(m.m01 / m.m00, 11.5, 1.5);
+  // In a box too small for the object HIO cannot explain the data, and
+  // what does not is not kept.
+  o.hio.support_rows = 3, o.hio.support_cols = 3;
+  const DipSummary small = solve_dip(ac, o, cv::Mat(), t);
+  EXPECT_EQ(small.polish_attempts, s.polish_attempts);
+  EXPECT_NE(small.polish_start, "HIO's own starts");
+  EXPECT_GT(register_to_truth(small.best, t).error, 0.1);
 }
 
 TEST(Dip, HeldOutLagsAreCentrosymmetricPairsOfMeasuredLagsNeverTheZeroLag) {
