@@ -943,11 +943,15 @@ TEST(Dip, AnEnsembleStopsWhenItsFirstMemberStopsItself) {
   // different iterations, and the later member, still improving at T,
   // finds a better iterate before its end and another after it. Several
   // candidates, so that another CPU's rounding does not leave the test
-  // without a case (on AVX-512 the first already serves).
+  // without a case (on AVX-512 the first serves with this build: 14, and
+  // 6 with the build before the default loss became one autograd node).
   uint64_t seed = 0;
   long t_a = 0, t_b = 0, T = 0, e_a = 0, e_b = 0;
   cv::Mat a, b;
-  for (uint64_t s : {6, 3, 7, 9, 12}) {
+  std::vector<uint64_t> candidates = {14, 6, 3, 7, 9, 12};  // those that served on the CPUs measured first
+  for (uint64_t s = 1; s <= 30; ++s)
+    if (std::find(candidates.begin(), candidates.end(), s) == candidates.end()) candidates.push_back(s);
+  for (uint64_t s : candidates) {
     const DipSummary alone_a = best_after(s, -1).second, alone_b = best_after(s + 1, -1).second;
     t_a = long(alone_a.records.size()) - 1, t_b = long(alone_b.records.size()) - 1;
     if (t_a == t_b || std::max(t_a, t_b) >= one.iterations - 1) continue;
