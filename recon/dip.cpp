@@ -117,7 +117,7 @@ std::vector<KeyDoc> DipOptions::describe(const DipOptions& d) {
       {"support_rows", "int", default_text(d.support_rows), "> 0: zero the latent outside a centred box of this many rows (0: all N)"},
       {"support_cols", "int", default_text(d.support_cols), "the same for columns"},
       {"torus", "bool", default_text(d.torus), "read the network's output as a torus, shifted after each step to centre the image's mass, so an object as wide as the latent is not cut by its edge (a setting to try on short exposures; not with a support box)"},
-      {"polish_iterations", "int", default_text(d.polish_iterations), "HIO iterations of each polish attempt (from the result, then each ensemble member; 0: no polish)"},
+      {"polish_iterations", "int", default_text(d.polish_iterations), "HIO iterations of each polish attempt (from the result, then each ensemble member; the last, HIO's own starts where none came near, runs the hio section's; 0: no polish)"},
       {"polish_tolerance", "number", default_text(d.polish_tolerance), "the polish is kept only below this relative Fourier error (skipped where the data's noise alone is above it)"},
       {"kernels", "string", default_text(d.kernels), "iic (oneDNN called directly) or torch (LibTorch's modules): the same network"},
       {"holdout", "number", default_text(d.holdout), "fraction of the measured lags held out of the loss to choose the result and stop (0: lowest loss)"},

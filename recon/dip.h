@@ -145,7 +145,9 @@ struct DipOptions {
   std::function<void(const cv::Mat& best, long iter)> checkpoint;
   // Polish: HIO then error reduction from the best latent (then from each
   // ensemble member), on the support of its bright pixels and then on its
-  // locator set; the polished image replaces it only if it explains
+  // locator set, and last, where none came within 1 % of the tolerance,
+  // HIO from its own random starts (`hio`'s options and box); the
+  // polished image replaces it only if it explains
   // the measured Fourier magnitudes to `polish_tolerance` (relative error),
   // which only nearly noise-free data allow (it is skipped where the data's
   // noise alone is above the tolerance): there DIP finds the basin and
@@ -154,7 +156,7 @@ struct DipOptions {
   // README), and the polish is not kept. 0 iterations: no polish.
   int polish_iterations = 2000;
   double polish_tolerance = 0.01;
-  HioOptions hio;               // for init = "hio" and the polish (its er_iterations, beta)
+  HioOptions hio;               // for init = "hio" and the polish (its er_iterations, beta; its starts and box for the last attempt)
 
   void validate(int autocorr_size) const;  // throws InputError naming the field
   static const std::vector<std::string>& keys();       // the `dip:` keys, from reference()
