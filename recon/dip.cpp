@@ -6,9 +6,6 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <cstdio>
-#include <cstdlib>
-#include <cstring>
 #include <exception>
 #include <mutex>
 #include <sstream>
@@ -499,53 +496,6 @@ void restrict_to_measured_band(const DipProblem& p, const DipOptions& opt, DipSu
   sum.band_removed_fraction = b.removed_fraction;
 }
 
-// PROTOTYPE (to be reverted; IIC_PIXEL_REFINE=steps[,rate]): the result
-// refined pixel by pixel on the same loss (projected Adam: nonnegative,
-// inside the box), the iterate that best predicts the held-out lags kept
-// (the start included), before the band limit.
-void refine_pixels(const DipProblem& p, const DipOptions& opt, DipSummary& sum) {
-  const char* env = std::getenv("IIC_PIXEL_REFINE");
-  if (!env || p.n_held == 0 || sum.best.empty()) return;
-  const int steps = std::atoi(env);
-  double rate = 0.003;
-  if (const char* c = std::strchr(env, ',')) rate = std::atof(c + 1);
-  const int patience = 200;
-  double peak = 0;
-  cv::minMaxLoc(sum.best, nullptr, &peak);
-  if (!(peak > 0) || steps <= 0) return;
-  const LossFn& loss_fn = find_loss(opt.loss).fn;
-  auto predicted = [&](const torch::Tensor& l) {
-    return opt.normalize == "fit" ? fit_scale(autocorr_torch(l), p.target, p.weight)
-                                  : normalize_autocorr(autocorr_torch(l), opt.normalize, p.weight);
-  };
-  torch::Tensor x = (to_tensor(sum.best) / float(peak)).requires_grad_(true);
-  torch::optim::Adam adam({x}, torch::optim::AdamOptions(rate));
-  auto held_error = [&](const torch::Tensor& img) {
-    torch::NoGradGuard ng;
-    return relative_error(predicted(img).to(torch::kFloat64), p.target64, p.held64);
-  };
-  double best = held_error(x.detach());
-  const double start = best;
-  cv::Mat kept;
-  int best_k = 0, k = 0;
-  for (; k < steps && k - best_k < patience; ++k) {
-    adam.zero_grad();
-    torch::Tensor loss = loss_fn(predicted(x), p.target, p.weight);
-    if (p.tv > 0) loss = loss + p.tv * relative_total_variation(x);
-    loss.backward();
-    adam.step();
-    {
-      torch::NoGradGuard ng;
-      x.clamp_(0);
-      if (p.box.defined()) x.mul_(p.box);
-    }
-    const double e = held_error(x.detach());
-    if (e < best) best = e, best_k = k + 1, kept = to_mat(x.detach()) * peak;
-  }
-  std::fprintf(stderr, "pixel refine: held-out %.4f -> %.4f at step %d of %d\n", start, best, best_k, k);
-  if (!kept.empty()) sum.best = kept;
-}
-
 // The last polish attempt, where none from the network's result came
 // within 1 % of the tolerance: HIO from its own random starts, as `--method
 // hio` runs it (opt.hio, its box within the DIP's; the pipeline gives it
@@ -584,7 +534,6 @@ void polish_from_hios_own_starts(const DipProblem& p, const DipOptions& opt, Dip
 // interrupt) from the result and then from `members` (an ensemble's).
 void finish_result(const DipProblem& p, const DipOptions& opt, DipSummary& sum,
                    const std::vector<cv::Mat>& members = {}) {
-  refine_pixels(p, opt, sum);
   if (opt.band_limit >= 0) restrict_to_measured_band(p, opt, sum);
   if (opt.polish_iterations > 0 && !sum.interrupted && sum.best_iter >= 0 && !interrupted()) {
     // Data whose own noise is above the tolerance cannot keep a polish
