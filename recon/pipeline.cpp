@@ -374,7 +374,8 @@ ReconstructOutcome run_reconstruction(const ReconstructSetup& setup, const std::
   HioOptions hio = setup.hio;
   hio_box_from_support(setup, M, hio, out);
   DipOptions dip = setup.dip;
-  dip.hio = hio;  // its last polish attempt runs HIO as the hio method does, in the same box
+  if (dip.hio.support_rows == 0 && dip.hio.support_cols == 0)  // the polish's last attempt: HIO's box
+    dip.hio.support_rows = hio.support_rows, dip.hio.support_cols = hio.support_cols;
   validate_methods(methods, M, hio, dip);
   const bool write = !dir.empty();
   if (out.conditioned && write) write_conditioning(dir, setup.autocorr, out);
