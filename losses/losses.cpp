@@ -54,15 +54,15 @@ torch::Tensor ssim_map(const torch::Tensor& x, const torch::Tensor& y, const Ssi
                        const torch::Tensor& weight) {
   opt_in.validate();
   TORCH_CHECK(x.dim() == 4 && x.sizes() == y.sizes(), "ssim: x and y must be [1,1,H,W] of one size");
-  const SsimOptions o = fitted(opt_in, x.size(2), x.size(3));
-  const double C1 = std::pow(o.k1 * o.data_range, 2), C2 = std::pow(o.k2 * o.data_range, 2);
+  // A window shrunk to a small image keeps the constants (only its size and sigma change).
+  const double C1 = std::pow(opt_in.k1 * opt_in.data_range, 2), C2 = std::pow(opt_in.k2 * opt_in.data_range, 2);
   torch::Tensor mx, my, exx, eyy, exy;
   // One separable Gaussian blur per group of moment maps. When only x needs
   // a gradient (the measured target y does not), the maps of y and of the
   // weight are blurred on their own without autograd, so the backward pass
   // blurs 3 maps instead of 5 (6); each map is blurred on its own, so the
   // values are the same.
-  const std::vector<double> taps = gaussian_taps(o);
+  const std::vector<double> taps = ssim_window_taps(opt_in, x.size(2), x.size(3));
   auto blur = [&](std::vector<torch::Tensor> maps) { return separable_blur(torch::cat(maps, 1), taps).unbind(1); };
   const bool split = !y.requires_grad() && !(weight.defined() && weight.requires_grad());
   if (!weight.defined()) {

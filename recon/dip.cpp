@@ -375,11 +375,39 @@ HioSummary polish_on_locator_set(const cv::Mat& ac, const cv::Mat& w, const DipO
   return hs;
 }
 
+// HIO's result (its rows x cols box at the grid's origin) centred in the
+// N x N latent, where the DIP keeps its images.
+cv::Mat centred_in_latent(const cv::Mat& hio_best, int rows, int cols) {
+  const int N = hio_best.rows;
+  cv::Mat centred = cv::Mat::zeros(N, N, CV_64F);
+  hio_best(cv::Rect(0, 0, cols, rows)).copyTo(centred(cv::Rect((N - cols) / 2, (N - rows) / 2, cols, rows)));
+  return centred;
+}
+
+// The polish's last attempt: HIO from its own random starts, as `--method
+// hio` runs it (opt.hio: the pipeline gives it the conditioned support's
+// box), within the DIP's rows x cols box, and with no noise floor, as
+// every attempt. On data this exact the lower Fourier error is the better
+// reconstruction, and where the network's result and its members all lie
+// in a basin no polish from them leaves (a clean bar target whose members
+// stopped at 0.14 and 0.17 of the truth), HIO's multi-start may still find
+// the object.
+HioOptions own_starts_options(const DipOptions& opt, int N, int rows, int cols) {
+  HioOptions ho = opt.hio;
+  ho.size = N, ho.seed = opt.seed, ho.noise_floor = 0;
+  ho.support = "box";
+  ho.support_rows = ho.support_rows > 0 ? std::min(ho.support_rows, rows) : rows;
+  ho.support_cols = ho.support_cols > 0 ? std::min(ho.support_cols, cols) : cols;
+  ho.trace_every = std::max(1, ho.iterations + ho.er_iterations);  // only the Fourier error is needed
+  return ho;
+}
+
 // The polish (see DipOptions::polish_iterations); keeps sum.best's peak.
 // From each of `starts` (the result, then an ensemble's members: an
 // average of two basins can be in neither), first on the start's grown
 // bright pixels, then on its locator set (where a part the start lacks can
-// be), all within `box` (CV_8U, empty: the whole latent). Of the attempts
+// be), all within `box` (CV_8U, empty: the whole latent); last, where none
+// came within 1 % of the tolerance, HIO's own starts (own_starts_options). Of the attempts
 // within the tolerance the one with the lowest Fourier error is kept: a
 // stagnated near-twin can come within 1 % where the solution reaches 1e-6,
 // so the attempts end early only at 1 % of the tolerance. Data too noisy
@@ -393,6 +421,17 @@ void polish(const cv::Mat& ac, const cv::Mat& w, const DipOptions& opt, int N, c
   sum.polish_fourier_after = 1e300;
   cv::Mat kept;
   const double exact = 0.01 * opt.polish_tolerance;
+  // One attempt's outcome (`image`: its result as the DIP's, placed in the
+  // latent), kept where its Fourier error is the lowest so far within the tolerance.
+  auto consider = [&](const HioSummary& hs, const cv::Mat& image, const std::string& from) {
+    if (!sum.polish_ran) sum.polish_fourier_before = hs.records.empty() ? 1.0 : hs.records.front().loss;
+    sum.polish_ran = true, ++sum.polish_attempts;
+    double hmax = 0;
+    cv::minMaxLoc(hs.best, nullptr, &hmax);
+    if (hs.interrupted || !(hmax > 0) || !(hs.fourier_error < sum.polish_fourier_after)) return;
+    sum.polish_fourier_after = hs.fourier_error;
+    if (hs.fourier_error < opt.polish_tolerance) kept = image * (peak / hmax), sum.polish_start = from;
+  };
   // Attempt a: start a / 2, on its bright pixels (a even) or its locator set.
   for (size_t a = 0; a < 2 * starts.size() && sum.polish_fourier_after >= exact && !interrupted(); ++a) {
     const size_t k = a / 2;
@@ -402,17 +441,15 @@ void polish(const cv::Mat& ac, const cv::Mat& w, const DipOptions& opt, int N, c
     if (!(start_peak > 0)) continue;
     const HioSummary hs = locator ? polish_on_locator_set(ac, w, opt, N, box, starts[k])
                                   : polish_attempt(ac, w, opt, N, starts[k], bright_support(starts[k], box));
-    if (!sum.polish_ran) sum.polish_fourier_before = hs.records.empty() ? 1.0 : hs.records.front().loss;
-    sum.polish_ran = true, ++sum.polish_attempts;
-    double hmax = 0;
-    cv::minMaxLoc(hs.best, nullptr, &hmax);
-    if (hs.interrupted || !(hmax > 0) || !(hs.fourier_error < sum.polish_fourier_after)) continue;
-    sum.polish_fourier_after = hs.fourier_error;
-    if (hs.fourier_error < opt.polish_tolerance) {
-      kept = hs.best * (peak / hmax);
-      sum.polish_start = (k == 0 ? std::string("the result") : "ensemble member " + std::to_string(k)) +
-                         (locator ? ", on its locator set" : ", on its bright pixels");
-    }
+    consider(hs, hs.best,
+             (k == 0 ? std::string("the result") : "ensemble member " + std::to_string(k)) +
+                 (locator ? ", on its locator set" : ", on its bright pixels"));
+  }
+  if (sum.polish_ran && sum.polish_fourier_after >= exact && !interrupted()) {
+    const cv::Rect latent_box = box.empty() ? cv::Rect(0, 0, N, N) : cv::boundingRect(box);
+    const HioOptions ho = own_starts_options(opt, N, latent_box.height, latent_box.width);
+    const HioSummary hs = solve_hio(ac, ho, w);
+    consider(hs, centred_in_latent(hs.best, ho.support_rows, ho.support_cols), "HIO's own starts");
   }
   if (!kept.empty()) sum.best = kept, sum.polished = true;
   if (!sum.polish_ran) sum.polish_fourier_after = 0;
@@ -496,40 +533,6 @@ void restrict_to_measured_band(const DipProblem& p, const DipOptions& opt, DipSu
   sum.band_removed_fraction = b.removed_fraction;
 }
 
-// The last polish attempt, where none from the network's result came
-// within 1 % of the tolerance: HIO from its own random starts, as `--method
-// hio` runs it (opt.hio, its box within the DIP's; the pipeline gives it
-// the conditioned support's box), no noise floor as in every attempt. On
-// data this exact the lower Fourier error is the better reconstruction,
-// and where the network's result and its members all lie in a basin the
-// polish cannot leave (a clean bar target whose members stopped at 0.14
-// and 0.17 of the truth), HIO's multi-start may still find the object.
-void polish_from_hios_own_starts(const DipProblem& p, const DipOptions& opt, DipSummary& sum) {
-  const auto t0 = std::chrono::steady_clock::now();
-  HioOptions ho = opt.hio;
-  ho.size = p.N, ho.seed = opt.seed, ho.noise_floor = 0;
-  ho.support = "box";
-  ho.support_rows = ho.support_rows > 0 ? std::min(ho.support_rows, p.box_r) : p.box_r;
-  ho.support_cols = ho.support_cols > 0 ? std::min(ho.support_cols, p.box_c) : p.box_c;
-  ho.trace_every = std::max(1, ho.iterations + ho.er_iterations);  // only the Fourier error is needed
-  const HioSummary hs = solve_hio(p.ac, ho, p.w);
-  ++sum.polish_attempts;
-  sum.polish_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  double peak = 0, hmax = 0;
-  cv::minMaxLoc(sum.best, nullptr, &peak);
-  cv::minMaxLoc(hs.best, nullptr, &hmax);
-  if (hs.interrupted || !(hmax > 0) || !(peak > 0) || !(hs.fourier_error < sum.polish_fourier_after)) return;
-  sum.polish_fourier_after = hs.fourier_error;
-  if (!(hs.fourier_error < opt.polish_tolerance)) return;
-  // HIO's box sits at the grid's origin; the DIP's results are centred.
-  cv::Mat centred = cv::Mat::zeros(p.N, p.N, CV_64F);
-  const cv::Rect box(0, 0, ho.support_cols, ho.support_rows);
-  hs.best(box).copyTo(centred(box + cv::Point((p.N - box.width) / 2, (p.N - box.height) / 2)));
-  sum.best = centred * (peak / hmax);
-  sum.polished = true;
-  sum.polish_start = "HIO's own starts";
-}
-
 // After the iterations: the band limit, then the polish (not after an
 // interrupt) from the result and then from `members` (an ensemble's).
 void finish_result(const DipProblem& p, const DipOptions& opt, DipSummary& sum,
@@ -544,8 +547,6 @@ void finish_result(const DipProblem& p, const DipOptions& opt, DipSummary& sum,
     std::vector<cv::Mat> starts = {sum.best};
     starts.insert(starts.end(), members.begin(), members.end());
     polish(p.ac, p.w, opt, p.N, p.box_mask, starts, sum);
-    if (sum.polish_ran && sum.polish_fourier_after >= 0.01 * opt.polish_tolerance && !interrupted())
-      polish_from_hios_own_starts(p, opt, sum);
   }
 }
 
@@ -701,8 +702,7 @@ class DipRun {
     double hmax;
     cv::minMaxLoc(hs.best, nullptr, &hmax);
     // HIO's box sits at the origin, the latent's in the centre: move it there.
-    cv::Mat hio_img = cv::Mat::zeros(p_.N, p_.N, CV_64F);
-    hs.best(cv::Rect(0, 0, p_.box_c, p_.box_r)).copyTo(hio_img(cv::Rect(p_.box_c0, p_.box_r0, p_.box_c, p_.box_r)));
+    const cv::Mat hio_img = centred_in_latent(hs.best, p_.box_r, p_.box_c);
     const torch::Tensor goal = to_tensor(hmax > 0 ? hio_img * (0.8 / hmax) : hio_img);
     for (int k = 0; k < opt_.warm_iterations && !interrupted(); ++k) {
       trial_->adam->zero_grad();
