@@ -125,6 +125,7 @@ std::vector<KeyDoc> DipOptions::describe(const DipOptions& d) {
       {"tv", "number", default_text(d.tv), "weight of a total-variation prior, relative to the latent's mass, for data whose noise gives a Fourier error of 0.35 or more; below, it falls with that error squared, so exact data get none (0: none)"},
       {"spectrum_floor", "number", default_text(d.spectrum_floor), "the target's power spectrum less this many noise sigmas, clipped at 0 (0: off)"},
       {"band_limit", "number", default_text(d.band_limit), "the result keeps the frequencies whose measured power exceeds this many noise sigmas (0: those with positive power; negative: off)"},
+      {"refine_iterations", "int", default_text(d.refine_iterations), "steps refining the network's result as free pixels on the same loss, the one that best predicts the held-out lags kept (the result included; needs held-out lags; stops after `patience` steps without a better one; 0: none)"},
   };
 }
 
@@ -167,6 +168,7 @@ DipOptions dip_options_from_config(const ConfigSection& s) {
   o.tv = s.get_double("tv", o.tv);
   o.spectrum_floor = s.get_double("spectrum_floor", o.spectrum_floor);
   o.band_limit = s.get_double("band_limit", o.band_limit);
+  o.refine_iterations = s.get_int32("refine_iterations", o.refine_iterations);
   o.patience = s.get_int32("patience", o.patience);
   o.tolerance = s.get_double("tolerance", o.tolerance);
   o.divergence_factor = s.get_double("divergence_factor", o.divergence_factor);
@@ -208,6 +210,7 @@ void DipOptions::validate(int M) const {
   if (!(tv >= 0) || !std::isfinite(tv)) bad("tv", "must be a finite weight >= 0 (0: none)");
   if (!(spectrum_floor >= 0 && spectrum_floor <= 100)) bad("spectrum_floor", "noise sigmas in [0, 100] (0: off)");
   if (!(band_limit <= 100) || !std::isfinite(band_limit)) bad("band_limit", "noise sigmas <= 100 (negative: off)");
+  if (refine_iterations < 0) bad("refine_iterations", "must be >= 0 (0: no pixel refinement)");
   if (!(divergence_factor > 1)) bad("divergence_factor", "must be > 1");
   if (threads < 0) bad("threads", "must be >= 0");
   if (polish_iterations < 0) bad("polish_iterations", "must be >= 0 (0: no polish)");
@@ -238,6 +241,10 @@ std::string DipSummary::brief_report() const {
     for (int m : ensemble_left_out) s << " " << m;
   }
   if (tv_weight > 0) s << "; total-variation weight " << tv_weight << " (for a noise Fourier error of " << noise_error << ")";
+  if (refine_ran)
+    s << "; pixel refinement: held-out error " << refine_holdout_before << " -> " << refine_holdout_after
+      << (refine_kept_step > 0 ? " at its step " + std::to_string(refine_kept_step) : " (the network's result kept)")
+      << " of " << refine_steps;
   if (band_limited) s << "; band limit removed " << 100 * band_removed_fraction << " % of its energy";
   if (!polish_ran && polish_noise_error > 0)
     s << "; no HIO polish (the data's noise alone gives a Fourier error of " << polish_noise_error << ")";
@@ -523,6 +530,74 @@ DipProblem make_dip_problem(const cv::Mat& ac_in, const DipOptions& opt, const c
   return p;
 }
 
+// The latent's autocorrelation, scaled onto the target as the loss sees it.
+torch::Tensor predicted_autocorr(const DipProblem& p, const DipOptions& opt, const torch::Tensor& l) {
+  return opt.normalize == "fit" ? fit_scale(autocorr_torch(l), p.target, p.weight)
+                                : normalize_autocorr(autocorr_torch(l), opt.normalize, p.weight);
+}
+
+// The loss's data term for the latent l and the prediction it compares
+// (the fused kernel for the default loss, else the registry's loss).
+std::pair<torch::Tensor, torch::Tensor> data_term(const DipProblem& p, const DipOptions& opt, const LossFn& loss_fn,
+                                                  const torch::Tensor& l) {
+  torch::Tensor a;
+  {
+    RECORD_FUNCTION("iic::autocorrelation forward", std::vector<c10::IValue>());
+    a = p.fitted_ssim ? autocorr_torch(l) : predicted_autocorr(p, opt, l);
+  }
+  RECORD_FUNCTION("iic::loss forward", std::vector<c10::IValue>());
+  if (!p.fitted_ssim) return {loss_fn(a, p.target, p.weight), a};
+  FittedSsimValue v = (*p.fitted_ssim)(a);
+  return {v.loss, v.scaled};
+}
+
+// Adam's step for the pixel refinement, as a fraction of the result's peak
+// (Adam's steps are about this size whatever the gradient's scale): small
+// against the peak, so the refinement moves the network's image rather than
+// replacing it, and large enough that 1000 steps can raise a point the
+// network smoothed to a tenth of its height to its full height (0.001,
+// 0.003, 0.01 and 0.03 measured on the pick set, docs/quality.md).
+constexpr double kRefineRate = 0.01;
+
+// The pixel refinement (DipOptions::refine_iterations): projected Adam on
+// the latent's pixels (clamped at 0, zero outside the box), the same data
+// term and prior; the iterate with the lowest held-out error is kept (the
+// start included, so the held-out error never rises). Each step's error is
+// that of the iterate its gradient was taken at: no extra forward.
+void refine_pixels(const DipProblem& p, const DipOptions& opt, DipSummary& sum) {
+  double peak = 0;
+  if (!sum.best.empty()) cv::minMaxLoc(sum.best, nullptr, &peak);
+  if (opt.refine_iterations <= 0 || p.n_held == 0 || !(peak > 0) || sum.interrupted || interrupted()) return;
+  const auto t0 = std::chrono::steady_clock::now();
+  const LossFn& loss_fn = find_loss(opt.loss).fn;
+  torch::Tensor x = (to_tensor(sum.best) / float(peak)).requires_grad_(true);
+  torch::optim::Adam adam({x}, torch::optim::AdamOptions(kRefineRate));
+  double best = 1e300;
+  int k = 0;
+  for (; k < opt.refine_iterations && !interrupted(); ++k) {
+    adam.zero_grad();
+    auto [loss, pred] = data_term(p, opt, loss_fn, x);
+    const double e = relative_error(pred.detach(), p.target64, p.held64);
+    if (k == 0) sum.refine_holdout_before = e;
+    if (e < best) {
+      best = e, sum.refine_kept_step = k;
+      if (k > 0) sum.best = to_mat(x) * peak;
+    }
+    if (opt.patience > 0 && k - sum.refine_kept_step >= opt.patience) break;
+    if (p.tv > 0) loss = loss + p.tv * relative_total_variation(x);
+    if (!std::isfinite(loss.item<double>())) break;
+    loss.backward();
+    adam.step();
+    torch::NoGradGuard ng;
+    x.clamp_(0);
+    if (p.box.defined()) x.mul_(p.box);
+  }
+  sum.refine_ran = true;
+  sum.refine_steps = k;
+  sum.refine_holdout_after = best;
+  sum.refine_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
 // The band limit (DipOptions::band_limit), kept only if something of the
 // result is left (a result entirely out of band stays as it is).
 void restrict_to_measured_band(const DipProblem& p, const DipOptions& opt, DipSummary& sum) {
@@ -533,10 +608,12 @@ void restrict_to_measured_band(const DipProblem& p, const DipOptions& opt, DipSu
   sum.band_removed_fraction = b.removed_fraction;
 }
 
-// After the iterations: the band limit, then the polish (not after an
-// interrupt) from the result and then from `members` (an ensemble's).
+// After the iterations: the pixel refinement, the band limit, then the
+// polish (neither after an interrupt) from the result and then from
+// `members` (an ensemble's).
 void finish_result(const DipProblem& p, const DipOptions& opt, DipSummary& sum,
                    const std::vector<cv::Mat>& members = {}) {
+  refine_pixels(p, opt, sum);
   if (opt.band_limit >= 0) restrict_to_measured_band(p, opt, sum);
   if (opt.polish_iterations > 0 && !sum.interrupted && sum.best_iter >= 0 && !interrupted()) {
     // Data whose own noise is above the tolerance cannot keep a polish
@@ -608,24 +685,9 @@ class DipRun {
     return (t.roll_r || t.roll_c) ? torch::roll(l, {t.roll_r, t.roll_c}, {-2, -1}) : l;
   }
 
-  // The latent's autocorrelation, scaled onto the target as the loss sees it.
-  torch::Tensor predicted(const torch::Tensor& l) const {
-    return opt_.normalize == "fit" ? fit_scale(autocorr_torch(l), p_.target, p_.weight)
-                                   : normalize_autocorr(autocorr_torch(l), opt_.normalize, p_.weight);
-  }
-
-  // The loss's data term for the latent l and the prediction it compares
-  // (the fused kernel for the default loss, else the registry's loss).
+  torch::Tensor predicted(const torch::Tensor& l) const { return predicted_autocorr(p_, opt_, l); }
   std::pair<torch::Tensor, torch::Tensor> data_term(const torch::Tensor& l) const {
-    torch::Tensor a, pred;
-    {
-      RECORD_FUNCTION("iic::autocorrelation forward", std::vector<c10::IValue>());
-      a = p_.fitted_ssim ? autocorr_torch(l) : predicted(l);
-    }
-    RECORD_FUNCTION("iic::loss forward", std::vector<c10::IValue>());
-    if (!p_.fitted_ssim) return {loss_fn_(a, p_.target, p_.weight), a};
-    FittedSsimValue v = (*p_.fitted_ssim)(a);
-    return {v.loss, v.scaled};
+    return iic::data_term(p_, opt_, loss_fn_, l);
   }
 
   // One Adam step at rate lr: the loss and the prediction (and the latent).

@@ -340,6 +340,12 @@ MethodOutcome run_dip_method(const ReconstructOutcome& out, const DipOptions& di
                              {"holdout_errors", s.ensemble_holdout_errors},
                              {"left_out", s.ensemble_left_out}};
   m.details["total_variation"] = {{"weight", s.tv_weight}, {"noise_fourier_error", s.noise_error}};
+  if (s.refine_ran)
+    m.details["pixel_refinement"] = {{"steps", s.refine_steps},
+                                     {"kept_step", s.refine_kept_step},
+                                     {"holdout_error_before", s.refine_holdout_before},
+                                     {"holdout_error_after", s.refine_holdout_after},
+                                     {"seconds", s.refine_seconds}};
   m.details["band_limit"] = {{"sigmas", d.band_limit}, {"applied", s.band_limited}, {"removed_energy_fraction", s.band_removed_fraction}};
   if (d.polish_iterations > 0) {
     nlohmann::json& polish = m.details["polish"];

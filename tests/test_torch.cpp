@@ -18,6 +18,7 @@
 #include "net/onednn_conv.h"
 #include "net/unet.h"
 #include "physics/autocorr.h"
+#include "physics/drawn_objects.h"
 #include "physics/glyphs.h"
 #include "recon/dip.h"
 #include "recon/dip_model.h"
@@ -1012,6 +1013,60 @@ TEST(Dip, TheBandLimitFiltersTheResultByTheMeasuredSpectrum) {
   EXPECT_FALSE(solve_dip(autocorrelation(render_glyph("latin-F", 16)), limited).band_limited);  // exact data
   limited.band_limit = 101;
   EXPECT_THROW(solve_dip(noisy, limited), InputError);
+}
+
+TEST(Dip, PixelRefinementKeepsTheIterateThatBestPredictsTheHeldOutLags) {
+  // dip.refine_iterations: the network's result refined as free pixels; the
+  // kept iterate's held-out error (recomputed here with the FFTW
+  // autocorrelation, data_error over holdout_lags) is the lowest the
+  // refinement saw, never above the network's result's.
+  const cv::Mat noisy = test::with_noise_of_peak(autocorrelation(render_glyph("latin-F", 16)), 0.03, 4);
+  DipOptions o;
+  o.iterations = 150, o.threads = 1, o.ensemble = 1, o.polish_iterations = 0, o.band_limit = -1;
+  o.spectrum_floor = 0;  // the loss's target is the measurement itself
+  DipOptions plain = o;
+  plain.refine_iterations = 0;
+  o.refine_iterations = 300;
+  const DipSummary a = solve_dip(noisy, plain), b = solve_dip(noisy, o);
+  EXPECT_FALSE(a.refine_ran);
+  ASSERT_TRUE(b.refine_ran);
+  const cv::Mat held = holdout_lags(cv::Mat::ones(noisy.size(), CV_64F), o.holdout, o.seed);
+  const double before = data_error(a.best, noisy, held), after = data_error(b.best, noisy, held);
+  EXPECT_NEAR(b.refine_holdout_before, before, 1e-4);
+  EXPECT_NEAR(b.refine_holdout_after, after, 1e-4);
+  EXPECT_LE(b.refine_holdout_after, b.refine_holdout_before);
+  if (b.refine_kept_step == 0) EXPECT_EQ(cv::norm(a.best - b.best, cv::NORM_INF), 0.0);  // the network's result kept
+  double lo;
+  cv::minMaxLoc(b.best, &lo);
+  EXPECT_GE(lo, 0.0);  // projected onto nonnegative images
+  // It stops `patience` steps after its last improvement.
+  EXPECT_EQ(b.refine_steps, std::min(o.refine_iterations, b.refine_kept_step + o.patience));
+  // Without held-out lags there is nothing to keep an iterate by: no refinement.
+  o.holdout = 0;
+  EXPECT_FALSE(solve_dip(noisy, o).refine_ran);
+  o.refine_iterations = -1;
+  EXPECT_THROW(solve_dip(noisy, o), InputError);
+}
+
+TEST(Dip, PixelRefinementRecoversPointsAnUnderTrainedNetworkSmoothed) {
+  // A sparse cloud of points of unequal brightness after 60 network steps
+  // (a blurred cloud, as the network's prior leaves isolated points): the
+  // pixels refined on the same loss recover them (drawn clouds, seeds
+  // outside the benchmark's sets; 0.89 / 0.66 / 0.95 -> 0.20 / 0.21 / 0.90).
+  std::vector<double> gain;
+  for (uint64_t seed : {7001, 7002, 7003}) {
+    const cv::Mat t = draw_object("points", seed, 24);
+    const cv::Mat noisy = test::with_noise_of_peak(autocorrelation(t), 0.01, seed);
+    DipOptions o;
+    o.threads = 1, o.ensemble = 1, o.polish_iterations = 0, o.iterations = 60;
+    DipOptions plain = o;
+    plain.refine_iterations = 0;
+    const double e_net = register_to_truth(solve_dip(noisy, plain).best, t).error;
+    const double e_refined = register_to_truth(solve_dip(noisy, o).best, t).error;
+    std::printf("points %llu: network %.3f, refined %.3f\n", (unsigned long long)seed, e_net, e_refined);
+    gain.push_back(e_net - e_refined);
+  }
+  EXPECT_GT(test::median(gain), 0.2);
 }
 
 TEST(Dip, SupportBoxKeepsTheLatentInsideIt) {
