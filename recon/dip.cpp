@@ -125,7 +125,7 @@ std::vector<KeyDoc> DipOptions::describe(const DipOptions& d) {
       {"tv", "number", default_text(d.tv), "weight of a total-variation prior, relative to the latent's mass, for data whose noise gives a Fourier error of 0.35 or more; below, it falls with that error squared, so exact data get none (0: none)"},
       {"spectrum_floor", "number", default_text(d.spectrum_floor), "the target's power spectrum less this many noise sigmas, clipped at 0 (0: off)"},
       {"band_limit", "number", default_text(d.band_limit), "the result keeps the frequencies whose measured power exceeds this many noise sigmas (0: those with positive power; negative: off)"},
-      {"refine_iterations", "int", default_text(d.refine_iterations), "steps refining the network's result as free pixels on the same loss, the one that best predicts the held-out lags kept (the result included; needs held-out lags; stops after `patience` steps without a better one; 0: none)"},
+      {"refine_iterations", "int", default_text(d.refine_iterations), "steps refining the network's result as free pixels on the same loss; the step that best predicts the held-out lags replaces the result where it predicts them at least a tenth better (needs held-out lags; stops after `patience` steps without a better one; 0: none)"},
   };
 }
 
@@ -243,8 +243,8 @@ std::string DipSummary::brief_report() const {
   if (tv_weight > 0) s << "; total-variation weight " << tv_weight << " (for a noise Fourier error of " << noise_error << ")";
   if (refine_ran)
     s << "; pixel refinement: held-out error " << refine_holdout_before << " -> " << refine_holdout_after
-      << (refine_kept_step > 0 ? " at its step " + std::to_string(refine_kept_step) : " (the network's result kept)")
-      << " of " << refine_steps;
+      << " at its step " << refine_best_step << " of " << refine_steps
+      << (refine_kept ? ", kept" : ", not kept (less than a tenth better)");
   if (band_limited) s << "; band limit removed " << 100 * band_removed_fraction << " % of its energy";
   if (!polish_ran && polish_noise_error > 0)
     s << "; no HIO polish (the data's noise alone gives a Fourier error of " << polish_noise_error << ")";
@@ -559,11 +559,20 @@ std::pair<torch::Tensor, torch::Tensor> data_term(const DipProblem& p, const Dip
 // 0.003, 0.01 and 0.03 measured on the pick set, docs/quality.md).
 constexpr double kRefineRate = 0.01;
 
+// The refined image replaces the network's only where its held-out error is
+// at most this fraction of the network's: an improvement of a tenth or
+// more. Smaller ones were as often the estimate's noise fitted (its lags'
+// noise is correlated with their fitted neighbours') as detail found; the
+// network's failures (a blob for a point cloud) improve by 30-85 %
+// (docs/quality.md, "The result refined pixel by pixel").
+constexpr double kRefineKeepRatio = 0.9;
+
 // The pixel refinement (DipOptions::refine_iterations): projected Adam on
 // the latent's pixels (clamped at 0, zero outside the box), the same data
-// term and prior; the iterate with the lowest held-out error is kept (the
-// start included, so the held-out error never rises). Each step's error is
-// that of the iterate its gradient was taken at: no extra forward.
+// term and prior; its iterate with the lowest held-out error replaces the
+// result where that error is at most kRefineKeepRatio of the result's.
+// Each step's error is that of the iterate its gradient was taken at: no
+// extra forward.
 void refine_pixels(const DipProblem& p, const DipOptions& opt, DipSummary& sum) {
   double peak = 0;
   if (!sum.best.empty()) cv::minMaxLoc(sum.best, nullptr, &peak);
@@ -573,6 +582,7 @@ void refine_pixels(const DipProblem& p, const DipOptions& opt, DipSummary& sum) 
   torch::Tensor x = (to_tensor(sum.best) / float(peak)).requires_grad_(true);
   torch::optim::Adam adam({x}, torch::optim::AdamOptions(kRefineRate));
   double best = 1e300;
+  cv::Mat best_image;
   int k = 0;
   for (; k < opt.refine_iterations && !interrupted(); ++k) {
     adam.zero_grad();
@@ -580,10 +590,10 @@ void refine_pixels(const DipProblem& p, const DipOptions& opt, DipSummary& sum) 
     const double e = relative_error(pred.detach(), p.target64, p.held64);
     if (k == 0) sum.refine_holdout_before = e;
     if (e < best) {
-      best = e, sum.refine_kept_step = k;
-      if (k > 0) sum.best = to_mat(x) * peak;
+      best = e, sum.refine_best_step = k;
+      if (k > 0) best_image = to_mat(x) * peak;
     }
-    if (opt.patience > 0 && k - sum.refine_kept_step >= opt.patience) break;
+    if (opt.patience > 0 && k - sum.refine_best_step >= opt.patience) break;
     if (p.tv > 0) loss = loss + p.tv * relative_total_variation(x);
     if (!std::isfinite(loss.item<double>())) break;
     loss.backward();
@@ -595,6 +605,8 @@ void refine_pixels(const DipProblem& p, const DipOptions& opt, DipSummary& sum) 
   sum.refine_ran = true;
   sum.refine_steps = k;
   sum.refine_holdout_after = best;
+  sum.refine_kept = !best_image.empty() && best <= kRefineKeepRatio * sum.refine_holdout_before;
+  if (sum.refine_kept) sum.best = best_image;
   sum.refine_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 

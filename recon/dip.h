@@ -137,8 +137,8 @@ struct DipOptions {
   // Pixel refinement: after the network, its result refined as free pixels
   // (projected Adam, nonnegative, inside the box) on the same loss and
   // prior for up to this many steps; the iterate that best predicts the
-  // held-out lags is kept, the network's result included, so it is never
-  // worse there (docs/quality.md "The result refined pixel by pixel"). The
+  // held-out lags replaces the result where it predicts them at least a
+  // tenth better (docs/quality.md "The result refined pixel by pixel"). The
   // network's prior finds the basin; pixels fit what it smooths away (the
   // points of a sparse cloud, the fine bars). Needs held-out lags; stops
   // after `patience` steps without a better held-out error. 0: none.
@@ -201,11 +201,11 @@ struct DipSummary {
   // result's energy it removed.
   bool band_limited = false;
   double band_removed_fraction = 0;
-  // The pixel refinement (DipOptions::refine_iterations): whether it ran, the
-  // steps taken, the step kept (0: the network's result), the held-out
-  // error before and after, its time (included in `seconds`).
-  bool refine_ran = false;
-  int refine_steps = 0, refine_kept_step = 0;
+  // The pixel refinement (DipOptions::refine_iterations): whether it ran and
+  // was kept, the steps taken, its best step (0: the network's result), the
+  // held-out error before and at that step, its time (included in `seconds`).
+  bool refine_ran = false, refine_kept = false;
+  int refine_steps = 0, refine_best_step = 0;
   double refine_holdout_before = 0, refine_holdout_after = 0, refine_seconds = 0;
   // The ensemble (DipOptions::ensemble): members run, and the median
   // registered error of each member against the average (0: they agree).

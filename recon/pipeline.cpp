@@ -342,7 +342,8 @@ MethodOutcome run_dip_method(const ReconstructOutcome& out, const DipOptions& di
   m.details["total_variation"] = {{"weight", s.tv_weight}, {"noise_fourier_error", s.noise_error}};
   if (s.refine_ran)
     m.details["pixel_refinement"] = {{"steps", s.refine_steps},
-                                     {"kept_step", s.refine_kept_step},
+                                     {"kept", s.refine_kept},
+                                     {"best_step", s.refine_best_step},
                                      {"holdout_error_before", s.refine_holdout_before},
                                      {"holdout_error_after", s.refine_holdout_after},
                                      {"seconds", s.refine_seconds}};

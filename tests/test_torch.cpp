@@ -1015,37 +1015,54 @@ TEST(Dip, TheBandLimitFiltersTheResultByTheMeasuredSpectrum) {
   EXPECT_THROW(solve_dip(noisy, limited), InputError);
 }
 
-TEST(Dip, PixelRefinementKeepsTheIterateThatBestPredictsTheHeldOutLags) {
-  // dip.refine_iterations: the network's result refined as free pixels; the
-  // kept iterate's held-out error (recomputed here with the FFTW
-  // autocorrelation, data_error over holdout_lags) is the lowest the
-  // refinement saw, never above the network's result's.
-  const cv::Mat noisy = test::with_noise_of_peak(autocorrelation(render_glyph("latin-F", 16)), 0.03, 4);
-  DipOptions o;
-  o.iterations = 150, o.threads = 1, o.ensemble = 1, o.polish_iterations = 0, o.band_limit = -1;
+namespace {
+
+// The pixel refinement's bookkeeping on one input: its figures against the
+// held-out error recomputed with the FFTW autocorrelation (data_error over
+// holdout_lags), the result the refined image only where it was kept.
+// Returns whether it was kept.
+bool check_pixel_refinement(const cv::Mat& noisy, DipOptions o) {
   o.spectrum_floor = 0;  // the loss's target is the measurement itself
   DipOptions plain = o;
   plain.refine_iterations = 0;
-  o.refine_iterations = 300;
   const DipSummary a = solve_dip(noisy, plain), b = solve_dip(noisy, o);
   EXPECT_FALSE(a.refine_ran);
-  ASSERT_TRUE(b.refine_ran);
+  EXPECT_TRUE(b.refine_ran);
   const cv::Mat held = holdout_lags(cv::Mat::ones(noisy.size(), CV_64F), o.holdout, o.seed);
   const double before = data_error(a.best, noisy, held), after = data_error(b.best, noisy, held);
   EXPECT_NEAR(b.refine_holdout_before, before, 1e-4);
-  EXPECT_NEAR(b.refine_holdout_after, after, 1e-4);
   EXPECT_LE(b.refine_holdout_after, b.refine_holdout_before);
-  if (b.refine_kept_step == 0) EXPECT_EQ(cv::norm(a.best - b.best, cv::NORM_INF), 0.0);  // the network's result kept
+  EXPECT_EQ(b.refine_kept, b.refine_holdout_after <= 0.9 * b.refine_holdout_before);
+  if (b.refine_kept) {
+    EXPECT_NEAR(b.refine_holdout_after, after, 1e-4);
+  } else {
+    EXPECT_EQ(cv::norm(a.best - b.best, cv::NORM_INF), 0.0);  // the network's result, to the bit
+  }
   double lo;
   cv::minMaxLoc(b.best, &lo);
   EXPECT_GE(lo, 0.0);  // projected onto nonnegative images
-  // It stops `patience` steps after its last improvement.
-  EXPECT_EQ(b.refine_steps, std::min(o.refine_iterations, b.refine_kept_step + o.patience));
-  // Without held-out lags there is nothing to keep an iterate by: no refinement.
+  // It stops `patience` steps after its best step.
+  EXPECT_EQ(b.refine_steps, std::min(o.refine_iterations, b.refine_best_step + o.patience));
+  return b.refine_kept;
+}
+
+}  // namespace
+
+TEST(Dip, PixelRefinementReplacesTheResultOnlyWhereItPredictsTheHeldOutLagsATenthBetter) {
+  DipOptions o;
+  o.threads = 1, o.ensemble = 1, o.polish_iterations = 0, o.band_limit = -1, o.refine_iterations = 300;
+  // A glyph the network fits (150 steps): the refinement gains about 1 %, not kept.
+  o.iterations = 150;
+  EXPECT_FALSE(check_pixel_refinement(test::with_noise_of_peak(autocorrelation(render_glyph("latin-F", 16)), 0.03, 4), o));
+  // A point cloud the network has blurred (60 steps): kept.
+  o.iterations = 60;
+  const cv::Mat cloud = test::with_noise_of_peak(autocorrelation(draw_object("points", 7001, 24)), 0.01, 7001);
+  EXPECT_TRUE(check_pixel_refinement(cloud, o));
+  // Without held-out lags there is nothing to judge it by: no refinement.
   o.holdout = 0;
-  EXPECT_FALSE(solve_dip(noisy, o).refine_ran);
+  EXPECT_FALSE(solve_dip(cloud, o).refine_ran);
   o.refine_iterations = -1;
-  EXPECT_THROW(solve_dip(noisy, o), InputError);
+  EXPECT_THROW(solve_dip(cloud, o), InputError);
 }
 
 TEST(Dip, PixelRefinementRecoversPointsAnUnderTrainedNetworkSmoothed) {
