@@ -743,6 +743,7 @@ TEST(Dip, OnExactDataHiosOwnStartsAreTheLastPolishAttempt) {
   const cv::Mat ac = autocorrelation(t);
   DipOptions o;
   o.iterations = 1, o.threads = 1, o.ensemble = 1;
+  o.refine_iterations = 0;  // refined pixel by pixel, the blob becomes a start the polish finishes
   o.hio.support_rows = 9, o.hio.support_cols = 7, o.hio.threads = 1;
   const DipSummary s = solve_dip(ac, o, cv::Mat(), t);
   ASSERT_TRUE(s.polished) << s.brief_report();
