@@ -690,6 +690,12 @@ TEST(Run, DefaultConfigProducesItsReport) {
   EXPECT_NEAR(tv["weight"].get<double>(),
               0.025 * std::min(1.0, std::pow(tv["noise_fourier_error"].get<double>() / 0.35, 2)), 1e-12);
   EXPECT_NE(report.find("total-variation weight"), std::string::npos) << report;
+  // The pixel refinement's figures, consistent with its keeping rule.
+  const auto& refine = j["reconstruction"]["methods"]["dip"]["pixel_refinement"];
+  EXPECT_EQ(refine["kept"].get<bool>(),
+            refine["holdout_error_after"].get<double>() <= 0.9 * refine["holdout_error_before"].get<double>());
+  EXPECT_LE(refine["steps"].get<int>(), 1000);
+  EXPECT_NE(report.find("pixel refinement: held-out error"), std::string::npos) << report;
   // The scene gives the geometry: each reconstruction on the object plane,
   // its size near the truth's through the same map.
   for (const char* f : {"rectified_hio.tiff", "rectified_dip.tiff", "rectified.png"})
